@@ -152,7 +152,8 @@ class ForwardModel:
         tr1 = torque_right if torque_right_end is None else torque_right_end
         if not all(math.isfinite(v) for v in (torque_left, torque_right, tl1, tr1)):
             raise ModelError(f'wheel torques ({torque_left}, {torque_right}) must be finite')
-        k.forward_step(self._x, float(torque_left), float(torque_right), float(tl1),
+        k.forward_step(self._x, float(torque_left), float(torque_right),
+                       0.5 * (torque_left + tl1), 0.5 * (torque_right + tr1), float(tl1),
                        float(tr1), self.dt, self._method, self._p, self._work, self._out)
         self._torques = (float(tl1), float(tr1))
         self.time += self.dt
@@ -172,9 +173,9 @@ class ForwardModel:
 
 def _torque_table(torques, n_steps: int) -> np.ndarray:
     table = np.atleast_2d(np.asarray(torques, dtype=float))
-    if table.shape[-1] != 2 or table.shape[0] not in (1, n_steps + 1):
-        raise ModelError(f'torques: expected shape (2,), (1, 2) or ({n_steps + 1}, 2); '
-                         f'got {np.shape(torques)}')
+    if table.shape[-1] != 2 or table.shape[0] not in (1, n_steps + 1, 2 * n_steps + 1):
+        raise ModelError(f'torques: expected shape (2,), (1, 2), ({n_steps + 1}, 2) or '
+                         f'({2 * n_steps + 1}, 2); got {np.shape(torques)}')
     if not np.all(np.isfinite(table)):
         raise ModelError('torques must be finite')
     return np.ascontiguousarray(table)
@@ -194,7 +195,8 @@ def simulate(robot: RobotParameters, torques, duration: float, dt: float = DEFAU
     Run the forward model from rest (or ``x0``) for ``duration`` seconds.
 
     ``torques``: wheel torques (left, right) [N m], constant, or one row per step boundary
-    (``round(duration/dt) + 1`` rows, linear in between). Records every ``record_every``
+    (``round(duration/dt) + 1`` rows, linear in between), or one row per half step
+    (``2 round(duration/dt) + 1`` rows). Records every ``record_every``
     steps and the final state.
     """
     dt = _check_dt(dt)
@@ -251,7 +253,8 @@ def simulate_batch(robots: Sequence[RobotParameters] | np.ndarray, torques, dura
         table = np.broadcast_to(table, (n_var, 1, 2))
     elif table.ndim == 2:
         table = table[:, None, :]
-    if table.shape[0] != n_var or table.shape[2] != 2 or table.shape[1] not in (1, n_steps + 1):
+    if table.shape[0] != n_var or table.shape[2] != 2 \
+            or table.shape[1] not in (1, n_steps + 1, 2 * n_steps + 1):
         raise ModelError(f'torques: shape {np.shape(torques)} does not fit {n_var} variants')
     if not np.all(np.isfinite(table)):
         raise ModelError('torques must be finite')

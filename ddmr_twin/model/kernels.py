@@ -414,12 +414,12 @@ def forward_rhs(x, torque_left, torque_right, p, out, xdot, angles=True):
 
 
 @njit
-def forward_step(x, tl0, tr0, tl1, tr1, dt, method, p, work, out):
+def forward_step(x, tl0, tr0, tlm, trm, tl1, tr1, dt, method, p, work, out):
     """
     Advance ``x`` in place by one fixed step.
 
-    The wheel torques vary linearly from (tl0, tr0) at the start of the step to (tl1, tr1)
-    at its end. ``work`` is a (6, N_CHANNELS) scratch array (rows hold derivatives or
+    The wheel torques are (tl0, tr0) at the start of the step, (tlm, trm) at its middle and
+    (tl1, tr1) at its end. ``work`` is a (6, N_CHANNELS) scratch array (rows hold derivatives or
     samples). ``out`` holds the sample at the start of the step afterwards.
     """
     k1 = work[0]
@@ -440,8 +440,6 @@ def forward_step(x, tl0, tr0, tl1, tr1, dt, method, p, work, out):
     k3 = work[2]
     k4 = work[3]
     scratch = work[5]
-    tlm = 0.5 * (tl0 + tl1)
-    trm = 0.5 * (tr0 + tr1)
     for i in range(N_STATE):
         tmp[i] = x[i] + 0.5 * dt * k1[i]
     forward_rhs(tmp, tlm, trm, p, scratch, k2, False)
@@ -461,7 +459,8 @@ def simulate_forward(x0, torques, dt, n_steps, method, p, record_every, states, 
     Integrate the forward model ``n_steps`` steps from ``x0``.
 
     ``torques`` is (n_in, 2) wheel torques [N m]: n_in = 1 holds them constant, n_in =
-    n_steps + 1 interpolates linearly between step boundaries. Every ``record_every`` steps
+    n_steps + 1 interpolates linearly between step boundaries, n_in = 2 n_steps + 1 gives
+    them every half step (RK4's stages then use exact values). Every ``record_every`` steps
     (and at the end) the state goes to ``states`` and the sample to ``samples``. Returns the
     number of records written.
     """
@@ -476,16 +475,27 @@ def simulate_forward(x0, torques, dt, n_steps, method, p, record_every, states, 
             tr0 = torques[0, 1]
             tl1 = tl0
             tr1 = tr0
-        else:
+            tlm = tl0
+            trm = tr0
+        elif n_in == n_steps + 1:
             tl0 = torques[k, 0]
             tr0 = torques[k, 1]
             tl1 = torques[k + 1, 0]
             tr1 = torques[k + 1, 1]
+            tlm = 0.5 * (tl0 + tl1)
+            trm = 0.5 * (tr0 + tr1)
+        else:
+            tl0 = torques[2 * k, 0]
+            tr0 = torques[2 * k, 1]
+            tlm = torques[2 * k + 1, 0]
+            trm = torques[2 * k + 1, 1]
+            tl1 = torques[2 * k + 2, 0]
+            tr1 = torques[2 * k + 2, 1]
         record = record_every > 0 and k % record_every == 0
         if record:
             for i in range(N_STATE):
                 states[rec, i] = x[i]
-        forward_step(x, tl0, tr0, tl1, tr1, dt, method, p, work, out)
+        forward_step(x, tl0, tr0, tlm, trm, tl1, tr1, dt, method, p, work, out)
         if record:
             # out holds the sample at the start of the step, i.e. at the recorded state
             for i in range(N_CHANNELS):
