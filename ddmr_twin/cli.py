@@ -18,6 +18,7 @@
 Commands (each imports only what it needs):
 
 * ``simulate``  forward model from rest with constant wheel torques or forces
+* ``trajectory`` a study trajectory of Table 5.3 through the inverse model
 * ``robots``    list the robots shipped in config/
 * ``study``     design studies of the thesis, Chapters 4-5 (``ddmr_twin.studies``)
 * ``node``      the ROS 2 node (``ddmr_twin.twin_node``), arguments passed to rclpy
@@ -122,6 +123,52 @@ def simulate_command(argv: Sequence[str]) -> int:
     return 0
 
 
+def trajectory_command(argv: Sequence[str]) -> int:
+    """``trajectory``: a Table 5.3 trajectory through the inverse model; figures of merit."""
+    from ddmr_twin.config import load_robot
+    from ddmr_twin.model import inverse_dynamics, study_trajectory
+
+    parser = argparse.ArgumentParser(
+        prog='python -m ddmr_twin trajectory',
+        description='Prescribe a study trajectory of Table 5.3 (1-5: the vineyard S-path on '
+                    'level ground or a 5 deg slope, 6-7: turning on the spot) and print the '
+                    'drive forces, energy and chassis loads it needs (inverse model).')
+    parser.add_argument('--robot', default='archie_junior',
+                        help='robot name in config/ or path to a YAML file')
+    parser.add_argument('--trajectory', type=int, default=1, choices=range(1, 8),
+                        metavar='N', help='Table 5.3 trajectory 1-7 (default 1)')
+    parser.add_argument('--json', action='store_true', help='print JSON')
+    args = parser.parse_args(argv)
+    robot = load_robot(args.robot)
+    motion, slope, heading = study_trajectory(args.trajectory)
+    robot = robot.replace(**{'terrain.slope_primary': slope})
+    result = inverse_dynamics(robot, motion, heading, record_every=100)
+    fom = result.summary
+    figures = {
+        'robot': robot.name, 'trajectory': args.trajectory, 'duration': motion.duration,
+        'peak_drive_force': fom.peak_drive_force, 'energy': fom.energy,
+        'peak_shear_force': fom.peak_shear_force, 'peak_splay_force': fom.peak_splay_force,
+        'min_traction_margin': fom.min_traction_margin,
+    }
+    if args.json:
+        print(json.dumps(figures))
+        return 0
+    print(f'{robot.name} on trajectory {args.trajectory} of Table 5.3 '
+          f'({motion.duration:g} s, slope {math.degrees(slope):g} deg, initial heading '
+          f'{math.degrees(heading):g} deg), inverse model:')
+    print(f'  peak drive force |F1|,|F2|  {fom.peak_drive_force:10.1f} N   '
+          f'(left {fom.peak_drive_force_left:.1f}, right {fom.peak_drive_force_right:.1f})')
+    print(f'  energy (3.79)               {fom.energy:10.1f} J')
+    print(f'  peak chassis shear |F17|    {fom.peak_shear_force:10.1f} N')
+    print(f'  peak chassis splay |F18|    {fom.peak_splay_force:10.1f} N   '
+          f'(compression {fom.max_splay_force:.1f}, splay {fom.min_splay_force:.1f})')
+    print(f'  minimum traction margin     {fom.min_traction_margin:10.3f}     '
+          '(1 - |F| / (mu N); < 0: the drive wheels would slip)')
+    print(f'  end pose  x {result.x[-1]:.3f} m  y {result.y[-1]:.3f} m  '
+          f'heading {math.degrees(result.yaw[-1]):.1f} deg')
+    return 0
+
+
 def robots_command(argv: Sequence[str]) -> int:
     """``robots``: list the shipped robot files."""
     from ddmr_twin.config import available_robots, config_directory
@@ -134,6 +181,7 @@ def robots_command(argv: Sequence[str]) -> int:
 
 LOCAL = {
     'simulate': (simulate_command, 'forward model from rest, constant wheel torques/forces'),
+    'trajectory': (trajectory_command, 'figures of merit of a Table 5.3 trajectory'),
     'robots': (robots_command, 'list the robots shipped in config/'),
 }
 

@@ -204,6 +204,17 @@ def test_simulate_text_output_and_errors():
     assert result.returncode == 2 and 'unknown command' in result.stderr
 
 
+def test_trajectory_command_reports_figures_of_merit():
+    result = run_cli('trajectory', '--robot', 'nico_bot', '--trajectory', '6', '--json')
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    assert figures['trajectory'] == 6 and figures['duration'] == 106.0
+    # turning on the spot from rest: scrub torques and casters need drive and brake forces
+    assert figures['peak_drive_force'] > 0.0 and figures['energy'] > 0.0
+    text = run_cli('trajectory', '--trajectory', '1')
+    assert text.returncode == 0 and 'peak drive force' in text.stdout
+
+
 def test_compiled_and_plain_python_agree():
     # The same equations run as plain Python (numba disabled) give the same result: the
     # benchmark's baseline is the same model, and numba changes nothing but speed.
