@@ -19,6 +19,12 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <!-- launch/ddmr_twin.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <!-- Optional at run time (used only if importable): PyPI has no ros-jazzy tf2_ros wheel,
        so the pip-only venv of requirements.txt runs without it. -->
   <exec_depend>tf2_ros</exec_depend>

@@ -46,3 +46,31 @@
         speed_dependent_friction: true
         load_passes: 2
         allow_com_outside_support: false
+    # ---- twin node parameters (ddmr_twin.twin_node; table in docs/NODE.md) ----
+    mode: sim                     # sim | hardware (CAN, a later issue)
+    physics_rate: 1000.0          # [Hz] forward model + PI wheel loops (Sec. 5.1: 1 ms)
+    control_rate: 100.0           # [Hz] command limiter -> wheel set-points
+    publish_rate: 50.0            # [Hz] odom, joint_states, force topics
+    diagnostics_rate: 1.0         # [Hz] /diagnostics
+    use_stamped_vel: true         # cmd_vel is geometry_msgs/TwistStamped
+    cmd_vel_timeout: 0.5          # [s] then brake to zero within max_deceleration
+    linear:
+      x:
+        max_velocity: 0.5          # [m/s]; .nan disables a limit
+        max_acceleration: 0.2      # [m/s^2]
+        max_deceleration: 0.4      # [m/s^2]
+    angular:
+      z:
+        max_velocity: 0.5          # [rad/s]
+        max_acceleration: 1.0     # [rad/s^2]
+        max_deceleration: 2.0     # [rad/s^2]
+    wheel_controller:
+      bandwidth: 10.0             # [rad/s] PI wheel velocity loop (sim)
+      damping: 1.0
+    sim:
+      initial_heading: 0.0        # theta_1i [rad] on the plane of robot.terrain
+    enable_odom_tf: true          # needs tf2_ros; a one-time warning without it
+    diagnostics:
+      traction_margin_warn: 0.2   # WARN below; ERROR when a drive force exceeds mu N
+      residual_warn: 300.0         # [N] |measured - model drive force| WARN
+      loop_lateness_limit: 0.002  # [s]

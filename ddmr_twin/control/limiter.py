@@ -1,0 +1,117 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Velocity, acceleration and jerk limits with the semantics of ros2_control's diff_drive_controller.
+
+As in ``diff_drive_controller/speed_limiter.cpp`` (Jazzy), a limit set to NaN is disabled,
+the jerk limit acts first, then the acceleration limit, then the velocity limit::
+
+    dv = clamp((v - v0) - (v0 - v1), -max_jerk 2 dt^2, max_jerk 2 dt^2) ...
+    v = v0 + clamp(v - v0, -max_deceleration dt, max_acceleration dt)   (moving forward)
+    v = clamp(v, min_velocity, max_velocity)
+
+Acceleration means speeding up (|v| grows), deceleration slowing down (|v| shrinks), so the
+same limits hold in reverse. ``min_velocity`` NaN means ``-max_velocity``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from ddmr_twin.errors import ConfigError
+
+
+def _enabled(limit: float) -> bool:
+    return not math.isnan(limit)
+
+
+@dataclass(frozen=True)
+class AxisLimits:
+    """Limits of one axis (``linear.x`` [m/s, m/s^2, m/s^3] or ``angular.z`` [rad/s ...])."""
+
+    max_velocity: float = math.nan
+    min_velocity: float = math.nan
+    max_acceleration: float = math.nan
+    max_deceleration: float = math.nan
+    max_jerk: float = math.nan
+
+    def validated(self, prefix: str) -> 'AxisLimits':
+        """Return self, or raise ConfigError naming ``prefix.<limit>``."""
+        for name in ('max_velocity', 'max_acceleration', 'max_deceleration', 'max_jerk'):
+            value = getattr(self, name)
+            if not isinstance(value, float) or not (math.isnan(value) or 0.0 <= value < math.inf):
+                raise ConfigError(f'{prefix}.{name} = {value!r}: allowed range is [0, inf) '
+                                  'or NaN (no limit)')
+        low = self.min_velocity
+        if not isinstance(low, float) or not (math.isnan(low) or -math.inf < low <= 0.0):
+            raise ConfigError(f'{prefix}.min_velocity = {low!r}: allowed range is (-inf, 0] '
+                              'or NaN (-max_velocity)')
+        return self
+
+    @property
+    def lower_velocity(self) -> float:
+        if _enabled(self.min_velocity):
+            return self.min_velocity
+        return -self.max_velocity if _enabled(self.max_velocity) else -math.inf
+
+    @property
+    def upper_velocity(self) -> float:
+        return self.max_velocity if _enabled(self.max_velocity) else math.inf
+
+
+class SpeedLimiter:
+    """Limits one axis of a velocity command, remembering the last two outputs."""
+
+    def __init__(self, limits: AxisLimits) -> None:
+        self.limits = limits
+        self.previous = 0.0         # v0, the last output
+        self.before_previous = 0.0  # v1, the output before it
+
+    def reset(self, value: float = 0.0) -> None:
+        self.previous = self.before_previous = float(value)
+
+    def limit_velocity(self, value: float) -> float:
+        return min(max(value, self.limits.lower_velocity), self.limits.upper_velocity)
+
+    def limit_acceleration(self, value: float, dt: float) -> float:
+        lim = self.limits
+        v0 = self.previous
+        dv = value - v0
+        speeding_up = (dv > 0.0 and v0 >= 0.0) or (dv < 0.0 and v0 <= 0.0)
+        bound = lim.max_acceleration if speeding_up else lim.max_deceleration
+        if not _enabled(bound):
+            return value
+        step = bound * dt
+        return v0 + max(-step, min(step, dv))
+
+    def limit_jerk(self, value: float, dt: float) -> float:
+        if not _enabled(self.limits.max_jerk):
+            return value
+        v0, v1 = self.previous, self.before_previous
+        dv = value - v0
+        dv0 = v0 - v1
+        bound = self.limits.max_jerk * 2.0 * dt * dt
+        return v0 + dv0 + max(-bound, min(bound, dv - dv0))
+
+    def step(self, target: float, dt: float) -> float:
+        """Return the limited command for ``target`` after ``dt`` [s] since the last step."""
+        value = float(target)
+        if dt > 0.0:
+            value = self.limit_jerk(value, dt)
+            value = self.limit_acceleration(value, dt)
+        value = self.limit_velocity(value)
+        self.before_previous, self.previous = self.previous, value
+        return value

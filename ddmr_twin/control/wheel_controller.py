@@ -1,0 +1,87 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Per-wheel velocity controller: PI with feed-forward and anti-windup, torque out.
+
+``tau = kp e + ki integral(e) + J omega_set_dot``, clamped to the motor's peak torque; the
+integrator only integrates while the output is not saturated in the direction of the error
+(conditional integration), and is clamped so that ``ki integral`` alone never exceeds the
+limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from ddmr_twin.config import RobotParameters
+
+
+@dataclass(frozen=True)
+class PIGains:
+    """Gains of one wheel velocity loop."""
+
+    proportional: float             # kp [N m / (rad/s)]
+    integral: float                 # ki [N m / rad]
+    inertia: float                  # J [kg m^2], feed-forward of the set-point's rate
+
+
+def wheel_controller_gains(robot: RobotParameters, bandwidth: float,
+                           damping: float = 1.0) -> PIGains:
+    """
+    Gains placing both closed-loop poles at ``bandwidth`` [rad/s] with ``damping``.
+
+    The plant is the equivalent wheel inertia J = M r1^2 / 2 + I_W (half the vehicle mass
+    rides on each drive wheel for common-mode motion): kp = 2 zeta omega J, ki = omega^2 J.
+    """
+    r1 = robot.drive_wheels.radius
+    inertia = 0.5 * robot.body.mass * r1 * r1 + robot.drive_wheels.inertia
+    return PIGains(2.0 * damping * bandwidth * inertia, bandwidth * bandwidth * inertia,
+                   inertia)
+
+
+class PIController:
+    """PI velocity loop of one wheel: set-point and measured speed [rad/s] -> torque [N m]."""
+
+    def __init__(self, gains: PIGains, torque_limit: float) -> None:
+        self.gains = gains
+        self.torque_limit = float(torque_limit)
+        self.integral = 0.0         # integral of the speed error [rad]
+        self._last_setpoint = None
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._last_setpoint = None
+
+    def update(self, setpoint: float, measured: float, dt: float) -> float:
+        """Return the torque request for this step (before the motor model's own limit)."""
+        g = self.gains
+        error = setpoint - measured
+        rate = 0.0 if self._last_setpoint is None or dt <= 0.0 \
+            else (setpoint - self._last_setpoint) / dt
+        self._last_setpoint = setpoint
+        limit = self.torque_limit
+        feed_forward = g.inertia * rate
+        unclamped = g.proportional * error + g.integral * self.integral + feed_forward
+        pushing_out = (unclamped >= limit and error > 0.0) or (unclamped <= -limit and error < 0.0)
+        if not pushing_out and g.integral > 0.0:
+            self.integral += error * dt
+            bound = limit / g.integral
+            self.integral = max(-bound, min(bound, self.integral))
+        torque = g.proportional * error + g.integral * self.integral + feed_forward
+        if not math.isfinite(torque):
+            self.reset()
+            return 0.0
+        return max(-limit, min(limit, torque))

@@ -1,0 +1,190 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``python -m ddmr_twin demo``: the twin node in sim mode driven along the vineyard S-path.
+
+The node (:class:`~ddmr_twin.twin_node.TwinNode`) and a small driver node share one
+process and one executor; the driver publishes real ``geometry_msgs/TwistStamped`` on
+``cmd_vel`` at 50 Hz with the S-path's (v3, theta_1 dot) of Sec. 5.2
+(:func:`ddmr_twin.model.s_path`) and listens to ``odom`` and the force topics. The physics
+runs on the wall clock, so the path takes its full 160 s unless ``--duration`` cuts it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from typing import Sequence
+
+COMMAND_RATE = 50.0     # [Hz]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='python -m ddmr_twin demo',
+        description='Run the twin node in sim mode and drive it along the vineyard S-path '
+                    '(real time; the full path takes 160 s).')
+    parser.add_argument('--robot', default='archie_junior',
+                        help='robot of config/ or a YAML path (default: archie_junior)')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='stop after this many seconds [s] (default: the whole path)')
+    parser.add_argument('--slope-deg', type=float, default=0.0,
+                        help='primary slope theta_2p of the plane [deg] (default 0)')
+    parser.add_argument('--heading-deg', type=float, default=0.0,
+                        help='initial heading theta_1i on the plane [deg] (default 0)')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    for name in ('duration', 'slope_deg', 'heading_deg'):
+        value = getattr(args, name)
+        if value is not None and not math.isfinite(value):
+            _parser().error(f'--{name.replace("_", "-")} must be finite')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
+    from nav_msgs.msg import Odometry
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from ddmr_twin.config import load_robot
+    from ddmr_twin.model import s_path
+    from ddmr_twin.twin_node import TwinNode
+
+    robot = load_robot(args.robot)          # fails early and clearly on a bad name
+    path = s_path(dt=1.0 / COMMAND_RATE)
+    duration = path.duration if args.duration is None else min(args.duration, path.duration)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    parameters = [Parameter('robot_preset', value=args.robot),
+                  Parameter('sim.slope_primary', value=math.radians(args.slope_deg)),
+                  Parameter('sim.initial_heading', value=math.radians(args.heading_deg)),
+                  Parameter('enable_odom_tf', value=False),
+                  # the S-path ramps at 0.1 m/s^2 and 0.01 rad/s^2: leave it room
+                  Parameter('linear.x.max_acceleration', value=0.5),
+                  Parameter('angular.z.max_acceleration', value=0.5)]
+    twin = TwinNode(context=context, parameter_overrides=parameters)
+    driver = rclpy.create_node('ddmr_twin_demo_driver', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    state = {'odom': None, 'peak_force': 0.0, 'min_margin': math.inf, 'margin': math.nan,
+             'force': (0.0, 0.0), 'energy': 0.0}
+
+    def on_odom(message):
+        state['odom'] = message
+
+    def on_wheel(side):
+        def store(message):
+            force = abs(message.wrench.force.x)
+            state['peak_force'] = max(state['peak_force'], force)
+            forces = list(state['force'])
+            forces[side] = message.wrench.force.x
+            state['force'] = tuple(forces)
+        return store
+
+    def on_margin(message):
+        state['margin'] = message.vector.z
+        state['min_margin'] = min(state['min_margin'], message.vector.z)
+
+    def on_energy(message):
+        state['energy'] = message.vector.y
+
+    status = 0
+    try:
+        print(f'starting the twin ({robot.name}, sim mode; compiling the model on first use)',
+              flush=True)
+        if not twin.startup():
+            print(f'error: {twin.configure_error}', file=sys.stderr)
+            return 2
+        executor.add_node(twin)
+        executor.add_node(driver)
+        publisher = driver.create_publisher(TwistStamped, 'cmd_vel', 10)
+        driver.create_subscription(Odometry, 'odom', on_odom, 10)
+        driver.create_subscription(WrenchStamped, 'ddmr_twin/wheel_left/wrench', on_wheel(0),
+                                   10)
+        driver.create_subscription(WrenchStamped, 'ddmr_twin/wheel_right/wrench',
+                                   on_wheel(1), 10)
+        driver.create_subscription(Vector3Stamped, 'ddmr_twin/traction_margin', on_margin, 10)
+        driver.create_subscription(Vector3Stamped, 'ddmr_twin/energy', on_energy, 10)
+        tty = sys.stdout.isatty()
+        print(f'driving the vineyard S-path for {duration:.0f} s (real time)', flush=True)
+        start = time.monotonic()
+        next_print = start
+
+        def send():
+            elapsed = time.monotonic() - start
+            index = min(int(round(2 * elapsed * COMMAND_RATE)), path.speed.size - 1)
+            message = TwistStamped()
+            message.header.stamp = driver.get_clock().now().to_msg()
+            message.twist.linear.x = float(path.speed[index])
+            message.twist.angular.z = float(path.yaw_rate[index])
+            publisher.publish(message)
+
+        driver.create_timer(1.0 / COMMAND_RATE, send)
+        while time.monotonic() - start < duration:
+            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now >= next_print and state['odom'] is not None:
+                next_print += 1.0
+                line = _summary_line(now - start, state)
+                print(('\r' + line + '\x1b[K') if tty else line, end='' if tty else '\n',
+                      flush=True)
+        if tty:
+            print()
+        _final_summary(time.monotonic() - start, state, twin)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print('\ninterrupted', file=sys.stderr)
+        status = 130
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        driver.destroy_node()
+        twin.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return status
+
+
+def _pose(odom) -> tuple:
+    q = odom.pose.pose.orientation
+    return odom.pose.pose.position.x, odom.pose.pose.position.y, 2 * math.atan2(q.z, q.w)
+
+
+def _summary_line(elapsed: float, state: dict) -> str:
+    x, y, yaw = _pose(state['odom'])
+    return (f't {elapsed:6.1f} s  pose x {x:7.3f} m y {y:7.3f} m yaw {math.degrees(yaw):7.1f}'
+            f' deg  v {state["odom"].twist.twist.linear.x:5.3f} m/s  drive force '
+            f'{state["force"][0]:7.1f} / {state["force"][1]:7.1f} N (peak '
+            f'{state["peak_force"]:.1f})  traction margin {state["margin"]:.3f}')
+
+
+def _final_summary(elapsed: float, state: dict, twin) -> None:
+    if state['odom'] is None:
+        print('no odometry received')
+        return
+    x, y, yaw = _pose(state['odom'])
+    stats = twin.gate.statistics
+    print(f'done after {elapsed:.1f} s: final pose x {x:.3f} m, y {y:.3f} m, yaw '
+          f'{math.degrees(yaw):.1f} deg')
+    print(f'  peak drive force {state["peak_force"]:.1f} N, smallest traction margin '
+          f'{state["min_margin"]:.3f}, electrical energy {state["energy"]:.0f} J')
+    print(f'  cmd_vel: {stats.accepted} accepted, {stats.rejected} rejected, '
+          f'{stats.clamped} clamped')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,111 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The drive interface: wheel velocity set-points in, wheel states out.
+
+Sim (:mod:`ddmr_twin.drive.sim`) and hardware (CAN motor controllers, a later issue) both
+implement it; the node only ever talks to this class, so everything downstream of "wheel
+states and torques" (odometry, inverse model, forces, diagnostics) is shared.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """What only a simulation knows: the true pose and the forward model's channels."""
+
+    x: float                    # base_link in the plane frame [m]
+    y: float                    # [m]
+    yaw: float                  # theta_1 [rad]
+    forward_speed: float        # v3 [m/s]
+    yaw_rate: float             # theta_1 dot [rad/s]
+    caster_angles: tuple        # (theta_5, theta_6) [rad]
+    drive_energy: float         # integral of F1 v9 + F2 v10 [J]
+    samples: object             # ddmr_twin.model.Samples of the forward model
+
+
+@dataclass(frozen=True)
+class WheelStates:
+    """One reading of both drive wheels (index 0 left W1, 1 right W2)."""
+
+    stamp_ns: int               # acquisition time, ROS system clock [ns]
+    position: tuple             # theta_3, theta_4 [rad] (encoders)
+    velocity: tuple             # theta_3 dot, theta_4 dot [rad/s]
+    effort: tuple               # wheel torque [N m] (motor torque through the gearbox)
+    current: tuple              # motor current [A]
+    saturated_steps: int = 0    # control steps with the torque request above peak, total
+    fault: str | None = None    # a drive fault (the drive is in its safe state) or None
+    ground_truth: GroundTruth | None = None     # sim only
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """Timing of the drive's control loop, as cumulative histograms."""
+
+    period: float               # nominal period [s]
+    resolution: float           # histogram bin width [s]
+    lateness_counts: np.ndarray  # ticks per lateness bin (actual - scheduled start)
+    latency_counts: np.ndarray  # set-points per cmd_vel-stamp-to-applied latency bin
+    overruns: int               # ticks later than the lateness limit
+    ticks: int
+
+
+class DriveInterface(abc.ABC):
+    """
+    Both drive wheels of one robot.
+
+    Life cycle: ``open`` (resources: bus, model), ``start`` (the control loop runs),
+    ``stop`` (safe state: zero set-points, loop halted), ``close`` (release resources).
+    """
+
+    #: True when :meth:`read` fills ``ground_truth`` (sim)
+    provides_ground_truth = False
+
+    @abc.abstractmethod
+    def open(self) -> None:  # noqa: A003 - the life-cycle verb, as in python-can
+        """Acquire resources (and compile / connect); may raise HardwareError."""
+
+    @abc.abstractmethod
+    def start(self) -> None:
+        """Start following set-points."""
+
+    @abc.abstractmethod
+    def stop(self) -> None:
+        """Safe state: zero set-points, no torque demand; idempotent."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Release resources; idempotent."""
+
+    @abc.abstractmethod
+    def set_wheel_velocities(self, left: float, right: float, source_stamp_ns: int = 0) -> None:
+        """Set new wheel speed set-points theta_3,4 dot [rad/s] (finite: caller checks)."""
+
+    @abc.abstractmethod
+    def read(self) -> WheelStates:
+        """Return the latest wheel states."""
+
+    @abc.abstractmethod
+    def timing(self) -> LoopTiming:
+        """Loop timing statistics since start."""
+
+    def clear_fault(self) -> None:
+        """Leave the fault state if the cause is gone (default: nothing to clear)."""

@@ -1,0 +1,231 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Sim mode: the forward model as the robot, behind the drive interface.
+
+Each physics tick (``physics_rate``, default 1 kHz, the thesis's 1 ms step) the PI wheel
+velocity controllers turn the set-points into torque requests, the motor model clamps them
+to the peak torque, and the forward model advances one ``dt`` (RK4). The encoders read the
+model's wheel angles theta_3, theta_4 exactly.
+
+The loop runs in its own thread with deadline scheduling (``next += period``), not in an
+rclpy timer: the numba kernels release the GIL, and the node's executor only publishes.
+Every tick advances exactly ``dt`` of model time, so the physics does not depend on the
+scheduling jitter; a tick's lateness (actual minus scheduled start) is recorded.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+from ddmr_twin.config import RobotParameters
+from ddmr_twin.control.filters import Histogram
+from ddmr_twin.control.wheel_controller import PIController, wheel_controller_gains
+from ddmr_twin.drive.base import DriveInterface, GroundTruth, LoopTiming, WheelStates
+from ddmr_twin.errors import ConfigError, HardwareError, ModelError
+from ddmr_twin.model import ForwardModel, MotorModel
+
+TIMING_RESOLUTION = 1e-5        # [s] histogram bin width (10 us)
+TIMING_LIMIT = 0.05             # [s] last histogram bin (everything above lands in it)
+GIL_SWITCH_INTERVAL = 5e-4      # [s] so the physics thread gets the GIL within 0.5 ms
+
+
+class SimDrive(DriveInterface):
+    """Forward-model robot with PI wheel controllers, running at ``physics_rate`` [Hz]."""
+
+    provides_ground_truth = True
+
+    def __init__(self, robot: RobotParameters, physics_rate: float = 1000.0,
+                 controller_bandwidth: float = 10.0, controller_damping: float = 1.0,
+                 initial_heading: float = 0.0, lateness_limit: float = 0.002,
+                 threaded: bool = True) -> None:
+        if not (math.isfinite(physics_rate) and 10.0 <= physics_rate <= 10000.0):
+            raise ConfigError(f'physics_rate = {physics_rate!r}: allowed range is [10, 10000]')
+        self.robot = robot
+        self.physics_rate = float(physics_rate)
+        self.dt = 1.0 / self.physics_rate
+        self.initial_heading = float(initial_heading)
+        self.lateness_limit = float(lateness_limit)
+        self.threaded = threaded
+        self.motor = MotorModel(robot.motor)
+        self._peak = self.motor.wheel_peak_torque
+        self._controllers = None
+        self.set_controller(controller_bandwidth, controller_damping)
+        self._model = None
+        self._lock = threading.Lock()
+        self._thread = None
+        self._running = False
+        self._setpoint = (0.0, 0.0, 0)
+        self._applied_stamp = 0
+        self._torque = (0.0, 0.0)
+        self._saturated_steps = 0
+        self._fault = None
+        self._lateness = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
+        self._latency = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
+        self._overruns = 0
+
+    # configuration at run time ---------------------------------------------------------
+    def set_controller(self, bandwidth: float, damping: float) -> None:
+        """Retune the PI loops: poles at ``bandwidth`` [rad/s] with ``damping``."""
+        gains = wheel_controller_gains(self.robot, bandwidth, damping)
+        if self._controllers is None:
+            self._controllers = (PIController(gains, self._peak), PIController(gains, self._peak))
+        else:
+            for controller in self._controllers:
+                controller.gains = gains
+
+    def set_terrain(self, slope_primary: float, slope_secondary: float) -> None:
+        """Use the two-angle slope theta_2p, theta_2s [rad] from the next tick on."""
+        with self._lock:
+            if self._model is not None:
+                self._model.set_terrain(slope_primary, slope_secondary)
+            self.robot = self.robot.replace(**{'terrain.slope_primary': slope_primary,
+                                               'terrain.slope_secondary': slope_secondary})
+
+    # DriveInterface --------------------------------------------------------------------
+    def open(self) -> None:  # noqa: A003 - DriveInterface life cycle
+        """Build the forward model and compile its kernels (numba, cached) now."""
+        model = ForwardModel(self.robot, dt=self.dt, initial_heading=self.initial_heading)
+        warm = ForwardModel(self.robot, dt=self.dt, initial_heading=self.initial_heading)
+        warm.step(0.0, 0.0)
+        warm.sample()
+        with self._lock:
+            self._model = model
+
+    def start(self) -> None:
+        if self._model is None:
+            raise HardwareError('SimDrive.start() before open()')
+        if self._running or not self.threaded:
+            return
+        if sys.getswitchinterval() > GIL_SWITCH_INTERVAL:
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name='ddmr_twin_physics',
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        with self._lock:
+            self._setpoint = (0.0, 0.0, 0)
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        with self._lock:
+            for controller in self._controllers:
+                controller.reset()
+            self._torque = (0.0, 0.0)
+
+    def close(self) -> None:
+        self.stop()
+        with self._lock:
+            self._model = None
+
+    def set_wheel_velocities(self, left: float, right: float, source_stamp_ns: int = 0) -> None:
+        if not (math.isfinite(left) and math.isfinite(right)):
+            raise HardwareError(f'wheel set-points ({left}, {right}) must be finite')
+        with self._lock:
+            self._setpoint = (float(left), float(right), int(source_stamp_ns))
+
+    def read(self) -> WheelStates:
+        with self._lock:
+            model = self._model
+            if model is None:
+                raise HardwareError('SimDrive.read() before open()')
+            state = model.state
+            samples = model.sample()
+            speeds = model.wheel_speeds()
+            torque = self._torque
+            saturated = self._saturated_steps
+            fault = self._fault
+        current = tuple(float(self.motor.current_from_wheel_torque(torque[side], side,
+                                                                   speeds[side]))
+                        for side in (0, 1))
+        truth = GroundTruth(state.x, state.y, state.yaw, state.forward_speed, state.yaw_rate,
+                            (state.caster_angle_left, state.caster_angle_right),
+                            state.drive_energy, samples)
+        return WheelStates(time.time_ns(), (state.wheel_angle_left, state.wheel_angle_right),
+                           speeds, torque, current, saturated, fault, truth)
+
+    def timing(self) -> LoopTiming:
+        with self._lock:
+            return LoopTiming(self.dt, TIMING_RESOLUTION, self._lateness.snapshot(),
+                              self._latency.snapshot(), self._overruns, self._lateness.count)
+
+    def clear_fault(self) -> None:
+        """Leave the fault state: the robot restarts at rest where it stopped."""
+        with self._lock:
+            if self._fault is not None and self._model is not None:
+                self._model = ForwardModel(self.robot, dt=self.dt,
+                                           initial_heading=self.initial_heading)
+            self._fault = None
+
+    # the physics loop ------------------------------------------------------------------
+    def advance(self, steps: int = 1) -> None:
+        """Run ``steps`` physics ticks now (tests and un-threaded use)."""
+        for _ in range(steps):
+            self._tick()
+
+    def _tick(self) -> None:
+        with self._lock:
+            model = self._model
+            if model is None:
+                return
+            left, right, stamp = self._setpoint
+            if self._fault is not None:
+                left = right = 0.0
+            elif stamp != self._applied_stamp:
+                self._applied_stamp = stamp
+                if stamp > 0:
+                    self._latency.add((time.time_ns() - stamp) * 1e-9)
+            speed_left, speed_right = model.wheel_speeds()
+            dt = self.dt
+            request_left = self._controllers[0].update(left, speed_left, dt)
+            request_right = self._controllers[1].update(right, speed_right, dt)
+            peak = self._peak
+            if abs(request_left) >= peak or abs(request_right) >= peak:
+                self._saturated_steps += 1
+            torque = (max(-peak, min(peak, request_left)), max(-peak, min(peak, request_right)))
+            if self._fault is not None:
+                torque = (0.0, 0.0)
+            try:
+                model.step(*torque)
+            except ModelError as err:
+                self._fault = f'simulation: {err}'
+                torque = (0.0, 0.0)
+                for controller in self._controllers:
+                    controller.reset()
+            self._torque = torque
+
+    def _loop(self) -> None:
+        period_ns = int(round(1e9 / self.physics_rate))
+        limit_ns = self.lateness_limit * 1e9
+        next_ns = time.monotonic_ns() + period_ns
+        while self._running:
+            now = time.monotonic_ns()
+            if now < next_ns:
+                time.sleep((next_ns - now) * 1e-9)
+                now = time.monotonic_ns()
+            late_ns = now - next_ns
+            self._lateness.add(late_ns * 1e-9)
+            if late_ns > limit_ns:
+                self._overruns += 1
+            self._tick()
+            next_ns += period_ns
+            if now - next_ns > 100 * period_ns:
+                next_ns = now + period_ns   # a long stall: resynchronise, do not race

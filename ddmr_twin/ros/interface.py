@@ -1,0 +1,266 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node's topics and services as one table; ``docs/NODE.md`` is generated from it.
+
+Force topics are filled from the model's channels by this table (field path, channel, sign),
+so the code and the README table cannot drift apart. Axes are those of ``base_link``
+(REP-103: x forward, y left, z up); the thesis measures lateral forces to the right and the
+caster king pin force backward, hence the signs.
+
+``python -m ddmr_twin.ros.interface`` prints the Markdown of docs/NODE.md's tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import sys
+
+from ddmr_twin.model.channels import channel_index, CHANNELS
+
+
+@dataclass(frozen=True)
+class Field:
+    """One plottable field of a topic."""
+
+    path: str                   # message path below the message, e.g. 'wrench.force.x'
+    meaning: str
+    unit: str
+    symbol: str = ''
+    channel: str = ''           # model channel it is copied from ('' : filled by the node)
+    sign: float = 1.0           # published = sign * channel value
+
+
+def channel_field(path: str, channel: str, sign: float = 1.0, note: str = '') -> Field:
+    """Describe a field copied from a model channel, documented from ``CHANNELS``."""
+    info = CHANNELS[channel_index(channel)]
+    symbol = info.symbol if sign > 0 else f'-{info.symbol}'
+    meaning = info.meaning if sign > 0 else f'{info.meaning}, negated'
+    meaning += f' ({note})' if note else ''
+    return Field(path, meaning, info.unit, symbol, channel, sign)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic of the node: relative name, type, direction, fields."""
+
+    name: str                   # relative ('odom') or private ('~/ground_truth')
+    type: str  # noqa: A003 - 'nav_msgs/msg/Odometry', named like the ROS field
+    direction: str              # 'pub' or 'sub'
+    summary: str
+    fields: tuple = ()
+    sim_only: bool = False
+
+
+def _wheel(side: str, index: int) -> Topic:
+    n = index + 1
+    return Topic(
+        f'~/wheel_{side}/wrench', 'geometry_msgs/msg/WrenchStamped', 'pub',
+        f'ground reaction on drive wheel W{n} at its contact point, base_link axes', (
+            channel_field('wrench.force.x', f'drive_force_{side}', note='model, +forward'),
+            channel_field('wrench.force.y', f'wheel_lateral_force_{side}', -1.0, '+left'),
+            channel_field('wrench.force.z', f'normal_load_drive_{side}'),
+            channel_field('wrench.torque.z', f'scrub_torque_drive_{side}'),
+        ))
+
+
+def _caster(side: str, index: int) -> Topic:
+    n = index + 1
+    return Topic(
+        f'~/caster_{side}/wrench', 'geometry_msgs/msg/WrenchStamped', 'pub',
+        f'king pin reaction of caster C{n} on the chassis, base_link axes', (
+            channel_field('wrench.force.x', f'caster_longitudinal_force_{side}', -1.0,
+                          '+forward'),
+            channel_field('wrench.force.y', f'caster_lateral_force_{side}', -1.0, '+left'),
+            channel_field('wrench.force.z', f'normal_load_caster_{side}'),
+            channel_field('wrench.torque.z', f'scrub_torque_caster_{side}'),
+        ))
+
+
+VECTOR = 'geometry_msgs/msg/Vector3Stamped'
+ODOMETRY = 'nav_msgs/msg/Odometry'
+
+TOPICS = (
+    Topic('cmd_vel', 'geometry_msgs/msg/TwistStamped', 'sub',
+          'velocity command (geometry_msgs/msg/Twist with use_stamped_vel: false)', (
+              Field('twist.linear.x', 'forward speed of base_link', 'm/s', 'v3'),
+              Field('twist.angular.z', 'yaw rate', 'rad/s', 'theta1dot'),
+          )),
+    Topic('odom', ODOMETRY, 'pub', 'wheel odometry, odom -> base_link (REP-105)', (
+        Field('pose.pose.position.x', 'x of base_link (point A) in odom', 'm'),
+        Field('pose.pose.position.y', 'y of base_link in odom', 'm'),
+        Field('pose.pose.orientation', 'yaw about z', 'quaternion', 'theta1 - theta1i'),
+        Field('twist.twist.linear.x', 'forward speed from the encoders', 'm/s', 'v3'),
+        Field('twist.twist.angular.z', 'yaw rate from the encoders', 'rad/s', 'theta1dot'),
+    )),
+    Topic('~/ground_truth', ODOMETRY, 'pub', 'true pose of the forward model relative to its '
+          'start pose (sim only)', (
+              Field('pose.pose.position.x', 'true x in the start frame', 'm'),
+              Field('pose.pose.position.y', 'true y in the start frame', 'm'),
+              Field('twist.twist.linear.x', 'true forward speed', 'm/s', 'v3'),
+              Field('twist.twist.angular.z', 'true yaw rate', 'rad/s', 'theta1dot'),
+          ), sim_only=True),
+    Topic('joint_states', 'sensor_msgs/msg/JointState', 'pub',
+          'wheel_left_joint, wheel_right_joint, caster_left_swivel_joint, '
+          'caster_right_swivel_joint', (
+              Field('position[0..1]', 'wheel angles (encoders)', 'rad', 'theta3, theta4'),
+              Field('velocity[0..1]', 'wheel speeds', 'rad/s', 'theta3dot, theta4dot'),
+              Field('effort[0..1]', 'wheel torques (measured / applied)', 'N m', 'F1 r1, F2 r1'),
+              Field('position[2..3]', 'caster swivel angles (velocity, effort: NaN)', 'rad',
+                    'theta5, theta6'),
+          )),
+    _wheel('left', 0), _wheel('right', 1), _caster('left', 0), _caster('right', 1),
+    Topic('~/rolling_resistance', VECTOR, 'pub', 'rolling resistance of the drive wheels', (
+        channel_field('vector.x', 'rolling_resistance_left'),
+        channel_field('vector.y', 'rolling_resistance_right'),
+    )),
+    Topic('~/chassis', VECTOR, 'pub', 'chassis loads', (
+        channel_field('vector.x', 'chassis_shear_force'),
+        channel_field('vector.y', 'chassis_splay_force'),
+    )),
+    Topic('~/traction_margin', VECTOR, 'pub', 'traction margin of the drive wheels', (
+        channel_field('vector.x', 'traction_margin_left'),
+        channel_field('vector.y', 'traction_margin_right'),
+        Field('vector.z', 'the smaller of the two', '1', 'min'),
+    )),
+    Topic('~/drive_force_measured', VECTOR, 'pub', 'drive forces from the measured wheel '
+          'torques (sim: the applied torques)', (
+              Field('vector.x', 'left wheel torque / r1', 'N', 'F1 (measured)'),
+              Field('vector.y', 'right wheel torque / r1', 'N', 'F2 (measured)'),
+          )),
+    Topic('~/power', VECTOR, 'pub', 'power', (
+        channel_field('vector.x', 'drive_power', note='model'),
+        Field('vector.y', 'electrical power of both motors (motor model, k_t I omega + I^2 R)',
+              'W', 'P_el'),
+        Field('vector.z', 'mechanical wheel power, measured torque x wheel speed', 'W',
+              'tau3 theta3dot + tau4 theta4dot'),
+    )),
+    Topic('~/energy', VECTOR, 'pub', 'energy since start (or odometry reset)', (
+        Field('vector.x', 'mechanical wheel energy', 'J', 'integral of power.z'),
+        Field('vector.y', 'electrical energy', 'J', 'integral of power.y'),
+    )),
+    Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub',
+          'statuses <node>: traction, motors, chassis, model residual, command input, '
+          'loop timing, drive'),
+    Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
+          'importable and enable_odom_tf is true'),
+)
+
+SERVICES = (
+    ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
+)
+
+DIAGNOSTICS = (
+    ('traction', 'WARN: a traction margin below diagnostics.traction_margin_warn; ERROR: a '
+     'drive force above mu N (margin < 0)'),
+    ('motors', 'WARN: a wheel torque above the nominal torque; ERROR: saturated at the peak '
+     'torque, or a drive fault'),
+    ('chassis', 'WARN: |F17| or |F18| above diagnostics.chassis_shear_limit / _splay_limit'),
+    ('model residual', 'WARN: |measured - inverse-model drive force| above '
+     'diagnostics.residual_warn'),
+    ('command input', 'WARN: NaN/Inf or absurd cmd_vel rejected since the last report; '
+     'counts of accepted, clamped, stale, timeouts'),
+    ('loop timing', 'WARN: physics ticks later than diagnostics.loop_lateness_limit; '
+     'lateness and cmd_vel-to-set-point latency p50/p99 [s]'),
+    ('drive', 'ERROR: drive fault (safe state: zero set-points)'),
+)
+
+
+def topic_table_markdown() -> str:
+    """Return the topic table of docs/NODE.md."""
+    lines = ['| topic | type | field | meaning | unit | thesis symbol |',
+             '|---|---|---|---|---|---|']
+    for topic in TOPICS:
+        kind = topic.type
+        head = f'`{topic.name}` ({topic.direction})'
+        if not topic.fields:
+            lines.append(f'| {head} | `{kind}` | | {topic.summary} | | |')
+        for i, field in enumerate(topic.fields):
+            meaning = field.meaning if i else f'{topic.summary}: {field.meaning}'
+            lines.append(f'| {head} | `{kind}` | `{field.path}` | {meaning} | {field.unit} '
+                         f'| {field.symbol} |')
+    return '\n'.join(lines)
+
+
+def parameter_table_markdown() -> str:
+    """Return the parameter table of docs/NODE.md."""
+    from ddmr_twin.ros.parameters import PARAMETERS
+    lines = ['| parameter | default | unit | range | run-time | meaning |',
+             '|---|---|---|---|---|---|']
+    for spec in PARAMETERS:
+        default = 'from robot' if spec.default is None else f'`{spec.default!r}`'
+        if spec.nan_disables:
+            span = '>= 0 or NaN (off)' if not spec.name.endswith('min_velocity') \
+                else '<= 0 or NaN'
+        elif spec.low is not None:
+            span = f'[{spec.low:g}, {spec.high:g}]'
+        else:
+            span = ''
+        lines.append(f'| `{spec.name}` | {default} | {spec.unit} | {span} | '
+                     f'{"no" if spec.read_only else "yes"} | {spec.description} |')
+    return '\n'.join(lines)
+
+
+def service_table_markdown() -> str:
+    lines = ['| service | type | effect |', '|---|---|---|']
+    lines += [f'| `{name}` | `{kind}` | {text} |' for name, kind, text in SERVICES]
+    return '\n'.join(lines)
+
+
+def diagnostics_table_markdown() -> str:
+    lines = ['| status | levels |', '|---|---|']
+    lines += [f'| `<node>: {name}` | {text} |' for name, text in DIAGNOSTICS]
+    return '\n'.join(lines)
+
+
+GENERATED = {
+    'topics': topic_table_markdown, 'parameters': parameter_table_markdown,
+    'services': service_table_markdown, 'diagnostics': diagnostics_table_markdown,
+}
+
+
+def render_document(template: str) -> str:
+    """Replace the text between ``<!-- BEGIN name -->`` and ``<!-- END name -->`` markers."""
+    for name, make in GENERATED.items():
+        begin, end = f'<!-- BEGIN {name} -->', f'<!-- END {name} -->'
+        head, sep, rest = template.partition(begin)
+        if not sep:
+            continue
+        _, sep2, tail = rest.partition(end)
+        if not sep2:
+            raise ValueError(f'{begin} without {end}')
+        template = f'{head}{begin}\n{make()}\n{end}{tail}'
+    return template
+
+
+def main(argv=None) -> int:
+    """``python -m ddmr_twin.ros.interface [FILE]``: print FILE with its tables regenerated."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv:
+        with open(argv[0], encoding='utf-8') as stream:
+            text = render_document(stream.read())
+        if '--write' in argv[1:]:
+            with open(argv[0], 'w', encoding='utf-8') as stream:
+                stream.write(text)
+            return 0
+        print(text, end='')
+        return 0
+    for make in GENERATED.values():
+        print(make() + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,591 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ddmr_twin ROS 2 node: the digital twin of a DDMR with live force monitoring.
+
+``ros2 run ddmr_twin twin_node --ros-args --params-file config/archie_junior.yaml`` or
+``python -m ddmr_twin node --ros-args ...``. A lifecycle node that configures and activates
+itself at start-up (``on_configure`` builds the robot, the drive and the publishers and
+compiles the model; ``on_activate`` starts the drive and the timers; ``on_deactivate`` puts
+the drive in its safe state; ``on_cleanup`` releases it).
+
+Data flow (everything after the drive is the same in sim and hardware mode)::
+
+    cmd_vel -> CommandGate (validate, timeout, limits) -> wheel set-points -> drive
+    drive -> wheel states -> WheelOdometry -> odom, TF
+                          -> InverseDynamicsTracker (v3, theta1dot, filtered rates) -> forces
+                          -> measured - model drive force -> /diagnostics residual
+
+Every message goes out through :meth:`TwinNode.publish`, which a recorder (MCAP, a later
+issue) can tap with :meth:`TwinNode.add_publish_tap`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Callable
+
+from builtin_interfaces.msg import Time as TimeMsg
+from ddmr_twin.config import load_robot, robot_from_mapping
+from ddmr_twin.control import CommandGate, DiagnosticsWindow, FilteredDerivative, \
+    Histogram, WheelOdometry
+from ddmr_twin.control.diagnostics import command_report, DiagnosticLevel, loop_report, \
+    StatusReport
+from ddmr_twin.drive import create_drive
+from ddmr_twin.errors import ConfigError, DdmrError, ModelError
+from ddmr_twin.model import InverseDynamicsTracker, MotorModel
+from ddmr_twin.model.channels import channel_index
+from ddmr_twin.ros.interface import TOPICS
+from ddmr_twin.ros.parameters import NodeSettings, PARAMETER_INDEX, PARAMETERS, \
+    settings_from_values
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped, Vector3Stamped, \
+    WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import Node as LifecycleNode
+from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+NODE_NAME = 'ddmr_twin'
+JOINT_NAMES = ['wheel_left_joint', 'wheel_right_joint', 'caster_left_swivel_joint',
+               'caster_right_swivel_joint']
+MESSAGE_TYPES = {
+    'geometry_msgs/msg/WrenchStamped': WrenchStamped,
+    'geometry_msgs/msg/Vector3Stamped': Vector3Stamped,
+    'nav_msgs/msg/Odometry': Odometry,
+    'sensor_msgs/msg/JointState': JointState,
+    'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
+}
+# published by this file (not through the channel table); /tf goes through tf2_ros
+_SPECIAL = ('cmd_vel', '/tf')
+
+
+def _stamp(nanoseconds: int) -> TimeMsg:
+    return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def _yaw_quaternion(orientation, yaw: float) -> None:
+    orientation.x = 0.0
+    orientation.y = 0.0
+    orientation.z = math.sin(0.5 * yaw)
+    orientation.w = math.cos(0.5 * yaw)
+
+
+def _descriptor(spec) -> ParameterDescriptor:
+    text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
+    descriptor = ParameterDescriptor(description=text, read_only=spec.read_only)
+    if spec.low is not None and not spec.nan_disables and spec.default is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+    return descriptor
+
+
+class TwinNode(LifecycleNode):
+    """The twin: drive (sim or hardware), odometry, forces, diagnostics."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        self.declaration_error: ConfigError | None = None
+        self.configure_error: DdmrError | None = None
+        self.settings: NodeSettings | None = None
+        self.robot = None
+        self.drive = None
+        self.tf_broadcaster = None
+        self.tf_warning = ''
+        self._publish_taps: list = []
+        self._topic_publishers: dict = {}
+        self._twin_timers: list = []
+        self._subscription = None
+        self._service = None
+        self._declare_parameters()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # parameters ------------------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        for spec in PARAMETERS:
+            default = math.nan if spec.default is None else spec.default
+            self._declare(spec.name, default, _descriptor(spec))
+        overrides = getattr(self, '_parameter_overrides', {})
+        for name in sorted(overrides):
+            if name.startswith('robot.'):
+                self._declare(name, overrides[name].value, ParameterDescriptor(
+                    description='robot parameter (see config/*.yaml)', read_only=True,
+                    dynamic_typing=True))
+
+    def _declare(self, name: str, default, descriptor: ParameterDescriptor) -> None:
+        try:
+            self.declare_parameter(name, default, descriptor)
+        except Exception as err:  # noqa: B902 - rclpy raises several exception types here
+            overrides = getattr(self, '_parameter_overrides', {})
+            value = overrides[name].value if name in overrides else default
+            if self.declaration_error is None:
+                self.declaration_error = ConfigError(
+                    f'{name} = {value!r}: {type(err).__name__}: {err}')
+            self.declare_parameter(name, default, descriptor, ignore_override=True)
+
+    def _parameter_values(self, changes: dict | None = None) -> dict:
+        values = {spec.name: self.get_parameter(spec.name).value for spec in PARAMETERS}
+        values.update(changes or {})
+        return values
+
+    def _robot_mapping(self) -> dict | None:
+        mapping: dict = {}
+        for name, parameter in self._parameters.items():
+            if not name.startswith('robot.'):
+                continue
+            keys = name.split('.')[1:]
+            node = mapping
+            for key in keys[:-1]:
+                node = node.setdefault(key, {})
+            node[keys[-1]] = parameter.value
+        return mapping or None
+
+    def _on_set_parameters(self, parameters: list) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters}
+        for name in changes:
+            if name not in PARAMETER_INDEX and not name.startswith('robot.'):
+                return SetParametersResult(successful=False, reason=f'{name}: unknown parameter')
+        try:
+            settings = settings_from_values(self._parameter_values(changes))
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        if self.settings is not None:
+            self._apply_runtime(settings)
+        return SetParametersResult(successful=True)
+
+    def _resolve_terrain(self, settings: NodeSettings) -> tuple:
+        primary = settings.slope_primary if not math.isnan(settings.slope_primary) \
+            else self.robot_base.terrain.slope_primary
+        secondary = settings.slope_secondary if not math.isnan(settings.slope_secondary) \
+            else self.robot_base.terrain.slope_secondary
+        return primary, secondary
+
+    def _apply_runtime(self, settings: NodeSettings) -> None:
+        """Take the run-time changeable parameters into use."""
+        self.settings = settings
+        self.gate.set_limits(settings.linear, settings.angular, settings.cmd_vel_timeout)
+        self.gate.absurd_linear = settings.reject_linear
+        self.gate.absurd_angular = settings.reject_angular
+        self.accel_filter.cutoff = settings.accel_filter_cutoff
+        self.yaw_accel_filter.cutoff = settings.accel_filter_cutoff
+        if hasattr(self.drive, 'set_controller'):
+            self.drive.set_controller(settings.controller_bandwidth, settings.controller_damping)
+        terrain = self._resolve_terrain(settings)
+        if terrain != (self.robot.terrain.slope_primary, self.robot.terrain.slope_secondary):
+            self.robot = self.robot.replace(**{'terrain.slope_primary': terrain[0],
+                                               'terrain.slope_secondary': terrain[1]})
+            self.tracker.set_robot(self.robot)
+            if hasattr(self.drive, 'set_terrain'):
+                self.drive.set_terrain(*terrain)
+
+    # life cycle ------------------------------------------------------------------------
+    def startup(self) -> bool:
+        """Configure and activate (what a lifecycle manager would do); False on failure."""
+        self.trigger_configure()
+        if self.configure_error is not None or self.settings is None:
+            return False
+        self.trigger_activate()
+        return self.drive is not None and bool(self._twin_timers)
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except DdmrError as err:
+            self.configure_error = err
+            self.get_logger().error(f'configuration failed: {err}')
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def _configure(self) -> None:
+        if self.declaration_error is not None:
+            raise self.declaration_error
+        settings = settings_from_values(self._parameter_values())
+        mapping = self._robot_mapping()
+        if mapping is not None:
+            robot = robot_from_mapping(mapping, source='parameter robot')
+        else:
+            robot = load_robot(settings.robot_preset)
+        self.robot_base = robot
+        primary, secondary = self._resolve_terrain(settings)
+        self.robot = robot.replace(**{'terrain.slope_primary': primary,
+                                      'terrain.slope_secondary': secondary})
+        self.drive = create_drive(
+            settings.mode, self.robot, physics_rate=settings.physics_rate,
+            controller_bandwidth=settings.controller_bandwidth,
+            controller_damping=settings.controller_damping,
+            initial_heading=settings.initial_heading,
+            lateness_limit=settings.thresholds.loop_lateness_limit)
+        self.drive.open()
+        wheels = self.robot.drive_wheels
+        self.wheel_radius = wheels.radius
+        self.half_track = wheels.half_track
+        self.motor = MotorModel(self.robot.motor)
+        self.gate = CommandGate(settings.linear, settings.angular, settings.cmd_vel_timeout,
+                                settings.reject_linear, settings.reject_angular)
+        self.odometry = WheelOdometry(wheels.radius, wheels.track_width)
+        self.accel_filter = FilteredDerivative(settings.accel_filter_cutoff)
+        self.yaw_accel_filter = FilteredDerivative(settings.accel_filter_cutoff)
+        self.tracker = InverseDynamicsTracker(self.robot, settings.initial_heading)
+        InverseDynamicsTracker(self.robot).update(1e-3, 0.1, 0.0, 0.0, 0.0)  # compile now
+        self.window = DiagnosticsWindow()
+        self._rejected_reported = 0
+        self._saturations_reported = 0
+        self._overruns_reported = 0
+        self._lateness_before = None
+        self._last_read_ns = None
+        self._energy = [0.0, 0.0]          # mechanical, electrical [J]
+        self._last_power = None
+        self._model_fault = None
+        self.hardware_id = settings.hardware_id or self.robot.name
+        self.settings = settings
+        self._create_interfaces()
+
+    def _create_interfaces(self) -> None:
+        settings = self.settings
+        for topic in TOPICS:
+            if topic.direction != 'pub' or topic.name in _SPECIAL:
+                continue
+            if topic.sim_only and not self.drive.provides_ground_truth:
+                continue
+            # no QoS event handlers: each is a waitable the executor polls on every wake-up
+            self._topic_publishers[topic.name] = self.create_publisher(
+                MESSAGE_TYPES[topic.type], topic.name, 10,
+                event_callbacks=PublisherEventCallbacks())
+        self._messages = {name: MESSAGE_TYPES[next(t.type for t in TOPICS if t.name == name)]()
+                          for name in self._topic_publishers if name != '/diagnostics'}
+        self._channel_setters = []
+        for topic in TOPICS:
+            if topic.name not in self._messages:
+                continue
+            message = self._messages[topic.name]
+            message.header.frame_id = settings.base_frame_id
+            for field in topic.fields:
+                if field.channel:
+                    *parents, attribute = field.path.split('.')
+                    target = message
+                    for parent in parents:
+                        target = getattr(target, parent)
+                    self._channel_setters.append((target, attribute,
+                                                  channel_index(field.channel), field.sign))
+        for name in ('odom', '~/ground_truth'):
+            if name in self._messages:
+                odom = self._messages[name]
+                odom.header.frame_id = settings.odom_frame_id
+                odom.child_frame_id = settings.base_frame_id
+                for i, value in enumerate(settings.pose_covariance_diagonal):
+                    odom.pose.covariance[7 * i] = value
+                for i, value in enumerate(settings.twist_covariance_diagonal):
+                    odom.twist.covariance[7 * i] = value
+        self._messages['joint_states'].name = list(JOINT_NAMES)
+        message_type = TwistStamped if settings.use_stamped_vel else Twist
+        self._subscription = self.create_subscription(message_type, 'cmd_vel',
+                                                      self._on_cmd_vel, 10,
+                                                      event_callbacks=SubscriptionEventCallbacks())
+        self._service = self.create_service(Trigger, '~/reset_odometry', self._on_reset_odometry)
+        self.tf_broadcaster = None
+        if settings.enable_odom_tf:
+            try:
+                from tf2_ros import TransformBroadcaster
+                self.tf_broadcaster = TransformBroadcaster(self)
+            except ImportError as err:
+                self.tf_warning = (f'tf2_ros is not importable ({err}): TF '
+                                   f'{settings.odom_frame_id} -> {settings.base_frame_id} '
+                                   'is not published; odom is. '
+                                   'Set enable_odom_tf: false to silence this.')
+                self.get_logger().warning(self.tf_warning)
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        settings = self.settings
+        try:
+            self.drive.start()
+        except DdmrError as err:
+            self.configure_error = err
+            self.get_logger().error(f'activation failed: {err}')
+            return TransitionCallbackReturn.FAILURE
+        self._twin_timers = [
+            self.create_timer(1.0 / settings.control_rate, self._on_control),
+            self.create_timer(1.0 / settings.publish_rate, self._on_publish),
+            self.create_timer(1.0 / settings.diagnostics_rate, self._on_diagnostics),
+        ]
+        self.get_logger().info(
+            f'{settings.mode} mode, robot {self.robot.name}: physics {settings.physics_rate:g} '
+            f'Hz, publishing {settings.publish_rate:g} Hz')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        for timer in self._twin_timers:
+            self.destroy_timer(timer)
+        self._twin_timers = []
+        if self.drive is not None:
+            self.drive.stop()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self.on_deactivate(state)
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        for timer in self._twin_timers:
+            self.destroy_timer(timer)
+        self._twin_timers = []
+        for publisher in self._topic_publishers.values():
+            self.destroy_publisher(publisher)
+        self._topic_publishers = {}
+        if self._subscription is not None:
+            self.destroy_subscription(self._subscription)
+            self._subscription = None
+        if self._service is not None:
+            self.destroy_service(self._service)
+            self._service = None
+        if self.drive is not None:
+            self.drive.close()
+            self.drive = None
+        self.settings = None
+
+    def destroy_node(self) -> None:
+        """Safe state first: stop and close the drive, then the ROS entities."""
+        try:
+            self._release()
+        finally:
+            super().destroy_node()
+
+    # publishing ------------------------------------------------------------------------
+    def add_publish_tap(self, tap: Callable[[str, object], None]) -> None:
+        """Call ``tap(topic, message)`` for every published message (a recorder's hook)."""
+        self._publish_taps.append(tap)
+
+    def publish(self, topic: str, message) -> None:
+        """Publish ``message`` on ``topic``: the one place messages leave the node."""
+        self._topic_publishers[topic].publish(message)
+        for tap in self._publish_taps:
+            tap(topic, message)
+
+    # callbacks -------------------------------------------------------------------------
+    def _on_cmd_vel(self, message) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if isinstance(message, TwistStamped):
+            stamp_ns = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+            twist = message.twist
+        else:
+            stamp_ns, twist = 0, message
+        result = self.gate.submit(twist.linear.x, twist.angular.z, now_ns, stamp_ns)
+        if result in ('non_finite', 'absurd'):
+            self.get_logger().warning(
+                f'cmd_vel rejected ({result}): linear.x {twist.linear.x}, angular.z '
+                f'{twist.angular.z}', throttle_duration_sec=1.0)
+        elif result == 'stale':
+            self.get_logger().warning('stale cmd_vel dropped (older than cmd_vel_timeout)',
+                                      throttle_duration_sec=1.0)
+
+    def _on_control(self) -> None:
+        command = self.gate.update(self.get_clock().now().nanoseconds)
+        left = (command.linear - self.half_track * command.angular) / self.wheel_radius
+        right = (command.linear + self.half_track * command.angular) / self.wheel_radius
+        try:
+            self.drive.set_wheel_velocities(left, right, command.source_stamp_ns)
+        except DdmrError as err:
+            self.get_logger().error(f'drive set-point failed: {err}', throttle_duration_sec=1.0)
+
+    def _on_reset_odometry(self, request, response):
+        self.odometry.reset()
+        self._energy = [0.0, 0.0]
+        response.success = True
+        response.message = 'odometry and energies reset'
+        return response
+
+    def _on_publish(self) -> None:
+        try:
+            states = self.drive.read()
+        except DdmrError as err:
+            self.get_logger().error(f'drive read failed: {err}', throttle_duration_sec=1.0)
+            return
+        if states.fault is not None:
+            self.gate.reset()
+        dt = 0.0 if self._last_read_ns is None else (states.stamp_ns - self._last_read_ns) * 1e-9
+        self._last_read_ns = states.stamp_ns
+        pose = self.odometry.update(*states.position, *states.velocity)
+        accel = self.accel_filter.update(pose.linear, dt)
+        yaw_accel = self.yaw_accel_filter.update(pose.angular, dt)
+        try:
+            samples = self.tracker.update(dt, pose.linear, pose.angular, accel, yaw_accel)
+            self._model_fault = None
+        except ModelError as err:
+            self._model_fault = str(err)
+            return
+        values = samples.values
+        stamp = _stamp(states.stamp_ns)
+        for target, attribute, index, sign in self._channel_setters:
+            setattr(target, attribute, sign * float(values[index]))
+        messages = self._messages
+        self._fill_odometry(messages['odom'], stamp, pose.x, pose.y, pose.yaw, pose.linear,
+                            pose.angular)
+        truth = states.ground_truth
+        if truth is not None and '~/ground_truth' in messages:
+            x0, yaw0 = self.settings.initial_heading, None
+            yaw0 = x0
+            c, s = math.cos(yaw0), math.sin(yaw0)
+            self._fill_odometry(messages['~/ground_truth'], stamp, c * truth.x + s * truth.y,
+                                -s * truth.x + c * truth.y, truth.yaw - yaw0,
+                                truth.forward_speed, truth.yaw_rate)
+        casters = truth.caster_angles if truth is not None else self.tracker.caster_angles
+        joints = messages['joint_states']
+        joints.header.stamp = stamp
+        joints.position = [*states.position, *casters]
+        joints.velocity = [*states.velocity, math.nan, math.nan]
+        joints.effort = [*states.effort, math.nan, math.nan]
+        margin = messages['~/traction_margin']
+        margin.vector.z = min(margin.vector.x, margin.vector.y)
+        measured = (states.effort[0] / self.wheel_radius, states.effort[1] / self.wheel_radius)
+        force = messages['~/drive_force_measured']
+        force.vector.x, force.vector.y = measured
+        mechanical = states.effort[0] * states.velocity[0] + states.effort[1] * states.velocity[1]
+        electrical = sum(float(self.motor.electrical_power(states.effort[side],
+                                                           states.velocity[side], side))
+                         for side in (0, 1))
+        power = messages['~/power']
+        power.vector.y, power.vector.z = electrical, mechanical
+        if self._last_power is not None and dt > 0.0:
+            self._energy[0] += 0.5 * dt * (mechanical + self._last_power[0])
+            self._energy[1] += 0.5 * dt * (electrical + self._last_power[1])
+        self._last_power = (mechanical, electrical)
+        energy = messages['~/energy']
+        energy.vector.x, energy.vector.y = self._energy
+        for name, message in messages.items():
+            if name not in ('odom', '~/ground_truth', 'joint_states'):
+                message.header.stamp = stamp
+            self.publish(name, message)
+        if self.tf_broadcaster is not None:
+            self._publish_tf(stamp, pose)
+        model_force = (float(values[channel_index('F1')]), float(values[channel_index('F2')]))
+        above = tuple(abs(t) > self.motor.wheel_nominal_torque for t in states.effort)
+        self.window.add((margin.vector.x, margin.vector.y), model_force, states.effort,
+                        (measured[0] - model_force[0], measured[1] - model_force[1]), above,
+                        float(values[channel_index('F17')]), float(values[channel_index('F18')]))
+        self._last_states = states
+
+    def _fill_odometry(self, odom: Odometry, stamp, x, y, yaw, linear, angular) -> None:
+        odom.header.stamp = stamp
+        odom.pose.pose.position.x = float(x)
+        odom.pose.pose.position.y = float(y)
+        _yaw_quaternion(odom.pose.pose.orientation, float(yaw))
+        odom.twist.twist.linear.x = float(linear)
+        odom.twist.twist.angular.z = float(angular)
+
+    def _publish_tf(self, stamp, pose) -> None:
+        transform = TransformStamped()
+        transform.header.stamp = stamp
+        transform.header.frame_id = self.settings.odom_frame_id
+        transform.child_frame_id = self.settings.base_frame_id
+        transform.transform.translation.x = pose.x
+        transform.transform.translation.y = pose.y
+        _yaw_quaternion(transform.transform.rotation, pose.yaw)
+        self.tf_broadcaster.sendTransform(transform)
+        for tap in self._publish_taps:
+            tap('/tf', transform)
+
+    # diagnostics -----------------------------------------------------------------------
+    def diagnostic_reports(self) -> list:
+        """Evaluate and reset the window: the statuses of the next /diagnostics message."""
+        settings = self.settings
+        thresholds = settings.thresholds
+        states = getattr(self, '_last_states', None)
+        saturated = states.saturated_steps if states is not None else 0
+        fault = states.fault if states is not None else None
+        window, self.window = self.window, DiagnosticsWindow()
+        reports = [
+            window.traction(thresholds),
+            window.motors(self.motor.wheel_nominal_torque, self.motor.wheel_peak_torque,
+                          saturated - self._saturations_reported, fault),
+            window.chassis(thresholds),
+            window.model(thresholds),
+            command_report(self.gate.statistics, self._rejected_reported, self.gate.timed_out,
+                           settings.cmd_vel_timeout),
+        ]
+        self._saturations_reported = saturated
+        self._rejected_reported = self.gate.statistics.rejected
+        timing = self.drive.timing()
+        histogram = Histogram(timing.resolution, 1.0)
+        counts = timing.lateness_counts
+        window_counts = counts if self._lateness_before is None else counts - self._lateness_before
+        self._lateness_before = counts
+        loop = loop_report(timing.overruns - self._overruns_reported, timing.overruns,
+                           histogram.percentile(0.5, window_counts),
+                           histogram.percentile(0.99, window_counts),
+                           histogram.percentile(0.5, timing.latency_counts),
+                           histogram.percentile(0.99, timing.latency_counts),
+                           settings.physics_rate)
+        loop = StatusReport(loop.name, loop.level, loop.message, loop.values + (
+            ('lateness_p50_total', f'{histogram.percentile(0.5, counts):.6g}'),
+            ('lateness_p99_total', f'{histogram.percentile(0.99, counts):.6g}'),
+            ('ticks', str(timing.ticks))))
+        self._overruns_reported = timing.overruns
+        reports.append(loop)
+        drive_fault = fault or self._model_fault
+        reports.append(StatusReport(
+            'drive', DiagnosticLevel.ERROR if drive_fault else DiagnosticLevel.OK,
+            drive_fault or f'{settings.mode} drive running', (('mode', settings.mode),)))
+        return reports
+
+    def _on_diagnostics(self) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        for report in self.diagnostic_reports():
+            array.status.append(DiagnosticStatus(
+                level=bytes([int(report.level)]), name=f'{self.get_name()}: {report.name}',
+                message=report.message, hardware_id=self.hardware_id,
+                values=[KeyValue(key=k, value=v) for k, v in report.values]))
+        self.publish('/diagnostics', array)
+
+
+def main(argv: list | None = None) -> int:
+    """Run the node; ``argv`` are the arguments after the program name (default sys.argv)."""
+    args = list(sys.argv) if argv is None else ['twin_node', *argv]
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = TwinNode()
+        if not node.startup():
+            print(f'error: {node.configure_error}', file=sys.stderr)
+            status = 2
+        else:
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+__all__ = ['main', 'Parameter', 'TwinNode']
+
+
+if __name__ == '__main__':
+    sys.exit(main())

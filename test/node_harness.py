@@ -1,0 +1,153 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Shared set-up of the node tests: an isolated ROS environment and an in-process harness.
+
+Importing this module sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+``ROS_DOMAIN_ID`` of this test session (70-99, from the process id) before rclpy starts, and
+``subprocess_env()`` passes the same to the nodes started as users start them.
+"""
+
+import math
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['ROS_DOMAIN_ID'] = str(70 + os.getpid() % 30)
+os.environ.setdefault('NUMBA_CACHE_DIR', str(REPO / '.cache' / 'numba'))
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+os.environ.setdefault('ROS_LOG_DIR', str(REPO / '.cache' / 'ros_log'))
+
+import rclpy  # noqa: E402 - the environment above must be set first
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+STARTUP_TIMEOUT = 60.0          # [s] numba may compile the model on a cold cache
+
+
+def subprocess_env() -> dict:
+    """Return the environment of a node subprocess: this session's domain, the source tree."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO), env.get('PYTHONPATH')]))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def start_node_process(*ros_args: str) -> subprocess.Popen:
+    """``python -m ddmr_twin node --ros-args ...`` as a user starts it."""
+    return subprocess.Popen([sys.executable, '-m', 'ddmr_twin', 'node', '--ros-args',
+                             *ros_args], cwd=REPO, env=subprocess_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def overrides(**values) -> list:
+    """Parameter overrides from keyword arguments (``__`` stands for ``.``)."""
+    return [Parameter(name.replace('__', '.'), value=value) for name, value in values.items()]
+
+
+class Recorder:
+    """Keeps every message of the subscribed topics, with the receive time."""
+
+    def __init__(self) -> None:
+        self.messages: dict = {}
+
+    def callback(self, topic: str):
+        def store(message):
+            self.messages.setdefault(topic, []).append(message)
+        return store
+
+    def last(self, topic: str):
+        return self.messages.get(topic, [None])[-1]
+
+    def clear(self) -> None:
+        self.messages = {}
+
+
+class Harness:
+    """A TwinNode and a test node in one executor, with their own rclpy context."""
+
+    def __init__(self, parameters: list, namespace: str = '', topics: dict | None = None,
+                 start: bool = True) -> None:
+        from geometry_msgs.msg import TwistStamped
+        from ddmr_twin.twin_node import TwinNode
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = TwinNode(namespace=namespace, context=self.context,
+                             parameter_overrides=parameters)
+        self.client = rclpy.create_node('test_driver', namespace=namespace,
+                                        context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.recorder = Recorder()
+        self.cmd_vel = self.client.create_publisher(TwistStamped, 'cmd_vel', 10)
+        for name, message_type in (topics or {}).items():
+            self.client.create_subscription(message_type, name, self.recorder.callback(name),
+                                            100)
+        self.started = self.node.startup() if start else False
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def send(self, linear: float, angular: float, stamp_ns: int | None = None) -> None:
+        from geometry_msgs.msg import TwistStamped
+        message = TwistStamped()
+        now = self.client.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns
+        message.header.stamp.sec = now // 1_000_000_000
+        message.header.stamp.nanosec = now % 1_000_000_000
+        message.twist.linear.x = float(linear)
+        message.twist.angular.z = float(angular)
+        self.cmd_vel.publish(message)
+
+    def drive(self, linear: float, angular: float, seconds: float, rate: float = 20.0) -> None:
+        """Publish the command at ``rate`` for ``seconds`` while spinning."""
+        end = time.monotonic() + seconds
+        next_send = 0.0
+        while time.monotonic() < end:
+            if time.monotonic() >= next_send:
+                self.send(linear, angular)
+                next_send = time.monotonic() + 1.0 / rate
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def wait_for_subscriber(self, timeout: float = 10.0) -> bool:
+        return self.spin_until(lambda: self.cmd_vel.get_subscription_count() > 0, timeout)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.client.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def stamp_seconds(message) -> float:
+    return message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+
+
+def yaw_of(orientation) -> float:
+    return 2.0 * math.atan2(orientation.z, orientation.w)

@@ -1,0 +1,140 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node as a subprocess started the way a user starts it, and its interface vs the README.
+
+``python -m ddmr_twin node --ros-args --params-file config/<robot>.yaml``.
+"""
+
+import signal
+import subprocess
+import time
+
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from node_harness import REPO, start_node_process, STARTUP_TIMEOUT  # noqa: I100
+
+from ddmr_twin.ros import interface  # noqa: I100
+
+
+def _stop(process: subprocess.Popen) -> tuple:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+    try:
+        out, err = process.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, err = process.communicate()
+    return process.returncode, out, err
+
+
+def test_user_command_drives_the_robot_and_matches_the_readme_table():
+    from geometry_msgs.msg import TwistStamped
+    process = start_node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('test_user', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        odom = []
+        node.create_subscription(Odometry, 'odom', odom.append, 10)
+        publisher = node.create_publisher(TwistStamped, 'cmd_vel', 10)
+        end = time.monotonic() + STARTUP_TIMEOUT
+        while time.monotonic() < end and not odom and process.poll() is None:
+            executor.spin_once(timeout_sec=0.1)
+        assert odom, 'no odom from the node: ' + (_stop(process)[2] or '')
+        end = time.monotonic() + 4.0
+        while time.monotonic() < end:
+            command = TwistStamped()
+            command.header.stamp = node.get_clock().now().to_msg()
+            command.twist.linear.x = 0.3
+            publisher.publish(command)
+            executor.spin_once(timeout_sec=0.05)
+        assert odom[-1].pose.pose.position.x > 0.05       # archie: 0.1 m/s^2 from the YAML
+        assert odom[-1].twist.twist.linear.x > 0.1
+        live = {}
+        expected_count = sum(1 for t in interface.TOPICS
+                             if t.direction == 'pub' and t.name != '/tf')
+        for _ in range(100):    # the graph of another process arrives by discovery
+            live = dict(node.get_publisher_names_and_types_by_node('ddmr_twin', '/'))
+            if len(live) >= expected_count:
+                break
+            executor.spin_once(timeout_sec=0.1)
+        subscribed = dict(node.get_subscriber_names_and_types_by_node('ddmr_twin', '/'))
+        expected = {}
+        for topic in interface.TOPICS:
+            name = topic.name.replace('~', '/ddmr_twin')
+            name = name if name.startswith('/') else '/' + name
+            if topic.name == '/tf':
+                continue        # tf2_ros is not installed here: not published
+            expected[name] = (topic.direction, topic.type)
+        published = {n: t for n, t in live.items()
+                     if n not in ('/rosout', '/parameter_events', '/ddmr_twin/transition_event')}
+        assert {n for n, (d, _) in expected.items() if d == 'pub'} == set(published)
+        for name, (direction, kind) in expected.items():
+            types = published.get(name) if direction == 'pub' else subscribed.get(name)
+            assert types == [kind], name
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        code, _, err = _stop(process)
+    assert code == 0, err
+
+
+def test_docs_node_md_tables_are_generated_from_the_interface():
+    text = (REPO / 'docs' / 'NODE.md').read_text(encoding='utf-8')
+    assert interface.render_document(text) == text, \
+        'docs/NODE.md is out of date: python -m ddmr_twin.ros.interface docs/NODE.md --write'
+    for topic in interface.TOPICS:
+        assert f'`{topic.name}`' in text
+
+
+BAD_FILES = {
+    'robot.body.mass': ('robot:\n  body:\n    mass: -5.0\n', 'robot.body.mass'),
+    'cmd_vel_timeout': ('cmd_vel_timeout: -1.0\n', 'cmd_vel_timeout'),
+    'linear.x.max_acceleration': ('linear:\n  x:\n    max_acceleration: -2.0\n',
+                                  'linear.x.max_acceleration'),
+    'mode': ('mode: hardware\n', 'hardware'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_FILES))
+def test_invalid_parameter_files_fail_clearly(tmp_path, case):
+    import yaml
+    document = yaml.safe_load((REPO / 'config' / 'nico_bot.yaml').read_text())
+    parameters = document['/**']['ros__parameters']
+    change, expected = BAD_FILES[case]
+
+    def merge(into, update):
+        for key, value in update.items():
+            if isinstance(value, dict):
+                merge(into.setdefault(key, {}), value)
+            else:
+                into[key] = value
+    merge(parameters, yaml.safe_load(change))
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(document))
+    process = start_node_process('--params-file', str(path))
+    try:
+        code = process.wait(timeout=STARTUP_TIMEOUT)
+    finally:
+        code, _, err = _stop(process)
+    assert code != 0
+    assert expected in err, err
