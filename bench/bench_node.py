@@ -24,8 +24,9 @@ subprocess, drives it with 50 Hz TwistStamped commands (changing every 0.5 s), a
 * cmd_vel-to-wheel-set-point latency p50 / p99 (command stamp to the physics tick applying
   the set-point derived from it);
 
-and the CPU share of a baseline measured in the same run: an idle rclpy node with the same
-timers (100 Hz, 50 Hz, 1 Hz) and a 1 kHz sleeping thread, doing nothing.
+and the CPU share of a baseline measured in the same run: an idle rclpy node shaped like the
+twin (1 Hz timer, a cmd_vel subscription receiving the same commands, and sleeping threads
+at 1 kHz, 100 Hz and 50 Hz), doing nothing.
 
     python bench/bench_node.py [--duration 60]
 """
@@ -57,23 +58,30 @@ def cpu_seconds(pid: int) -> float:
 
 
 def baseline_child() -> None:
-    """Run an idle rclpy node with the node's timers and a 1 kHz thread doing nothing."""
+    """
+    Run an idle rclpy node shaped like the twin, doing nothing.
+
+    Its 1 Hz timer (diagnostics), a cmd_vel subscription, and sleeping threads at the
+    twin's rates: 1 kHz physics, 100 Hz command gate, 50 Hz publishing.
+    """
     import rclpy
+    from geometry_msgs.msg import TwistStamped
     from rclpy.executors import ExternalShutdownException
     rclpy.init()
     node = rclpy.create_node('ddmr_twin_baseline')
-    for rate in (100.0, 50.0, 1.0):
-        node.create_timer(1.0 / rate, lambda: None)
+    node.create_timer(1.0, lambda: None)
+    node.create_subscription(TwistStamped, 'cmd_vel', lambda message: None, 10)
     running = True
 
-    def loop():
+    def loop(period_ns):
         next_ns = time.monotonic_ns()
         while running:
-            next_ns += 1_000_000
+            next_ns += period_ns
             delay = next_ns - time.monotonic_ns()
             if delay > 0:
                 time.sleep(delay * 1e-9)
-    threading.Thread(target=loop, daemon=True).start()
+    for period_ns in (1_000_000, 10_000_000, 20_000_000):
+        threading.Thread(target=loop, args=(period_ns,), daemon=True).start()
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -117,7 +125,7 @@ def measure(command: list, duration: float, drive: bool) -> dict:
         next_send = wall0
         while time.monotonic() - wall0 < duration:
             now = time.monotonic()
-            if drive and now >= next_send:
+            if now >= next_send:      # both get the same 50 Hz commands
                 message = TwistStamped()
                 message.header.stamp = node.get_clock().now().to_msg()
                 message.twist.linear.x = 0.1 if int(now - wall0) % 2 == 0 else 0.05
@@ -155,7 +163,8 @@ def main() -> int:
     print(f'twin node, sim, 1 kHz physics, 50 Hz publishing, {args.duration:g} s ...',
           flush=True)
     twin = measure(node_command, args.duration, drive=True)
-    print(f'baseline (idle rclpy node, same timers), {args.duration:g} s ...', flush=True)
+    print(f'baseline (idle rclpy node shaped like the twin), {args.duration:g} s ...',
+          flush=True)
     base = measure([sys.executable, __file__, '--baseline-child'], args.duration, drive=False)
     loop = twin['loop']
 

@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
+import time
 from typing import Callable
 
 from builtin_interfaces.msg import Time as TimeMsg
@@ -99,6 +101,44 @@ def _descriptor(spec) -> ParameterDescriptor:
     return descriptor
 
 
+class PeriodicThread:
+    """
+    Call ``callback`` at ``rate`` [Hz] from a plain thread (deadline scheduling).
+
+    The node's periodic work (command gate, publishing) runs in such threads, not in rclpy
+    timers: every wake-up of rclpy's Python executor rebuilds its wait set over all of the
+    node's services and topics, which costs several times the work itself. Publishers are
+    thread-safe; the executor is left with cmd_vel, services and the 1 Hz diagnostics.
+    """
+
+    def __init__(self, name: str, rate: float, callback: Callable[[], None]) -> None:
+        self.period = 1.0 / rate
+        self.callback = callback
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        period = self.period
+        next_time = time.monotonic() + period
+        while self._running:
+            delay = next_time - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+            if not self._running:
+                break
+            self.callback()
+            next_time += period
+            if time.monotonic() - next_time > 10 * period:
+                next_time = time.monotonic() + period     # after a stall: resynchronise
+
+    def stop(self) -> None:
+        """Stop and join (idempotent)."""
+        self._running = False
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+
 class TwinNode(LifecycleNode):
     """The twin: drive (sim or hardware), odometry, forces, diagnostics."""
 
@@ -116,6 +156,9 @@ class TwinNode(LifecycleNode):
         self._twin_timers: list = []
         self._subscription = None
         self._service = None
+        self._command_lock = threading.Lock()     # gate and set-points: cmd_vel vs thread
+        self._state_lock = threading.Lock()       # published state vs diagnostics
+        self._threads: list = []
         self._declare_parameters()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -169,7 +212,8 @@ class TwinNode(LifecycleNode):
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         if self.settings is not None:
-            self._apply_runtime(settings)
+            with self._state_lock:
+                self._apply_runtime(settings)
         return SetParametersResult(successful=True)
 
     def _resolve_terrain(self, settings: NodeSettings) -> tuple:
@@ -182,9 +226,10 @@ class TwinNode(LifecycleNode):
     def _apply_runtime(self, settings: NodeSettings) -> None:
         """Take the run-time changeable parameters into use."""
         self.settings = settings
-        self.gate.set_limits(settings.linear, settings.angular, settings.cmd_vel_timeout)
-        self.gate.absurd_linear = settings.reject_linear
-        self.gate.absurd_angular = settings.reject_angular
+        with self._command_lock:
+            self.gate.set_limits(settings.linear, settings.angular, settings.cmd_vel_timeout)
+            self.gate.absurd_linear = settings.reject_linear
+            self.gate.absurd_angular = settings.reject_angular
         self.accel_filter.cutoff = settings.accel_filter_cutoff
         self.yaw_accel_filter.cutoff = settings.accel_filter_cutoff
         if hasattr(self.drive, 'set_controller'):
@@ -322,9 +367,17 @@ class TwinNode(LifecycleNode):
             self.configure_error = err
             self.get_logger().error(f'activation failed: {err}')
             return TransitionCallbackReturn.FAILURE
+        # the encoder readings now are odometry's reference (the robot may move before the
+        # first publish tick, and hardware encoders do not start at zero)
+        start = self.drive.read()
+        with self._state_lock:
+            self.odometry.update(*start.position, *start.velocity)
+            self._last_read_ns = start.stamp_ns
+        self._threads = [
+            PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control),
+            PeriodicThread('ddmr_twin_publish', settings.publish_rate, self._on_publish),
+        ]
         self._twin_timers = [
-            self.create_timer(1.0 / settings.control_rate, self._on_control),
-            self.create_timer(1.0 / settings.publish_rate, self._on_publish),
             self.create_timer(1.0 / settings.diagnostics_rate, self._on_diagnostics),
         ]
         self.get_logger().info(
@@ -332,7 +385,13 @@ class TwinNode(LifecycleNode):
             f'Hz, publishing {settings.publish_rate:g} Hz')
         return TransitionCallbackReturn.SUCCESS
 
+    def _stop_threads(self) -> None:
+        threads, self._threads = self._threads, []
+        for thread in threads:
+            thread.stop()
+
     def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._stop_threads()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
@@ -350,6 +409,7 @@ class TwinNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _release(self) -> None:
+        self._stop_threads()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
@@ -393,7 +453,10 @@ class TwinNode(LifecycleNode):
             twist = message.twist
         else:
             stamp_ns, twist = 0, message
-        result = self.gate.submit(twist.linear.x, twist.angular.z, now_ns, stamp_ns)
+        with self._command_lock:
+            result = self.gate.submit(twist.linear.x, twist.angular.z, now_ns, stamp_ns)
+        if result in ('accepted', 'clamped'):
+            self._on_control()      # apply at once: the latency is one physics tick
         if result in ('non_finite', 'absurd'):
             self.get_logger().warning(
                 f'cmd_vel rejected ({result}): linear.x {twist.linear.x}, angular.z '
@@ -403,29 +466,42 @@ class TwinNode(LifecycleNode):
                                       throttle_duration_sec=1.0)
 
     def _on_control(self) -> None:
-        command = self.gate.update(self.get_clock().now().nanoseconds)
-        left = (command.linear - self.half_track * command.angular) / self.wheel_radius
-        right = (command.linear + self.half_track * command.angular) / self.wheel_radius
-        try:
-            self.drive.set_wheel_velocities(left, right, command.source_stamp_ns)
-        except DdmrError as err:
-            self.get_logger().error(f'drive set-point failed: {err}', throttle_duration_sec=1.0)
+        """Step the command gate and hand the wheel set-points to the drive."""
+        drive = self.drive
+        if drive is None:
+            return
+        with self._command_lock:    # one writer at a time: set-points stay in order
+            command = self.gate.update(self.get_clock().now().nanoseconds)
+            left = (command.linear - self.half_track * command.angular) / self.wheel_radius
+            right = (command.linear + self.half_track * command.angular) / self.wheel_radius
+            try:
+                drive.set_wheel_velocities(left, right, command.source_stamp_ns)
+            except DdmrError as err:
+                self.get_logger().error(f'drive set-point failed: {err}',
+                                        throttle_duration_sec=1.0)
 
     def _on_reset_odometry(self, request, response):
-        self.odometry.reset()
-        self._energy = [0.0, 0.0]
+        with self._state_lock:
+            self.odometry.reset()
+            self._energy = [0.0, 0.0]
         response.success = True
         response.message = 'odometry and energies reset'
         return response
 
     def _on_publish(self) -> None:
+        """Read the drive, update odometry and the inverse model, publish every topic."""
+        with self._state_lock:
+            self._publish_once()
+
+    def _publish_once(self) -> None:
         try:
             states = self.drive.read()
         except DdmrError as err:
             self.get_logger().error(f'drive read failed: {err}', throttle_duration_sec=1.0)
             return
         if states.fault is not None:
-            self.gate.reset()
+            with self._command_lock:
+                self.gate.reset()
         dt = 0.0 if self._last_read_ns is None else (states.stamp_ns - self._last_read_ns) * 1e-9
         self._last_read_ns = states.stamp_ns
         pose = self.odometry.update(*states.position, *states.velocity)
@@ -484,8 +560,9 @@ class TwinNode(LifecycleNode):
         model_force = (float(values[channel_index('F1')]), float(values[channel_index('F2')]))
         above = tuple(abs(t) > self.motor.wheel_nominal_torque for t in states.effort)
         self.window.add((margin.vector.x, margin.vector.y), model_force, states.effort,
-                        (measured[0] - model_force[0], measured[1] - model_force[1]), above,
-                        float(values[channel_index('F17')]), float(values[channel_index('F18')]))
+                        (measured[0] - model_force[0], measured[1] - model_force[1]),
+                        above, float(values[channel_index('F17')]),
+                        float(values[channel_index('F18')]))
         self._last_states = states
 
     def _fill_odometry(self, odom: Odometry, stamp, x, y, yaw, linear, angular) -> None:
@@ -516,7 +593,8 @@ class TwinNode(LifecycleNode):
         states = getattr(self, '_last_states', None)
         saturated = states.saturated_steps if states is not None else 0
         fault = states.fault if states is not None else None
-        window, self.window = self.window, DiagnosticsWindow()
+        with self._state_lock:
+            window, self.window = self.window, DiagnosticsWindow()
         reports = [
             window.traction(thresholds),
             window.motors(self.motor.wheel_nominal_torque, self.motor.wheel_peak_torque,

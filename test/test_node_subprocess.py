@@ -44,8 +44,13 @@ def _stop(process: subprocess.Popen) -> tuple:
 
 
 def test_user_command_drives_the_robot_and_matches_the_readme_table():
+    # Namespaced, as for one of several robots: relative topic names follow the namespace,
+    # and the graph query below cannot pick up an in-process node of an earlier test (DDS
+    # keeps announcing a destroyed in-process participant for a while).
     from geometry_msgs.msg import TwistStamped
-    process = start_node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'))
+    namespace = '/robot_under_test'
+    process = start_node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'),
+                                 '-r', f'__ns:={namespace}')
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('test_user', context=context)
@@ -53,8 +58,8 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
     executor.add_node(node)
     try:
         odom = []
-        node.create_subscription(Odometry, 'odom', odom.append, 10)
-        publisher = node.create_publisher(TwistStamped, 'cmd_vel', 10)
+        node.create_subscription(Odometry, f'{namespace}/odom', odom.append, 10)
+        publisher = node.create_publisher(TwistStamped, f'{namespace}/cmd_vel', 10)
         end = time.monotonic() + STARTUP_TIMEOUT
         while time.monotonic() < end and not odom and process.poll() is None:
             executor.spin_once(timeout_sec=0.1)
@@ -72,20 +77,21 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
         expected_count = sum(1 for t in interface.TOPICS
                              if t.direction == 'pub' and t.name != '/tf')
         for _ in range(100):    # the graph of another process arrives by discovery
-            live = dict(node.get_publisher_names_and_types_by_node('ddmr_twin', '/'))
+            live = dict(node.get_publisher_names_and_types_by_node('ddmr_twin', namespace))
             if len(live) >= expected_count:
                 break
             executor.spin_once(timeout_sec=0.1)
-        subscribed = dict(node.get_subscriber_names_and_types_by_node('ddmr_twin', '/'))
+        subscribed = dict(node.get_subscriber_names_and_types_by_node('ddmr_twin', namespace))
         expected = {}
         for topic in interface.TOPICS:
-            name = topic.name.replace('~', '/ddmr_twin')
-            name = name if name.startswith('/') else '/' + name
+            name = topic.name.replace('~', f'{namespace}/ddmr_twin')
+            name = name if name.startswith('/') else f'{namespace}/{name}'
             if topic.name == '/tf':
                 continue        # tf2_ros is not installed here: not published
             expected[name] = (topic.direction, topic.type)
         published = {n: t for n, t in live.items()
-                     if n not in ('/rosout', '/parameter_events', '/ddmr_twin/transition_event')}
+                     if n not in ('/rosout', '/parameter_events',
+                                  f'{namespace}/ddmr_twin/transition_event')}
         assert {n for n, (d, _) in expected.items() if d == 'pub'} == set(published)
         for name, (direction, kind) in expected.items():
             types = published.get(name) if direction == 'pub' else subscribed.get(name)
@@ -98,10 +104,10 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
     assert code == 0, err
 
 
-def test_docs_node_md_tables_are_generated_from_the_interface():
-    text = (REPO / 'docs' / 'NODE.md').read_text(encoding='utf-8')
+def test_readme_node_tables_are_generated_from_the_interface():
+    text = (REPO / 'README.md').read_text(encoding='utf-8')
     assert interface.render_document(text) == text, \
-        'docs/NODE.md is out of date: python -m ddmr_twin.ros.interface docs/NODE.md --write'
+        'README.md is out of date: python -m ddmr_twin.ros.interface README.md --write'
     for topic in interface.TOPICS:
         assert f'`{topic.name}`' in text
 

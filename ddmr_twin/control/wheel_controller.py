@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import math
 
 from ddmr_twin.config import RobotParameters
+from ddmr_twin.model._jit import njit
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -52,36 +54,53 @@ def wheel_controller_gains(robot: RobotParameters, bandwidth: float,
                    inertia)
 
 
+@njit
+def pi_step(state, proportional, integral_gain, inertia, limit, setpoint, measured, dt):
+    """
+    Advance one PI loop by ``dt``; return the torque request [N m] (clamped to ``limit``).
+
+    ``state`` is a float array (integral of the speed error [rad], last set-point [rad/s],
+    1.0 once a set-point was seen), updated in place. Compiled (numba) so that the sim drive
+    runs it inside its compiled physics tick; :class:`PIController` wraps it.
+    """
+    error = setpoint - measured
+    rate = 0.0
+    if state[2] != 0.0 and dt > 0.0:
+        rate = (setpoint - state[1]) / dt
+    state[1] = setpoint
+    state[2] = 1.0
+    feed_forward = inertia * rate
+    unclamped = proportional * error + integral_gain * state[0] + feed_forward
+    pushing_out = (unclamped >= limit and error > 0.0) or (unclamped <= -limit and error < 0.0)
+    if not pushing_out and integral_gain > 0.0:
+        bound = limit / integral_gain
+        state[0] = max(-bound, min(bound, state[0] + error * dt))
+    torque = proportional * error + integral_gain * state[0] + feed_forward
+    if not math.isfinite(torque):
+        state[0] = 0.0
+        state[2] = 0.0
+        return 0.0
+    return max(-limit, min(limit, torque))
+
+
 class PIController:
     """PI velocity loop of one wheel: set-point and measured speed [rad/s] -> torque [N m]."""
 
     def __init__(self, gains: PIGains, torque_limit: float) -> None:
         self.gains = gains
         self.torque_limit = float(torque_limit)
-        self.integral = 0.0         # integral of the speed error [rad]
-        self._last_setpoint = None
+        self.state = np.zeros(3)    # integral [rad], last set-point [rad/s], seen flag
+
+    @property
+    def integral(self) -> float:
+        """Integral of the speed error [rad]."""
+        return float(self.state[0])
 
     def reset(self) -> None:
-        self.integral = 0.0
-        self._last_setpoint = None
+        self.state[:] = 0.0
 
     def update(self, setpoint: float, measured: float, dt: float) -> float:
         """Return the torque request for this step (before the motor model's own limit)."""
         g = self.gains
-        error = setpoint - measured
-        rate = 0.0 if self._last_setpoint is None or dt <= 0.0 \
-            else (setpoint - self._last_setpoint) / dt
-        self._last_setpoint = setpoint
-        limit = self.torque_limit
-        feed_forward = g.inertia * rate
-        unclamped = g.proportional * error + g.integral * self.integral + feed_forward
-        pushing_out = (unclamped >= limit and error > 0.0) or (unclamped <= -limit and error < 0.0)
-        if not pushing_out and g.integral > 0.0:
-            self.integral += error * dt
-            bound = limit / g.integral
-            self.integral = max(-bound, min(bound, self.integral))
-        torque = g.proportional * error + g.integral * self.integral + feed_forward
-        if not math.isfinite(torque):
-            self.reset()
-            return 0.0
-        return max(-limit, min(limit, torque))
+        return float(pi_step(self.state, g.proportional, g.integral, g.inertia,
+                             self.torque_limit, float(setpoint), float(measured), float(dt)))

@@ -35,14 +35,51 @@ import time
 
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.control.filters import Histogram
-from ddmr_twin.control.wheel_controller import PIController, wheel_controller_gains
+from ddmr_twin.control.wheel_controller import pi_step, PIController, wheel_controller_gains
 from ddmr_twin.drive.base import DriveInterface, GroundTruth, LoopTiming, WheelStates
-from ddmr_twin.errors import ConfigError, HardwareError, ModelError
-from ddmr_twin.model import ForwardModel, MotorModel
+from ddmr_twin.errors import ConfigError, HardwareError
+from ddmr_twin.model import ForwardModel, kernels, MotorModel
+from ddmr_twin.model._jit import njit
+import numpy as np
 
 TIMING_RESOLUTION = 1e-5        # [s] histogram bin width (10 us)
 TIMING_LIMIT = 0.05             # [s] last histogram bin (everything above lands in it)
 GIL_SWITCH_INTERVAL = 5e-4      # [s] so the physics thread gets the GIL within 0.5 ms
+
+
+@njit
+def physics_tick(x, p, dt, method, work, out, setpoint_left, setpoint_right, state_left,
+                 state_right, gains, peak, applied):
+    """
+    One physics tick, compiled: PI loops, motor limit, one forward-model step.
+
+    ``gains`` is (kp, ki, J); ``state_*`` the PI states of :func:`pi_step`. The applied
+    wheel torques go to ``applied`` (2). Returns 1 when a request reached the peak torque,
+    -1 when the model diverged (``x`` is then restored and no torque applied), else 0.
+    """
+    l2 = p[kernels.P_L2]
+    r1 = p[kernels.P_R1]
+    v = x[kernels.X_V]
+    w = x[kernels.X_W]
+    request_left = pi_step(state_left, gains[0], gains[1], gains[2], peak, setpoint_left,
+                           (v - l2 * w) / r1, dt)
+    request_right = pi_step(state_right, gains[0], gains[1], gains[2], peak, setpoint_right,
+                            (v + l2 * w) / r1, dt)
+    saturated = 1 if abs(request_left) >= peak or abs(request_right) >= peak else 0
+    torque_left = max(-peak, min(peak, request_left))
+    torque_right = max(-peak, min(peak, request_right))
+    before = x.copy()
+    kernels.forward_step(x, torque_left, torque_right, torque_left, torque_right, torque_left,
+                         torque_right, dt, method, p, work, out)
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            x[:] = before
+            applied[0] = 0.0
+            applied[1] = 0.0
+            return -1
+    applied[0] = torque_left
+    applied[1] = torque_right
+    return saturated
 
 
 class SimDrive(DriveInterface):
@@ -73,6 +110,7 @@ class SimDrive(DriveInterface):
         self._setpoint = (0.0, 0.0, 0)
         self._applied_stamp = 0
         self._torque = (0.0, 0.0)
+        self._applied = np.zeros(2)
         self._saturated_steps = 0
         self._fault = None
         self._lateness = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
@@ -83,6 +121,7 @@ class SimDrive(DriveInterface):
     def set_controller(self, bandwidth: float, damping: float) -> None:
         """Retune the PI loops: poles at ``bandwidth`` [rad/s] with ``damping``."""
         gains = wheel_controller_gains(self.robot, bandwidth, damping)
+        self._gains = np.array([gains.proportional, gains.integral, gains.inertia])
         if self._controllers is None:
             self._controllers = (PIController(gains, self._peak), PIController(gains, self._peak))
         else:
@@ -104,6 +143,9 @@ class SimDrive(DriveInterface):
         warm = ForwardModel(self.robot, dt=self.dt, initial_heading=self.initial_heading)
         warm.step(0.0, 0.0)
         warm.sample()
+        x, p, work, out, method = warm.kernel_buffers()
+        physics_tick(x, p, self.dt, method, work, out, 0.0, 0.0, np.zeros(3), np.zeros(3),
+                     self._gains, self._peak, np.zeros(2))
         with self._lock:
             self._model = model
 
@@ -193,24 +235,20 @@ class SimDrive(DriveInterface):
                 self._applied_stamp = stamp
                 if stamp > 0:
                     self._latency.add((time.time_ns() - stamp) * 1e-9)
-            speed_left, speed_right = model.wheel_speeds()
-            dt = self.dt
-            request_left = self._controllers[0].update(left, speed_left, dt)
-            request_right = self._controllers[1].update(right, speed_right, dt)
-            peak = self._peak
-            if abs(request_left) >= peak or abs(request_right) >= peak:
+            controllers = self._controllers
+            x, p, work, out, method = model.kernel_buffers()
+            applied = self._applied
+            result = physics_tick(x, p, self.dt, method, work, out, left, right,
+                                  controllers[0].state, controllers[1].state, self._gains,
+                                  self._peak, applied)
+            if result > 0:
                 self._saturated_steps += 1
-            torque = (max(-peak, min(peak, request_left)), max(-peak, min(peak, request_right)))
-            if self._fault is not None:
-                torque = (0.0, 0.0)
-            try:
-                model.step(*torque)
-            except ModelError as err:
-                self._fault = f'simulation: {err}'
-                torque = (0.0, 0.0)
-                for controller in self._controllers:
+            elif result < 0:
+                self._fault = 'simulation: the forward model diverged (non-finite state)'
+                for controller in controllers:
                     controller.reset()
-            self._torque = torque
+            self._torque = (float(applied[0]), float(applied[1]))
+            model.record_step(*self._torque)
 
     def _loop(self) -> None:
         period_ns = int(round(1e9 / self.physics_rate))

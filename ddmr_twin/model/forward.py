@@ -160,6 +160,20 @@ class ForwardModel:
         if not np.all(np.isfinite(self._x)):
             raise ModelError('the forward model diverged (non-finite state); reduce dt')
 
+    def kernel_buffers(self) -> tuple:
+        """
+        Return (x, p, work, out, method code): the arrays a compiled caller steps in place.
+
+        For callers that run :func:`kernels.forward_step` themselves inside a larger compiled
+        step (the sim drive's physics tick); they call :meth:`record_step` afterwards.
+        """
+        return self._x, self._p, self._work, self._out, self._method
+
+    def record_step(self, torque_left: float, torque_right: float) -> None:
+        """Note that a compiled caller advanced the state by one dt with these torques."""
+        self._torques = (float(torque_left), float(torque_right))
+        self.time += self.dt
+
     def sample(self) -> Samples:
         """Every channel at the current state with the last torques."""
         return outputs(self._x, self._torques, self._p)

@@ -13,14 +13,14 @@
 # limitations under the License.
 
 """
-The node's topics and services as one table; ``docs/NODE.md`` is generated from it.
+The node's topics and services as one table; the README's node tables are generated from it.
 
 Force topics are filled from the model's channels by this table (field path, channel, sign),
 so the code and the README table cannot drift apart. Axes are those of ``base_link``
 (REP-103: x forward, y left, z up); the thesis measures lateral forces to the right and the
 caster king pin force backward, hence the signs.
 
-``python -m ddmr_twin.ros.interface`` prints the Markdown of docs/NODE.md's tables.
+``python -m ddmr_twin.ros.interface`` prints the Markdown of README.md's node tables.
 """
 
 from __future__ import annotations
@@ -179,7 +179,7 @@ DIAGNOSTICS = (
 
 
 def topic_table_markdown() -> str:
-    """Return the topic table of docs/NODE.md."""
+    """Return the topic table of README.md."""
     lines = ['| topic | type | field | meaning | unit | thesis symbol |',
              '|---|---|---|---|---|---|']
     for topic in TOPICS:
@@ -195,7 +195,7 @@ def topic_table_markdown() -> str:
 
 
 def parameter_table_markdown() -> str:
-    """Return the parameter table of docs/NODE.md."""
+    """Return the parameter table of README.md."""
     from ddmr_twin.ros.parameters import PARAMETERS
     lines = ['| parameter | default | unit | range | run-time | meaning |',
              '|---|---|---|---|---|---|']
