@@ -26,7 +26,7 @@ subprocess, drives it with 50 Hz TwistStamped commands (changing every 0.5 s), a
 
 and the CPU share of a baseline measured in the same run: an idle rclpy node shaped like the
 twin (1 Hz timer, a cmd_vel subscription receiving the same commands, and sleeping threads
-at 1 kHz, 100 Hz and 50 Hz), doing nothing.
+at 500 Hz, 100 Hz and 50 Hz), doing nothing.
 
     python bench/bench_node.py [--duration 60]
 """
@@ -62,7 +62,8 @@ def baseline_child() -> None:
     Run an idle rclpy node shaped like the twin, doing nothing.
 
     Its 1 Hz timer (diagnostics), a cmd_vel subscription, and sleeping threads at the
-    twin's rates: 1 kHz physics, 100 Hz command gate, 50 Hz publishing.
+    twin's wake-up rates: 500 Hz physics (two 1 ms ticks per wake-up), 100 Hz command gate,
+    50 Hz publishing.
     """
     import rclpy
     from geometry_msgs.msg import TwistStamped
@@ -80,7 +81,7 @@ def baseline_child() -> None:
             delay = next_ns - time.monotonic_ns()
             if delay > 0:
                 time.sleep(delay * 1e-9)
-    for period_ns in (1_000_000, 10_000_000, 20_000_000):
+    for period_ns in (2_000_000, 10_000_000, 20_000_000):
         threading.Thread(target=loop, args=(period_ns,), daemon=True).start()
     try:
         rclpy.spin(node)

@@ -15,20 +15,24 @@
 """ament_flake8 over the package, with the flake8 settings of ament_lint jazzy."""
 
 from pathlib import Path
+import subprocess
+import sys
 
-from ament_flake8.main import main_with_errors
 import pytest
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+RUN = ('import sys; from ament_flake8.main import main_with_errors; rc, errors = '
+       'main_with_errors(argv=[]); print("\\n".join(errors)); sys.exit(rc)')
 
 
 @pytest.mark.flake8
 @pytest.mark.linter
-def test_flake8(monkeypatch):
+def test_flake8():
     # ament_flake8 checks the current directory and skips folders starting with '.' or '_'
-    # (.venv, .cache), as under `colcon test`, which runs in the package folder.
-    monkeypatch.chdir(PACKAGE_ROOT)
-    rc, errors = main_with_errors(argv=[])
-    assert rc == 0, \
-        'Found %d code style errors / warnings:\n' % len(errors) + \
-        '\n'.join(errors)
+    # (.venv, .cache), as under `colcon test`, which runs in the package folder. It runs in
+    # a fresh interpreter: flake8 forks worker processes, and forking this test process
+    # after other tests started DDS and numba threads can deadlock the workers.
+    result = subprocess.run([sys.executable, '-c', RUN], cwd=PACKAGE_ROOT, capture_output=True,
+                            text=True, timeout=600)
+    assert result.returncode == 0, \
+        'Found code style errors / warnings:\n' + result.stdout + result.stderr

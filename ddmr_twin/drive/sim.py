@@ -21,9 +21,10 @@ to the peak torque, and the forward model advances one ``dt`` (RK4). The encoder
 model's wheel angles theta_3, theta_4 exactly.
 
 The loop runs in its own thread with deadline scheduling (``next += period``), not in an
-rclpy timer: the numba kernels release the GIL, and the node's executor only publishes.
+rclpy timer; one compiled call per tick does the PI loops, the motor limit and the RK4 step.
+The thread wakes every ``TICKS_PER_WAKEUP`` (2) periods and runs that many ticks back to back.
 Every tick advances exactly ``dt`` of model time, so the physics does not depend on the
-scheduling jitter; a tick's lateness (actual minus scheduled start) is recorded.
+scheduling jitter; each wake-up's lateness (actual minus scheduled start) is recorded.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ import numpy as np
 
 TIMING_RESOLUTION = 1e-5        # [s] histogram bin width (10 us)
 TIMING_LIMIT = 0.05             # [s] last histogram bin (everything above lands in it)
+TICKS_PER_WAKEUP = 2            # physics ticks run back to back per wake-up of the thread
 GIL_SWITCH_INTERVAL = 5e-4      # [s] so the physics thread gets the GIL within 0.5 ms
 
 
@@ -251,7 +253,11 @@ class SimDrive(DriveInterface):
             model.record_step(*self._torque)
 
     def _loop(self) -> None:
-        period_ns = int(round(1e9 / self.physics_rate))
+        # Wake every TICKS_PER_WAKEUP physics periods and run that many ticks back to back:
+        # each tick is still one dt of model time with the latest set-points, the model runs
+        # at most one period ahead of the wall clock, and the thread sleeps half as often
+        # (each sleep and wake-up costs more CPU than a compiled tick).
+        period_ns = int(round(1e9 / self.physics_rate)) * TICKS_PER_WAKEUP
         limit_ns = self.lateness_limit * 1e9
         next_ns = time.monotonic_ns() + period_ns
         while self._running:
@@ -263,7 +269,8 @@ class SimDrive(DriveInterface):
             self._lateness.add(late_ns * 1e-9)
             if late_ns > limit_ns:
                 self._overruns += 1
-            self._tick()
+            for _ in range(TICKS_PER_WAKEUP):
+                self._tick()
             next_ns += period_ns
             if now - next_ns > 100 * period_ns:
                 next_ns = now + period_ns   # a long stall: resynchronise, do not race

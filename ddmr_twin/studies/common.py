@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import functools
 import json
 import math
+import multiprocessing
 import os
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -235,9 +236,9 @@ def run_trajectory_cases(cases: Sequence[tuple], dt: float = 1e-3, workers: int 
     Each variant must already carry the trajectory's slope. Returns, per case, the list of
     :class:`~ddmr_twin.model.FiguresOfMerit`. With ``workers`` > 1 the chunks of at most
     ``chunk`` variants (default: about four chunks per worker, at most 8) run in a
-    :class:`concurrent.futures.ProcessPoolExecutor`; the kernels
-    are loaded in this process first so that forked workers inherit them (and spawned ones
-    find them in the numba cache, ``NUMBA_CACHE_DIR``).
+    :class:`concurrent.futures.ProcessPoolExecutor`. Its workers come from a fork server (a
+    fresh process, not a fork of this one, which may run DDS or other threads) and load the
+    compiled kernels from the numba cache (``NUMBA_CACHE_DIR``) that the warm-up here fills.
     """
     from ddmr_twin.model import pack_many
     total = sum(len(robots) for _, robots in cases)
@@ -265,7 +266,9 @@ def run_trajectory_cases(cases: Sequence[tuple], dt: float = 1e-3, workers: int 
         for task in tasks:
             store(task, _summaries(task[2], task[3], dt))
         return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    context = multiprocessing.get_context('forkserver')
+    context.set_forkserver_preload(['ddmr_twin.model'])
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         futures = [(task, pool.submit(_summaries, task[2], task[3], dt)) for task in tasks]
         for task, future in futures:
             store(task, future.result())
