@@ -129,8 +129,9 @@ class PeriodicThread:
                 break
             self.callback()
             next_time += period
-            if time.monotonic() - next_time > 10 * period:
-                next_time = time.monotonic() + period     # after a stall: resynchronise
+            now = time.monotonic()
+            if next_time <= now:
+                next_time = now + period    # late: skip the missed periods, never burst
 
     def stop(self) -> None:
         """Stop and join (idempotent)."""

@@ -155,9 +155,14 @@ def test_cmd_vel_timeout_brakes_within_the_deceleration_limit():
         speeds = np.array([m.twist.twist.linear.x for m in truth])
         times = np.array([stamp_seconds(m) for m in truth])
         assert abs(speeds[-1]) < 0.01
-        # braking no harder than the limit (+20 % for the PI loop's lag and the filtering)
-        rates = np.diff(speeds) / np.diff(times)
+        # braking no harder than the limit (+20 % for the PI loop's lag and the filtering),
+        # as the speed change over >= 50 ms (publishing jitter makes single steps noisy)
+        later = np.searchsorted(times, times + 0.05)
+        valid = later < len(times)
+        rates = (speeds[later[valid]] - speeds[valid]) / (times[later[valid]] - times[valid])
+        assert len(rates) > 20
         assert rates.min() > -1.2 * deceleration
+        assert rates.min() < -0.5 * deceleration       # it does brake at about the limit
         assert h.node.gate.statistics.timeouts >= 1
     finally:
         h.close()
