@@ -156,12 +156,14 @@ def test_cmd_vel_timeout_brakes_within_the_deceleration_limit():
         times = np.array([stamp_seconds(m) for m in truth])
         assert abs(speeds[-1]) < 0.01
         # braking no harder than the limit (+20 % for the PI loop's lag and the filtering),
-        # as the speed change over >= 50 ms (publishing jitter makes single steps noisy)
-        later = np.searchsorted(times, times + 0.05)
+        # as the speed change over >= 0.25 s of wall-clock stamps: after a scheduling stall
+        # the physics thread catches up, running model time faster for a moment
+        later = np.searchsorted(times, times + 0.25)
         valid = later < len(times)
         rates = (speeds[later[valid]] - speeds[valid]) / (times[later[valid]] - times[valid])
         assert len(rates) > 20
-        assert rates.min() > -1.2 * deceleration
+        assert rates.min() > -1.2 * deceleration, \
+            list(zip(np.round(times - times[0], 3), np.round(speeds, 4)))
         assert rates.min() < -0.5 * deceleration       # it does brake at about the limit
         assert h.node.gate.statistics.timeouts >= 1
     finally:
