@@ -24,7 +24,9 @@ The loop runs in its own thread with deadline scheduling (``next += period``), n
 rclpy timer; one compiled call per tick does the PI loops, the motor limit and the RK4 step.
 The thread wakes every ``TICKS_PER_WAKEUP`` (2) periods and runs that many ticks back to back.
 Every tick advances exactly ``dt`` of model time, so the physics does not depend on the
-scheduling jitter; each wake-up's lateness (actual minus scheduled start) is recorded.
+scheduling jitter; each wake-up's lateness (actual minus scheduled start) is recorded. The
+wheel states are stamped with the model's clock (the wall-clock start plus model time): a
+late tick delays the data, never its consistency with the stamp.
 """
 
 from __future__ import annotations
@@ -113,6 +115,7 @@ class SimDrive(DriveInterface):
         self._applied_stamp = 0
         self._torque = (0.0, 0.0)
         self._applied = np.zeros(2)
+        self._epoch_ns = None       # wall-clock ns of model time 0 while the loop runs
         self._saturated_steps = 0
         self._fault = None
         self._lateness = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
@@ -159,6 +162,10 @@ class SimDrive(DriveInterface):
         if sys.getswitchinterval() > GIL_SWITCH_INTERVAL:
             sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         self._running = True
+        with self._lock:
+            # the wall-clock time of model time 0: the encoders' acquisition stamps follow
+            # the model's clock, so a late tick does not shift the data against its stamp
+            self._epoch_ns = time.time_ns() - int(round(self._model.time * 1e9))
         self._thread = threading.Thread(target=self._loop, name='ddmr_twin_physics',
                                         daemon=True)
         self._thread.start()
@@ -174,6 +181,7 @@ class SimDrive(DriveInterface):
             for controller in self._controllers:
                 controller.reset()
             self._torque = (0.0, 0.0)
+            self._epoch_ns = None       # stopped: stamps are the wall clock again
 
     def close(self) -> None:
         self.stop()
@@ -197,13 +205,15 @@ class SimDrive(DriveInterface):
             torque = self._torque
             saturated = self._saturated_steps
             fault = self._fault
+            stamp_ns = time.time_ns() if self._epoch_ns is None \
+                else self._epoch_ns + int(round(model.time * 1e9))
         current = tuple(float(self.motor.current_from_wheel_torque(torque[side], side,
                                                                    speeds[side]))
                         for side in (0, 1))
         truth = GroundTruth(state.x, state.y, state.yaw, state.forward_speed, state.yaw_rate,
                             (state.caster_angle_left, state.caster_angle_right),
                             state.drive_energy, samples)
-        return WheelStates(time.time_ns(), (state.wheel_angle_left, state.wheel_angle_right),
+        return WheelStates(stamp_ns, (state.wheel_angle_left, state.wheel_angle_right),
                            speeds, torque, current, saturated, fault, truth)
 
     def timing(self) -> LoopTiming:
@@ -217,6 +227,8 @@ class SimDrive(DriveInterface):
             if self._fault is not None and self._model is not None:
                 self._model = ForwardModel(self.robot, dt=self.dt,
                                            initial_heading=self.initial_heading)
+                if self._epoch_ns is not None:
+                    self._epoch_ns = time.time_ns()     # the new model starts at time 0
             self._fault = None
 
     # the physics loop ------------------------------------------------------------------
@@ -273,4 +285,6 @@ class SimDrive(DriveInterface):
                 self._tick()
             next_ns += period_ns
             if now - next_ns > 100 * period_ns:
-                next_ns = now + period_ns   # a long stall: resynchronise, do not race
+                with self._lock:     # a long stall: resynchronise, do not race; the
+                    self._epoch_ns += now + period_ns - next_ns   # stamps skip it too
+                next_ns = now + period_ns
