@@ -523,8 +523,9 @@ class TwinNode(LifecycleNode):
                             pose.angular)
         truth = states.ground_truth
         if truth is not None and '~/ground_truth' in messages:
-            x0, yaw0 = self.settings.initial_heading, None
-            yaw0 = x0
+            # the model starts at the plane origin heading theta_1i: express its pose in the
+            # start frame, like odom (REP-105)
+            yaw0 = self.settings.initial_heading
             c, s = math.cos(yaw0), math.sin(yaw0)
             self._fill_odometry(messages['~/ground_truth'], stamp, c * truth.x + s * truth.y,
                                 -s * truth.x + c * truth.y, truth.yaw - yaw0,

@@ -133,11 +133,9 @@ class ForwardModel:
         self.time = 0.0
 
     def set_terrain(self, slope_primary: float, slope_secondary: float) -> None:
-        """Change the two-angle slope [rad] from now on."""
-        terrain = type(self.robot.terrain)(slope_primary, slope_secondary,
-                                           self.robot.terrain.gravity)
-        self.robot = self.robot.replace(**{'terrain.slope_primary': terrain.slope_primary,
-                                           'terrain.slope_secondary': terrain.slope_secondary})
+        """Change the two-angle slope [rad] from now on (validated like a robot file)."""
+        self.robot = self.robot.replace(**{'terrain.slope_primary': slope_primary,
+                                           'terrain.slope_secondary': slope_secondary})
         self._p = pack(self.robot)
 
     def step(self, torque_left: float, torque_right: float,
