@@ -43,9 +43,10 @@ from typing import Callable
 from builtin_interfaces.msg import Time as TimeMsg
 from ddmr_twin.config import load_robot, robot_from_mapping
 from ddmr_twin.control import CommandGate, DiagnosticsWindow, FilteredDerivative, \
-    Histogram, WheelOdometry
+    WheelOdometry
 from ddmr_twin.control.diagnostics import command_report, DiagnosticLevel, loop_report, \
     StatusReport
+from ddmr_twin.control.filters import percentile
 from ddmr_twin.drive import create_drive
 from ddmr_twin.errors import ConfigError, DdmrError, ModelError
 from ddmr_twin.model import InverseDynamicsTracker, MotorModel
@@ -542,8 +543,9 @@ class TwinNode(LifecycleNode):
         force = messages['~/drive_force_measured']
         force.vector.x, force.vector.y = measured
         mechanical = states.effort[0] * states.velocity[0] + states.effort[1] * states.velocity[1]
-        electrical = sum(float(self.motor.electrical_power(states.effort[side],
-                                                           states.velocity[side], side))
+        # from the drive's motor currents: modelled in sim, measured on hardware
+        electrical = sum(float(self.motor.power_from_current(states.current[side],
+                                                             states.velocity[side]))
                          for side in (0, 1))
         power = messages['~/power']
         power.vector.y, power.vector.z = electrical, mechanical
@@ -609,19 +611,20 @@ class TwinNode(LifecycleNode):
         self._saturations_reported = saturated
         self._rejected_reported = self.gate.statistics.rejected
         timing = self.drive.timing()
-        histogram = Histogram(timing.resolution, 1.0)
         counts = timing.lateness_counts
         window_counts = counts if self._lateness_before is None else counts - self._lateness_before
         self._lateness_before = counts
+
+        def quantile(values, fraction):
+            return percentile(values, timing.resolution, fraction)
+
         loop = loop_report(timing.overruns - self._overruns_reported, timing.overruns,
-                           histogram.percentile(0.5, window_counts),
-                           histogram.percentile(0.99, window_counts),
-                           histogram.percentile(0.5, timing.latency_counts),
-                           histogram.percentile(0.99, timing.latency_counts),
-                           settings.physics_rate)
+                           quantile(window_counts, 0.5), quantile(window_counts, 0.99),
+                           quantile(timing.latency_counts, 0.5),
+                           quantile(timing.latency_counts, 0.99), settings.physics_rate)
         loop = StatusReport(loop.name, loop.level, loop.message, loop.values + (
-            ('lateness_p50_total', f'{histogram.percentile(0.5, counts):.6g}'),
-            ('lateness_p99_total', f'{histogram.percentile(0.99, counts):.6g}'),
+            ('lateness_p50_total', f'{quantile(counts, 0.5):.6g}'),
+            ('lateness_p99_total', f'{quantile(counts, 0.99):.6g}'),
             ('ticks', str(timing.ticks))))
         self._overruns_reported = timing.overruns
         reports.append(loop)

@@ -15,7 +15,7 @@
 """
 The command input: validation, staleness, timeout and limits of (v, w) commands.
 
-``CommandGate`` is what the node's ``cmd_vel`` callback and control timer call:
+``CommandGate`` is what the node's ``cmd_vel`` callback and command thread call:
 
 * ``submit`` rejects NaN/Inf and absurd commands (counted, never applied), drops stamped
   commands older than the timeout (counted), and keeps the last good one;

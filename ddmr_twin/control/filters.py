@@ -68,11 +68,15 @@ class Histogram:
     def snapshot(self) -> np.ndarray:
         return np.array(self.bins, dtype=np.int64)
 
-    def percentile(self, fraction: float, counts: np.ndarray | None = None) -> float:
+    def percentile(self, fraction: float) -> float:
         """Upper edge of the bin holding the ``fraction`` quantile (NaN when empty)."""
-        counts = self.snapshot() if counts is None else counts
-        total = int(counts.sum())
-        if total == 0:
-            return math.nan
-        index = int(np.searchsorted(np.cumsum(counts), fraction * total))
-        return (index + 1) * self.resolution
+        return percentile(self.snapshot(), self.resolution, fraction)
+
+
+def percentile(counts: np.ndarray, resolution: float, fraction: float) -> float:
+    """Upper edge of the bin of width ``resolution`` holding the ``fraction`` quantile."""
+    total = int(counts.sum())
+    if total == 0:
+        return math.nan
+    index = int(np.searchsorted(np.cumsum(counts), fraction * total))
+    return (index + 1) * resolution

@@ -85,8 +85,13 @@ class MotorModel:
                                  abs(applied) > self.wheel_nominal_torque)
 
     def electrical_power(self, torque, wheel_speed, side: int):
-        """Electrical power [W]: back-EMF power k_t I omega_m plus copper loss I^2 R."""
+        """Electrical power [W] for a wheel torque: see :meth:`power_from_current`."""
         current = self.current_from_wheel_torque(torque, side, wheel_speed)
+        return self.power_from_current(current, wheel_speed)
+
+    def power_from_current(self, current, wheel_speed):
+        """Electrical power [W]: back-EMF power k_t I omega_m plus copper loss I^2 R."""
+        current = np.asarray(current, dtype=float)
         motor_speed = np.asarray(wheel_speed, dtype=float) * self.motor.gear_ratio
         return self.motor.torque_constant * current * motor_speed \
             + self.motor.winding_resistance * current * current
