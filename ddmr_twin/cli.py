@@ -34,7 +34,8 @@ import math
 import sys
 from typing import Sequence
 
-from ddmr_twin.errors import DdmrError
+from ddmr_twin.arguments import (ArgumentParser, pair, pop_debug, progress_printer, real,
+                                 run_guarded, step_count)
 
 # command -> (module, function, one-line help); the function takes the remaining argv
 DELEGATED = {
@@ -44,37 +45,43 @@ DELEGATED = {
 }
 
 
-def _pair(text: str) -> tuple:
-    try:
-        left, right = (float(v) for v in text.split(','))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r}: expected two numbers, LEFT,RIGHT') from None
-    if not (math.isfinite(left) and math.isfinite(right)):
-        raise argparse.ArgumentTypeError(f'{text!r}: values must be finite')
-    return left, right
+# sane bounds of the options, with the reason the user sees when one is exceeded
+MAX_WHEEL_TORQUE = 1.0e5        # [N m] beyond any wheel motor of a field robot
+MAX_WHEEL_FORCE = 1.0e6         # [N]
+MAX_DURATION = 1.0e6            # [s] about 11 days simulated
+MAX_STEPS = 100_000_000         # a few minutes of compiled RK4 on one core
 
 
 def _simulate_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='python -m ddmr_twin simulate',
         description='Run the forward model from rest with constant wheel torques or forces '
                     'and print the final state (pose of base_link in its start frame).')
     parser.add_argument('--robot', required=True,
                         help='robot name in config/ or path to a YAML file')
     drive = parser.add_mutually_exclusive_group(required=True)
-    drive.add_argument('--wheel-torques', type=_pair, metavar='TL,TR',
-                       help='constant wheel torques [N m], left,right')
-    drive.add_argument('--wheel-forces', type=_pair, metavar='FL,FR',
+    drive.add_argument('--wheel-torques', metavar='TL,TR',
+                       type=pair('N m', at_least=-MAX_WHEEL_TORQUE, at_most=MAX_WHEEL_TORQUE),
+                       help='constant wheel torques [N m], left,right (e.g. -100,-100)')
+    drive.add_argument('--wheel-forces', metavar='FL,FR',
+                       type=pair('N', at_least=-MAX_WHEEL_FORCE, at_most=MAX_WHEEL_FORCE),
                        help='constant drive forces F1,F2 [N] (torque / wheel radius)')
-    parser.add_argument('--duration', type=float, required=True, help='simulated time [s]')
-    parser.add_argument('--slope-deg', type=float, default=None,
-                        help='primary slope theta_2p [deg] (default: the robot file)')
-    parser.add_argument('--initial-heading-deg', type=float, default=0.0,
+    parser.add_argument('--duration', required=True,
+                        type=real('s', above=0.0, at_most=MAX_DURATION),
+                        help='simulated time [s]')
+    parser.add_argument('--slope-deg', default=None,
+                        type=real('deg', at_least=-45.0, at_most=45.0,
+                                  why='the model holds up to 45 deg'),
+                        help='primary slope theta_2p [deg], -45 to 45 (default: the robot file)')
+    parser.add_argument('--initial-heading-deg', default=0.0,
+                        type=real('deg', at_least=-360.0, at_most=360.0),
                         help='theta_1i [deg]: 0 = across the slope, downhill on the right; '
                              '90 = uphill')
-    parser.add_argument('--caster-angles-deg', type=_pair, default=(0.0, 0.0),
-                        metavar='C1,C2', help='initial caster angles theta_5,6 [deg]')
-    parser.add_argument('--dt', type=float, default=1e-3, help='fixed step [s] (default 1 ms)')
+    parser.add_argument('--caster-angles-deg', default=(0.0, 0.0), metavar='C1,C2',
+                        type=pair('deg', at_least=-360.0, at_most=360.0),
+                        help='initial caster angles theta_5,6 [deg]')
+    parser.add_argument('--dt', default=1e-3, type=real('s', above=0.0, at_most=0.1),
+                        help='fixed step [s] (default 1 ms, at most 0.1 s)')
     parser.add_argument('--method', default='rk4', choices=('rk4', 'heun', 'euler'))
     parser.add_argument('--json', action='store_true', help='print JSON')
     return parser
@@ -87,40 +94,52 @@ def simulate_command(argv: Sequence[str]) -> int:
 
     parser = _simulate_parser()
     args = parser.parse_args(argv)
-    if not (math.isfinite(args.duration) and args.duration >= 0.0):
-        parser.error(f'--duration {args.duration}: must be finite and >= 0')
+    try:
+        steps = step_count(args.duration, args.dt, limit=MAX_STEPS)
+    except ValueError as err:
+        parser.error(f'argument --duration/--dt: {err}')
     robot = load_robot(args.robot)
     if args.slope_deg is not None:
-        if not math.isfinite(args.slope_deg):
-            parser.error('--slope-deg must be finite')
         robot = robot.replace(**{'terrain.slope_primary': math.radians(args.slope_deg)})
     if args.wheel_torques is not None:
         torques = args.wheel_torques
     else:
         torques = tuple(f * robot.drive_wheels.radius for f in args.wheel_forces)
-    record = max(1, int(round(args.duration / args.dt)))
     result = simulate(robot, torques, args.duration, dt=args.dt, method=args.method,
                       initial_heading=math.radians(args.initial_heading_deg),
                       caster_angles=tuple(math.radians(a) for a in args.caster_angles_deg),
-                      record_every=record)
-    x, y, yaw = result.states.in_start_frame(-1)
+                      record_every=steps, progress=progress_printer('simulate'))
+    x, y, yaw = (v + 0.0 for v in result.states.in_start_frame(-1))
     final = result.states.final()
-    report = {'x': x, 'y': y, 'yaw': yaw, 'v': final.forward_speed, 'w': final.yaw_rate}
+    report = {'x': x, 'y': y, 'yaw': yaw, 'v': final.forward_speed + 0.0,
+              'w': final.yaw_rate + 0.0}
     if args.json:
         print(json.dumps({'final': report}))
     else:
         s = result.samples
         print(f'robot {robot.name}: {args.duration:g} s from rest, wheel torques '
-              f'{torques[0]:g}, {torques[1]:g} N m, slope '
-              f'{math.degrees(robot.terrain.slope_primary):g} deg, heading '
-              f'{args.initial_heading_deg:g} deg')
-        print(f'  final pose (start frame): x {x:.4f} m  y {y:.4f} m  yaw {yaw:.4f} rad')
-        print(f'  forward speed {final.forward_speed:.4f} m/s  yaw rate {final.yaw_rate:.4f} '
-              'rad/s')
-        print(f'  casters theta5 {final.caster_angle_left:.4f} theta6 '
-              f'{final.caster_angle_right:.4f} rad; drive energy {final.drive_energy:.1f} J')
-        print('  loads N1..N4 ' + ' '.join(f'{v:.1f}' for v in s.normal_loads[-1]) + ' N')
+              f'{_g(torques[0])}, {_g(torques[1])} N m, slope '
+              f'{_g(math.degrees(robot.terrain.slope_primary))} deg, heading '
+              f'{_g(args.initial_heading_deg)} deg')
+        print(f'  final pose (start frame): x {_f(x, 4)} m  y {_f(y, 4)} m  yaw {_f(yaw, 4)} '
+              'rad')
+        print(f'  forward speed {_f(final.forward_speed, 4)} m/s  yaw rate '
+              f'{_f(final.yaw_rate, 4)} rad/s')
+        print(f'  casters theta5 {_f(final.caster_angle_left, 4)} theta6 '
+              f'{_f(final.caster_angle_right, 4)} rad; drive energy '
+              f'{_f(final.drive_energy, 1)} J')
+        print('  loads N1..N4 ' + ' '.join(_f(v, 1) for v in s.normal_loads[-1]) + ' N')
     return 0
+
+
+def _f(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals, never ``-0.0``."""
+    text = f'{value:.{digits}f}'
+    return text[1:] if text.startswith('-') and float(text) == 0.0 else text
+
+
+def _g(value: float) -> str:
+    return f'{value + 0.0:g}'
 
 
 def trajectory_command(argv: Sequence[str]) -> int:
@@ -128,7 +147,7 @@ def trajectory_command(argv: Sequence[str]) -> int:
     from ddmr_twin.config import load_robot
     from ddmr_twin.model import inverse_dynamics, study_trajectory
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='python -m ddmr_twin trajectory',
         description='Prescribe a study trajectory of Table 5.3 (1-5: the vineyard S-path on '
                     'level ground or a 5 deg slope, 6-7: turning on the spot) and print the '
@@ -172,7 +191,8 @@ def trajectory_command(argv: Sequence[str]) -> int:
 def robots_command(argv: Sequence[str]) -> int:
     """``robots``: list the shipped robot files."""
     from ddmr_twin.config import available_robots, config_directory
-    argparse.ArgumentParser(prog='python -m ddmr_twin robots').parse_args(argv)
+    ArgumentParser(prog='python -m ddmr_twin robots',
+                   description='List the robots shipped in config/.').parse_args(argv)
     print(f'robots in {config_directory()}:')
     for name in available_robots():
         print(f'  {name}')
@@ -197,24 +217,30 @@ def _usage() -> str:
     return '\n'.join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Dispatch a command; errors of the package print one line and exit with status 2."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+def _dispatch(argv: list) -> int:
     if not argv or argv[0] in ('-h', '--help'):
         print(_usage())
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
-    try:
-        if command in LOCAL:
-            return LOCAL[command][0](rest)
-        if command in DELEGATED:
-            module, function, _ = DELEGATED[command]
-            return int(getattr(importlib.import_module(module), function)(rest) or 0)
-    except DdmrError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 2
-    print(f'error: unknown command {command!r}\n\n{_usage()}', file=sys.stderr)
+    if command in LOCAL:
+        return LOCAL[command][0](rest)
+    if command in DELEGATED:
+        module, function, _ = DELEGATED[command]
+        return int(getattr(importlib.import_module(module), function)(rest) or 0)
+    print(f'error: unknown command {command!r}\n'
+          f'python -m ddmr_twin --help lists the commands', file=sys.stderr)
     return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    Dispatch a command behind the guard of :func:`ddmr_twin.arguments.run_guarded`.
+
+    Bad input prints one ``error:`` line and returns 2, Ctrl-C returns 130, a closed pipe
+    is quiet; ``--debug`` (anywhere before ``--ros-args``) adds the traceback.
+    """
+    argv, debug = pop_debug(sys.argv[1:] if argv is None else argv)
+    return run_guarded(_dispatch, argv, debug=debug)
 
 
 if __name__ == '__main__':

@@ -199,10 +199,29 @@ def _steps(duration: float, dt: float) -> int:
     return int(round(duration / dt))
 
 
+CHUNK_STEPS = 10_000        # steps per compiled call: about 0.1 s, so Ctrl-C acts at once
+MAX_RECORD_BYTES = 4 << 30  # 4 GiB of recorded states and samples
+
+
+def check_record_memory(n_records: int, values_per_record: int, what: str) -> None:
+    """Raise ModelError naming the size if the records would exceed MAX_RECORD_BYTES."""
+    size = float(n_records) * values_per_record * 8
+    if size > MAX_RECORD_BYTES:
+        raise ModelError(f'{what}: {n_records:.3g} records need {size / (1 << 30):.3g} GiB; '
+                         f'at most {MAX_RECORD_BYTES >> 30} GiB (record less often or run '
+                         'shorter)')
+
+
+def _check_finite(**values) -> None:
+    for name, value in values.items():
+        if not np.all(np.isfinite(np.asarray(value, dtype=float))):
+            raise ModelError(f'{name} = {value!r}: must be finite')
+
+
 def simulate(robot: RobotParameters, torques, duration: float, dt: float = DEFAULT_DT,
              method: str = 'rk4', initial_heading: float = 0.0,
              caster_angles: tuple = (0.0, 0.0), record_every: int = 1,
-             x0: np.ndarray | None = None) -> SimulationResult:
+             x0: np.ndarray | None = None, progress=None) -> SimulationResult:
     """
     Run the forward model from rest (or ``x0``) for ``duration`` seconds.
 
@@ -210,19 +229,42 @@ def simulate(robot: RobotParameters, torques, duration: float, dt: float = DEFAU
     (``round(duration/dt) + 1`` rows, linear in between), or one row per half step
     (``2 round(duration/dt) + 1`` rows). Records every ``record_every``
     steps and the final state.
+
+    The compiled loop runs :data:`CHUNK_STEPS` steps per call, so Ctrl-C (KeyboardInterrupt)
+    stops a long run within a fraction of a second; ``progress(done_steps, total_steps)`` is
+    called after each chunk. A non-finite state stops the run at once. The result is
+    bit-identical to one compiled call over all steps.
     """
     dt = _check_dt(dt)
     n_steps = _steps(duration, dt)
     table = _torque_table(torques, n_steps)
     if record_every < 1:
         raise ModelError(f'record_every = {record_every!r}: must be >= 1')
+    _check_finite(initial_heading=initial_heading, caster_angles=caster_angles)
+    if x0 is not None:
+        _check_finite(x0=x0)
     n_rec = (n_steps + record_every - 1) // record_every + 1
+    check_record_memory(n_rec, k.N_STATE + k.N_CHANNELS, 'simulate')
     states = np.empty((n_rec, k.N_STATE))
     samples = np.empty((n_rec, k.N_CHANNELS))
     x = initial_state(initial_heading, *caster_angles) if x0 is None \
         else np.array(x0, dtype=float)
-    rec = k.simulate_forward(x, table, dt, n_steps, method_code(method), pack(robot),
-                             record_every, states, samples)
+    work = np.empty((6, k.N_CHANNELS))
+    out = np.empty(k.N_CHANNELS)
+    p, code = pack(robot), method_code(method)
+    rec, start = 0, 0
+    while True:
+        end = min(n_steps, start + CHUNK_STEPS)
+        rec = k.simulate_forward_chunk(x, table, dt, n_steps, start, end, code, p,
+                                       record_every, states, samples, rec, work, out)
+        if not np.all(np.isfinite(x)):
+            raise ModelError(f'the forward model diverged (non-finite state) at t = '
+                             f'{end * dt:g} s; reduce dt')
+        if progress is not None:
+            progress(end, n_steps)
+        start = end
+        if end >= n_steps:
+            break
     steps = np.arange(n_rec) * record_every
     steps[-1] = n_steps
     time = steps[:rec] * dt

@@ -454,22 +454,19 @@ def forward_step(x, tl0, tr0, tlm, trm, tl1, tr1, dt, method, p, work, out):
 
 
 @njit
-def simulate_forward(x0, torques, dt, n_steps, method, p, record_every, states, samples):
+def simulate_forward_chunk(x, torques, dt, n_steps, k_start, k_end, method, p, record_every,
+                           states, samples, rec, work, out):
     """
-    Integrate the forward model ``n_steps`` steps from ``x0``.
+    Run steps ``k_start`` to ``k_end`` (exclusive) of an ``n_steps`` run, in place on ``x``.
 
-    ``torques`` is (n_in, 2) wheel torques [N m]: n_in = 1 holds them constant, n_in =
-    n_steps + 1 interpolates linearly between step boundaries, n_in = 2 n_steps + 1 gives
-    them every half step (RK4's stages then use exact values). Every ``record_every`` steps
-    (and at the end) the state goes to ``states`` and the sample to ``samples``. Returns the
-    number of records written.
+    :func:`simulate_forward` is this over ``0..n_steps``; a caller that runs the steps in
+    chunks (to stay interruptible and report progress) passes the same ``x``, ``work`` and
+    ``out`` to every chunk and gets bit-identical results. ``rec`` is the number of records
+    already written; the final record is written when ``k_end == n_steps``. Returns the
+    number of records written so far.
     """
-    x = x0.copy()
-    work = np.empty((6, N_CHANNELS))
-    out = np.empty(N_CHANNELS)
     n_in = torques.shape[0]
-    rec = 0
-    for k in range(n_steps):
+    for k in range(k_start, k_end):
         if n_in == 1:
             tl0 = torques[0, 0]
             tr0 = torques[0, 1]
@@ -501,7 +498,7 @@ def simulate_forward(x0, torques, dt, n_steps, method, p, record_every, states, 
             for i in range(N_CHANNELS):
                 samples[rec, i] = out[i]
             rec += 1
-    if record_every > 0:
+    if record_every > 0 and k_end == n_steps:
         tl = torques[n_in - 1, 0]
         tr = torques[n_in - 1, 1]
         forward_rhs(x, tl, tr, p, out, work[0], True)
@@ -510,6 +507,25 @@ def simulate_forward(x0, torques, dt, n_steps, method, p, record_every, states, 
         for i in range(N_CHANNELS):
             samples[rec, i] = out[i]
         rec += 1
+    return rec
+
+
+@njit
+def simulate_forward(x0, torques, dt, n_steps, method, p, record_every, states, samples):
+    """
+    Integrate the forward model ``n_steps`` steps from ``x0``.
+
+    ``torques`` is (n_in, 2) wheel torques [N m]: n_in = 1 holds them constant, n_in =
+    n_steps + 1 interpolates linearly between step boundaries, n_in = 2 n_steps + 1 gives
+    them every half step (RK4's stages then use exact values). Every ``record_every`` steps
+    (and at the end) the state goes to ``states`` and the sample to ``samples``. Returns the
+    number of records written.
+    """
+    x = x0.copy()
+    work = np.empty((6, N_CHANNELS))
+    out = np.empty(N_CHANNELS)
+    rec = simulate_forward_chunk(x, torques, dt, n_steps, 0, n_steps, method, p, record_every,
+                                 states, samples, 0, work, out)
     for i in range(N_STATE):
         x0[i] = x[i]
     return rec
