@@ -1,0 +1,29 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+MCAP recording in rosbag2's layout: the writer, ``log info`` and ``log recover``.
+
+Knows MCAP and rosbag2 but not the node: the node's recorder (``ddmr_twin.ros.recorder``)
+hands :class:`BagWriter` ``(topic, type, message, stamp)``; offline tools (``replay``,
+``calibrate``) use it without rclpy by passing plain dict trees.
+"""
+
+from ddmr_twin.recording.bag import BagWriter, qos_profile
+from ddmr_twin.recording.can_frame import encode_can_frame, frame_to_cdr
+from ddmr_twin.recording.definitions import CAN_FRAME, message_definition, \
+    type_description_hash
+
+__all__ = ['BagWriter', 'CAN_FRAME', 'encode_can_frame', 'frame_to_cdr', 'message_definition',
+           'qos_profile', 'type_description_hash']
