@@ -42,6 +42,7 @@ DELEGATED = {
     'study': ('ddmr_twin.studies.cli', 'main', 'design studies of thesis Chapters 4-5'),
     'node': ('ddmr_twin.twin_node', 'main', 'run the ROS 2 twin node (--ros-args ...)'),
     'demo': ('ddmr_twin.demo', 'main', 'sim node driven along the vineyard S-path'),
+    'log': ('ddmr_twin.recording.cli', 'main', 'MCAP bags: log info PATH, log recover IN OUT'),
 }
 
 

@@ -25,6 +25,10 @@ from pathlib import Path
 import struct
 import time
 
+from ddmr_twin.errors import LogError
+from ddmr_twin.recording import BagWriter, CAN_FRAME, encode_can_frame, message_definition, \
+    type_description_hash
+from ddmr_twin.recording.definitions import _header_description, type_hash_of_description
 from geometry_msgs.msg import TwistStamped
 from mcap.reader import make_reader
 from mcap.records import Message
@@ -33,12 +37,7 @@ from mcap_ros2.decoder import DecoderFactory
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
-import yaml  # noqa: I100 - third party, like the rest
-
-from ddmr_twin.errors import LogError  # noqa: I100
-from ddmr_twin.recording import BagWriter, CAN_FRAME, encode_can_frame, message_definition, \
-    type_description_hash
-from ddmr_twin.recording.definitions import _header_description, type_hash_of_description
+import yaml
 
 T0 = 1_700_000_000_000_000_000
 VECTOR = 'geometry_msgs/msg/Vector3Stamped'
