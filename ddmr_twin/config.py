@@ -338,10 +338,18 @@ def robot_from_mapping(data: Mapping[str, Any], source: str = '<mapping>') -> Ro
                     and not isinstance(value, bool):
                 value = float(value)
             typed[key] = value
+        missing = [f.name for f in fields(cls) if f.name not in typed
+                   and f.default is dataclasses.MISSING
+                   and f.default_factory is dataclasses.MISSING]
+        if missing:
+            raise ConfigError(f'{source}: robot.{group}: missing '
+                              + ', '.join(f'robot.{group}.{m}' for m in missing))
         try:
             kwargs[group] = cls(**typed)
         except TypeError as err:
             raise ConfigError(f'{source}: robot.{group}: {err}') from err
+        except ConfigError as err:
+            raise ConfigError(f'{source}: {err}') from err
     try:
         return RobotParameters(**kwargs)
     except ConfigError as err:
@@ -387,7 +395,10 @@ def _read_yaml(path: Path) -> Any:
     except OSError as err:
         raise ConfigError(f'{path}: cannot read: {err.strerror}') from err
     except yaml.YAMLError as err:
-        raise ConfigError(f'{path}: not valid YAML: {err}') from err
+        mark = getattr(err, 'problem_mark', None)
+        where = f'{path}:{mark.line + 1}:{mark.column + 1}' if mark is not None else str(path)
+        problem = getattr(err, 'problem', None) or str(err)
+        raise ConfigError(f'{where}: not valid YAML: {" ".join(str(problem).split())}') from err
 
 
 def _robot_section(document: Any, source: str, required: bool = True) -> Any:

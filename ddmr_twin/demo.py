@@ -31,31 +31,38 @@ import sys
 import time
 from typing import Sequence
 
+from ddmr_twin.arguments import ArgumentParser, real
+
 COMMAND_RATE = 50.0     # [Hz]
+MAX_DURATION = 160.0    # [s] the S-path of Sec. 5.2
+SATURATED = 0.995       # a drive force this close to the motors' limit is saturated
+SPEED_TOLERANCE = 0.2   # a speed 20 % below the command is "not following"
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='python -m ddmr_twin demo',
         description='Run the twin node in sim mode and drive it along the vineyard S-path '
                     '(real time; the full path takes 160 s).')
     parser.add_argument('--robot', default='archie_junior',
                         help='robot of config/ or a YAML path (default: archie_junior)')
-    parser.add_argument('--duration', type=float, default=None,
-                        help='stop after this many seconds [s] (default: the whole path)')
-    parser.add_argument('--slope-deg', type=float, default=0.0,
-                        help='primary slope theta_2p of the plane [deg] (default 0)')
-    parser.add_argument('--heading-deg', type=float, default=0.0,
+    parser.add_argument('--duration', default=None,
+                        type=real('s', above=0.0, at_most=MAX_DURATION),
+                        help='stop after this many seconds [s] (default: the whole path, '
+                             f'{MAX_DURATION:g} s)')
+    parser.add_argument('--slope-deg', default=0.0,
+                        type=real('deg', at_least=-45.0, at_most=45.0,
+                                  why='the model holds up to 45 deg'),
+                        help='primary slope theta_2p of the plane [deg], -45 to 45 (default 0)')
+    parser.add_argument('--heading-deg', default=0.0,
+                        type=real('deg', at_least=-360.0, at_most=360.0),
                         help='initial heading theta_1i on the plane [deg] (default 0)')
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo; returns the exit status (2 on bad input, 130 on Ctrl-C)."""
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    for name in ('duration', 'slope_deg', 'heading_deg'):
-        value = getattr(args, name)
-        if value is not None and not math.isfinite(value):
-            _parser().error(f'--{name.replace("_", "-")} must be finite')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
     from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
@@ -84,15 +91,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     driver = rclpy.create_node('ddmr_twin_demo_driver', context=context)
     executor = SingleThreadedExecutor(context=context)
     state = {'odom': None, 'peak_force': 0.0, 'min_margin': math.inf, 'margin': math.nan,
-             'force': (0.0, 0.0), 'energy': 0.0}
+             'force': (0.0, 0.0), 'energy': 0.0, 'max_force': max_drive_force(robot),
+             'force_samples': 0, 'saturated': 0, 'margin_samples': 0, 'slipping': 0,
+             'command': 0.0, 'shortfall': (0.0, 0.0, 0.0)}
 
     def on_odom(message):
         state['odom'] = message
+        commanded, actual = state['command'], message.twist.twist.linear.x
+        if abs(commanded) > 0.05 and abs(commanded) - abs(actual) > state['shortfall'][0]:
+            state['shortfall'] = (abs(commanded) - abs(actual), commanded, actual)
 
     def on_wheel(side):
         def store(message):
             force = abs(message.wrench.force.x)
             state['peak_force'] = max(state['peak_force'], force)
+            state['force_samples'] += 1
+            if force >= SATURATED * state['max_force']:
+                state['saturated'] += 1
             forces = list(state['force'])
             forces[side] = message.wrench.force.x
             state['force'] = tuple(forces)
@@ -101,6 +116,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     def on_margin(message):
         state['margin'] = message.vector.z
         state['min_margin'] = min(state['min_margin'], message.vector.z)
+        state['margin_samples'] += 1
+        if message.vector.z < 0.0:
+            state['slipping'] += 1
 
     def on_energy(message):
         state['energy'] = message.vector.y
@@ -133,6 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             message = TwistStamped()
             message.header.stamp = driver.get_clock().now().to_msg()
             message.twist.linear.x = float(path.speed[index])
+            state['command'] = message.twist.linear.x
             message.twist.angular.z = float(path.yaw_rate[index])
             publisher.publish(message)
 
@@ -160,16 +179,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _pose(odom) -> tuple:
+    """(x, y [m], yaw [deg]) rounded for printing: 3, 3 and 1 decimals, never -0.0."""
     q = odom.pose.pose.orientation
-    return odom.pose.pose.position.x, odom.pose.pose.position.y, 2 * math.atan2(q.z, q.w)
+    return (_nz(odom.pose.pose.position.x, 3), _nz(odom.pose.pose.position.y, 3),
+            _nz(math.degrees(2 * math.atan2(q.z, q.w)), 1))
+
+
+def _nz(value: float, digits: int) -> float:
+    """``value`` rounded to ``digits`` decimals, with -0.0 made 0.0 (for printing)."""
+    return round(value, digits) + 0.0
 
 
 def _summary_line(elapsed: float, state: dict) -> str:
     x, y, yaw = _pose(state['odom'])
-    return (f't {elapsed:6.1f} s  pose x {x:7.3f} m y {y:7.3f} m yaw {math.degrees(yaw):7.1f}'
-            f' deg  v {state["odom"].twist.twist.linear.x:5.3f} m/s  drive force '
-            f'{state["force"][0]:7.1f} / {state["force"][1]:7.1f} N (peak '
-            f'{state["peak_force"]:.1f})  traction margin {state["margin"]:.3f}')
+    return (f't {elapsed:6.1f} s  pose x {x:7.3f} m y {y:7.3f} m yaw {yaw:7.1f}'
+            f' deg  v {_nz(state["odom"].twist.twist.linear.x, 3):5.3f} m/s  drive force '
+            f'{_nz(state["force"][0], 1):7.1f} / {_nz(state["force"][1], 1):7.1f} N (peak '
+            f'{state["peak_force"]:.1f})  traction margin {_nz(state["margin"], 3):.3f}')
 
 
 def _final_summary(elapsed: float, state: dict, twin) -> None:
@@ -179,11 +205,43 @@ def _final_summary(elapsed: float, state: dict, twin) -> None:
     x, y, yaw = _pose(state['odom'])
     stats = twin.gate.statistics
     print(f'done after {elapsed:.1f} s: final pose x {x:.3f} m, y {y:.3f} m, yaw '
-          f'{math.degrees(yaw):.1f} deg')
+          f'{yaw:.1f} deg')
     print(f'  peak drive force {state["peak_force"]:.1f} N, smallest traction margin '
-          f'{state["min_margin"]:.3f}, electrical energy {state["energy"]:.0f} J')
+          f'{_nz(state["min_margin"], 3):.3f}, electrical energy {state["energy"]:.0f} J')
     print(f'  cmd_vel: {stats.accepted} accepted, {stats.rejected} rejected, '
           f'{stats.clamped} clamped')
+    for line in verdict(state):
+        print(f'  {line}')
+
+
+def max_drive_force(robot) -> float:
+    """Largest drive force |F1|, |F2| the motors give [N]: peak wheel torque / r1."""
+    return robot.motor.wheel_peak_torque / robot.drive_wheels.radius
+
+
+def verdict(state: dict) -> list:
+    """In words: did the motors saturate, did the wheels slip, did the speed keep up."""
+    lines = []
+    if state['saturated']:
+        share = 100.0 * state['saturated'] / max(1, state['force_samples'])
+        lines.append(f'the motors SATURATED: drive force at their limit of '
+                     f'{state["max_force"]:.0f} N in {share:.0f} % of the samples')
+    if state['slipping']:
+        share = 100.0 * state['slipping'] / max(1, state['margin_samples'])
+        lines.append(f'the drive wheels SLIPPED: drive force above mu N (traction margin '
+                     f'< 0) in {share:.0f} % of the samples')
+    gap, commanded, actual = state['shortfall']
+    if gap > SPEED_TOLERANCE * abs(commanded):
+        lines.append(f'the robot could not follow the path: speed {_f(actual, 3)} m/s '
+                     f'against {_f(commanded, 3)} m/s commanded')
+    if not lines:
+        lines.append('the motors stayed below their limit, the wheels did not slip and the '
+                     'speed followed the command')
+    return lines
+
+
+def _f(value: float, digits: int) -> str:
+    return f'{_nz(value, digits):.{digits}f}'
 
 
 if __name__ == '__main__':

@@ -53,15 +53,15 @@ def test_sensitivity_default_range_table_and_plot(tmp_path, capsys):
     assert 'peak drive [N]' in out and '1.64' in out     # Table 5.7 range printed
     assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     saved = json.loads((tmp_path / 'nico_bot_t6_2L2.json').read_text())
-    assert len(saved['points']) == 13
+    assert len(saved['results']) == 13
 
 
 @pytest.mark.parametrize('argv, message', [
     (['--dimension', 'd7'], "unknown dimension 'd7'"),
     (['--dimension', 'd4', '--values', '0.1,abc'], "'abc' is not a number"),
-    (['--dimension', 'd4', '--values', '0.1,nan'], 'must be finite'),
+    (['--dimension', 'd4', '--values', '0.1,nan'], 'must be a finite number'),
     (['--dimension', 'd4', '--values', '-0.1'], 'robot.casters.trail = -0.1: allowed range'),
-    (['--dimension', 'L1', '--values', '200'], 'L1 = 200'),
+    (['--dimension', 'L1', '--values', '200'], '--values: 200 m: must be <= 100 m'),
     (['--dimension', '2L2', '--values', '0'], 'drive_wheels.track_width'),
 ])
 def test_bad_sensitivity_input_is_a_clear_error(argv, message, capsys, tmp_path):
@@ -80,9 +80,9 @@ def test_bad_sensitivity_input_is_a_clear_error(argv, message, capsys, tmp_path)
     (['sensitivity', '--robot', 'no_such_robot', '--trajectory', '1', '--dimension', 'd1'],
      'no such robot'),
     (['sensitivity', '--robot', 'solidworks_test_vehicle', '--trajectory', '1',
-      '--dimension', 'd1'], 'pass --values'),
+      '--dimension', 'd1'], 'sensitivity with --values'),
     (['table', '--robot', 'archie_junior', '--trajectories', '1,8'], '8 is not one of'),
-    (['table', '--robot', 'archie_junior', '--step', '-1'], 'must be finite and > 0'),
+    (['table', '--robot', 'archie_junior', '--step', '-1'], '--step: -1 m: must be > 0 m'),
     (['no-such-study'], 'invalid choice'),
 ])
 def test_bad_command_line_exits_2(argv, message, capsys, tmp_path):

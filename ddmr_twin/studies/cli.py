@@ -32,9 +32,12 @@ import sys
 import time
 from typing import Sequence
 
+from ddmr_twin.arguments import (ArgumentParser, integer, number_list, output_directory,
+                                 output_file, pop_debug, real, run_guarded)
 from ddmr_twin.errors import DdmrError
 
 PROG = 'python -m ddmr_twin study'
+PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
 
 
 class _Progress:
@@ -86,12 +89,12 @@ def _pct(x: float) -> str:
 def _sensitivity(args) -> int:
     from ddmr_twin.studies import common, plotting
     from ddmr_twin.studies.sensitivity import sweep
+    out = common.output_dir(args.out, 'sensitivity')   # before any work
     robot = _robot(args.robot)
     dim = common.resolve_dimension(args.dimension)
-    values = common.parse_values(args.values) if args.values is not None else None
+    values = [v for group in args.values for v in group] if args.values else None
     result = sweep(robot, args.trajectory, dim, values, workers=args.workers,
                    progress=_Progress('sensitivity', args.quiet))
-    out = common.output_dir(args.out, 'sensitivity')
     stem = f'{robot.name}_t{args.trajectory}_{_safe(dim.name)}'
     files = [common.write_json(out / f'{stem}.json', result.as_dict()),
              common.write_csv(out / f'{stem}.csv',
@@ -138,16 +141,14 @@ def _sweep(args) -> int:
     from ddmr_twin.model.trajectories import TRAJECTORIES
     from ddmr_twin.studies import common, plotting
     from ddmr_twin.studies.sensitivity import full_study
+    out = common.output_dir(args.out, 'sweep')   # before any work
     robot = _robot(args.robot)
-    trajectories = common.parse_int_list(args.trajectories, '--trajectories', TRAJECTORIES) \
-        if args.trajectories else list(TRAJECTORIES)
-    symbols = [common.resolve_dimension(s).name for s in args.dimensions.split(',')] \
-        if args.dimensions else list(common.SYMBOLS)
+    trajectories = args.trajectories or list(TRAJECTORIES)
+    symbols = args.dimensions or list(common.SYMBOLS)
     start = time.monotonic()
     results = full_study(robot, trajectories, symbols, workers=args.workers,
                          progress=_Progress('sweep', args.quiet))
     wall = time.monotonic() - start
-    out = common.output_dir(args.out, 'sweep')
     files = [common.write_json(out / f'{robot.name}.json', {
         'robot': robot.name, 'wall_time_s': wall,
         'results': [r.as_dict() for r in results.values()]})]
@@ -178,12 +179,11 @@ def _table(args) -> int:
     from ddmr_twin.model.trajectories import TRAJECTORIES
     from ddmr_twin.studies import common, plotting
     from ddmr_twin.studies.table import summary_table
+    out = common.output_dir(args.out, 'table')   # before any work
     robot = _robot(args.robot)
-    trajectories = common.parse_int_list(args.trajectories, '--trajectories', TRAJECTORIES) \
-        if args.trajectories else list(TRAJECTORIES)
+    trajectories = args.trajectories or list(TRAJECTORIES)
     table = summary_table(robot, trajectories, args.step, workers=args.workers,
                           progress=_Progress('table', args.quiet))
-    out = common.output_dir(args.out, 'table')
     files = [common.write_json(out / f'{robot.name}.json', table.as_dict())]
     csv_rows = []
     for figure in common.FIGURES:
@@ -233,10 +233,10 @@ def _table(args) -> int:
 def _compare_scale(args) -> int:
     from ddmr_twin.studies import common, plotting
     from ddmr_twin.studies.compare_scale import AXIS_LABELS, compare_scale
+    out = common.output_dir(args.out, 'compare-scale')   # before any work
     large, small = _robot(args.large), _robot(args.small)
     result = compare_scale(large, small, args.trajectory, workers=args.workers,
                            progress=_Progress('compare-scale', args.quiet))
-    out = common.output_dir(args.out, 'compare-scale')
     data = {'large': large.name, 'small': small.name, 'trajectory': result['trajectory'],
             'influence': result['influence'], 'curves': {}}
     csv_rows = []
@@ -279,8 +279,8 @@ def _compare_scale(args) -> int:
 
 def _stability(args) -> int:
     from ddmr_twin.studies import common, plotting, stability
+    out = common.output_dir(args.out, 'stability')   # before any work
     robot = _robot(args.robot)
-    out = common.output_dir(args.out, 'stability')
     files, data = [], {'robot': robot.name}
     ref = stability.reference_distance(robot)
     data['reference_distance_L1_0'] = ref
@@ -348,9 +348,9 @@ def _stability(args) -> int:
 
 def _chassis(args) -> int:
     from ddmr_twin.studies import chassis, common, plotting
+    out = common.output_dir(args.out, 'chassis')   # before any work
     robot = _robot(args.robot)
     runs = [chassis.run_test(robot, t, duration=args.duration) for t in chassis.TESTS]
-    out = common.output_dir(args.out, 'chassis')
     rows = [[d4] + sum(([r.max_splay_force[i], r.min_splay_force[i]] for r in runs), [])
             for i, d4 in enumerate(runs[0].trails)]
     header = ['d4 [m]']
@@ -393,9 +393,9 @@ def _chassis(args) -> int:
 
 def _inertia(args) -> int:
     from ddmr_twin.studies import common, inertia, plotting
+    out = common.output_dir(args.out, 'inertia')   # before any work
     robot = _robot(args.robot)
     runs = [inertia.run_table(robot, t, duration=args.duration) for t in inertia.TABLES]
-    out = common.output_dir(args.out, 'inertia')
     for r in runs:
         rows = [list(row) + [f] for row, f in zip(r.rows, r.peak_drive_force)]
         print(common.format_table(['2L2 [m]', '2L3 [m]', 'd1 [m]', 'I_G [kg m^2]', 'M_G [kg]',
@@ -426,9 +426,9 @@ def _inertia(args) -> int:
 
 def _case_study(args) -> int:
     from ddmr_twin.studies import case_study, common, plotting
+    out = common.output_dir(args.out, 'case-study')   # before any work
     robot = case_study.case_robot(_robot(args.robot), args.friction, args.efficiency)
     runs = [case_study.run_trajectory(robot, n) for n in case_study.TRAJECTORIES]
-    out = common.output_dir(args.out, 'case-study')
     nominal, maximum = case_study.motor_forces(robot)
     print(f'{robot.name}: mu = {args.friction:g}, drivetrain efficiency {args.efficiency:g}; '
           f'motor force at the wheel: nominal {nominal:.0f} N, maximum {maximum:.0f} N')
@@ -497,10 +497,10 @@ def _case_study(args) -> int:
 def _caster_rig(args) -> int:
     from ddmr_twin.model import RIG_CONFIGURATIONS, RIG_SPEEDS
     from ddmr_twin.studies import caster_rig, common, plotting
+    out = common.output_dir(args.out, 'caster-rig')   # before any work
     series_config = caster_rig.TIME_SERIES_CONFIGURATION
     keep = {(series_config, v) for v in RIG_SPEEDS}
     peaks, kept = caster_rig.run_all(initial_deg=args.initial_angle, keep=keep)
-    out = common.output_dir(args.out, 'caster-rig')
     rows = [[p.configuration, p.load, p.trail, p.speed, p.peak_longitudinal_force,
              p.peak_lateral_force, p.duration] for p in peaks]
     header = ['config', 'N_c [N]', 'd4 [m]', 'v [m/s]', 'peak |F9| [N]', 'peak |F11| [N]',
@@ -570,9 +570,9 @@ def _caster_rig(args) -> int:
 
 def _solidworks(args) -> int:
     from ddmr_twin.studies import common, plotting, solidworks
+    out = common.output_dir(args.out, 'solidworks')   # before any work
     robot = _robot(args.robot)
     runs = [solidworks.run_test(robot, n, duration=args.duration) for n in solidworks.TABLE_4_4]
-    out = common.output_dir(args.out, 'solidworks')
     finals = [r.final() for r in runs]
     rows = [[f['test'], f['tau_1'], f['tau_2'], f['theta_1i'], f['theta_2_deg'], f['x1'],
              f['y1'], math.degrees(f['heading_change']), f['forward_speed'], f['yaw_rate']]
@@ -602,37 +602,56 @@ def _solidworks(args) -> int:
 
 # --- parser ------------------------------------------------------------------------------
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'{value}: must be >= 1')
-    return value
+MAX_WORKERS = 64
+MAX_RUN_DURATION = 1000.0       # [s] of a study's run: the motion is held in memory
 
 
-def _positive_float(text: str) -> float:
+def _int_list(option: str, allowed):
+    """Type: ``1,2,7``, each in ``allowed``."""
+    def parse(text: str) -> list:
+        from ddmr_twin.studies.common import parse_int_list
+        try:
+            return parse_int_list(text, option, allowed)
+        except DdmrError as err:
+            raise argparse.ArgumentTypeError(str(err).partition(': ')[2]) from None
+    parse.__name__ = 'list'
+    return parse
+
+
+def _dimension(text: str) -> str:
+    from ddmr_twin.studies.common import resolve_dimension
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'{text}: must be finite and > 0')
-    return value
+        return resolve_dimension(text).name
+    except DdmrError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _dimension_list(text: str) -> list:
+    names = [_dimension(t.strip()) for t in text.split(',') if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected dimensions such as d1,d4')
+    return list(dict.fromkeys(names))
+
+
+def _run_duration(default: float):
+    return real('s', above=0.0, at_most=MAX_RUN_DURATION,
+                why='the whole run is held in memory; the thesis runs last at most 160 s')
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``python -m ddmr_twin study``."""
+    from ddmr_twin.model.trajectories import TRAJECTORIES
     from ddmr_twin.studies.common import default_workers, DIMENSIONS
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument('--out', metavar='DIR', help='results folder (default out/<command>/)')
+    common = ArgumentParser(add_help=False)
+    common.add_argument('--out', metavar='DIR', type=output_directory,
+                        help='results folder, created if needed (default out/<command>/)')
     common.add_argument('--quiet', action='store_true', help='no progress on stderr')
     common.add_argument('--no-plot', action='store_true', help='do not draw the PNG plots')
-    pool = argparse.ArgumentParser(add_help=False)
-    pool.add_argument('--workers', type=_positive_int, default=default_workers(),
+    pool = ArgumentParser(add_help=False)
+    pool.add_argument('--workers', type=integer(at_least=1, at_most=MAX_WORKERS),
+                      default=default_workers(),
                       help='worker processes for the inverse-dynamics runs (default: %(default)s)')
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
+    parser = ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
     sub = parser.add_subparsers(dest='command', metavar='command')
     sub.required = True
 
@@ -642,33 +661,39 @@ def build_parser() -> argparse.ArgumentParser:
         return p
 
     trajectory_choices = range(1, 8)
+    trajectories = _int_list('--trajectories', TRAJECTORIES)
     p = add('sensitivity', _sensitivity, 'Sec. 5.3.1: sweep one dimension along one '
             'trajectory of Table 5.3', pool)
     p.add_argument('--robot', required=True, help='robot name in config/ or a YAML path')
     p.add_argument('--trajectory', type=int, required=True, choices=trajectory_choices,
                    metavar='N', help='Table 5.3 trajectory, 1-7')
-    p.add_argument('--dimension', required=True, metavar='DIM',
+    p.add_argument('--dimension', required=True, metavar='DIM', type=_dimension,
                    help=f'one of {", ".join(DIMENSIONS)} (thesis symbols: L1 positive to the '
                         'right; 2L2 with the caster track unchanged)')
-    p.add_argument('--values', metavar='V1,V2,...',
-                   help='values [m] (default: Table 5.4 for archie_junior, 5.7 for nico_bot)')
+    p.add_argument('--values', metavar='V', nargs='+', action='extend',
+                   type=number_list('m', at_least=-100.0, at_most=100.0, max_count=1000),
+                   help='values [m], as 0.1,0.2,0.3 or 0.1 0.2 0.3 (default: Table 5.4 for '
+                        'archie_junior, 5.7 for nico_bot)')
     p.add_argument('--json', action='store_true', help='print only the JSON document')
-    p.add_argument('--plot', metavar='FILE.png', help='plot file (default in --out)')
+    p.add_argument('--plot', metavar='FILE.png', type=output_file(PLOT_SUFFIXES),
+                   help='plot file (default in --out); its folder must exist')
 
     p = add('sweep', _sweep, 'Sec. 5.3.1: every dimension over its Table 5.4 / 5.7 range on '
             'every trajectory (the full study)', pool)
     p.add_argument('--robot', required=True, help='robot name in config/ or a YAML path')
-    p.add_argument('--trajectories', metavar='1,2,...', help='default: 1-7')
-    p.add_argument('--dimensions', metavar='d1,d3,...', help='default: d1,d3,d4,L1,2L2')
+    p.add_argument('--trajectories', metavar='1,2,...', type=trajectories, help='default: 1-7')
+    p.add_argument('--dimensions', metavar='d1,d3,...', type=_dimension_list,
+                   help='default: d1,d3,d4,L1,2L2')
 
     p = add('table', _table, 'sensitivity summary: each dimension moved by +-step on each '
             'trajectory', pool)
     p.add_argument('--robot', required=True, help='robot name in config/ or a YAML path')
-    p.add_argument('--trajectories', metavar='1,2,...', help='default: 1-7')
-    p.add_argument('--step', type=_positive_float, default=0.2, help='[m] (default 0.2)')
+    p.add_argument('--trajectories', metavar='1,2,...', type=trajectories, help='default: 1-7')
+    p.add_argument('--step', type=real('m', above=0.0, at_most=5.0), default=0.2,
+                   help='change of each dimension [m], in metres, not relative (default 0.2)')
 
     p = add('compare-scale', _compare_scale, 'Sec. 5.3.2: normalised peak-force ratios of a '
-            'large and a small robot', pool)
+            'large and a small robot over the dimension ranges of Tables 5.4 and 5.7', pool)
     p.add_argument('--large', default='archie_junior')
     p.add_argument('--small', default='nico_bot')
     p.add_argument('--trajectory', type=int, choices=trajectory_choices, metavar='N',
@@ -682,48 +707,47 @@ def build_parser() -> argparse.ArgumentParser:
     p = add('chassis', _chassis, 'Sec. 5.4: Table 5.10, worst-case splay/compression '
             'against caster trail')
     p.add_argument('--robot', default='archie_junior')
-    p.add_argument('--duration', type=_positive_float, default=10.0,
-                   help='acceleration run [s] (default 10)')
+    p.add_argument('--duration', type=_run_duration(10.0), default=10.0,
+                   help=f'acceleration run [s] (default 10, at most {MAX_RUN_DURATION:g})')
 
     p = add('inertia', _inertia, 'Sec. 5.5: Tables 5.11/5.12, peak drive force against track '
             'width')
     p.add_argument('--robot', default='archie_junior')
-    p.add_argument('--duration', type=_positive_float, default=106.0,
-                   help='spin run [s] (default 106, as trajectories 6/7)')
+    p.add_argument('--duration', type=_run_duration(106.0), default=106.0,
+                   help='spin run [s] (default 106, as trajectories 6/7; at most '
+                        f'{MAX_RUN_DURATION:g})')
 
     p = add('case-study', _case_study, 'Sec. 5.6: Archie Junior on trajectories 6 and 7 with '
             'mu = 0.37 and 80 %% drivetrain efficiency', pool)
     p.add_argument('--robot', default='archie_junior')
-    p.add_argument('--friction', type=_positive_float, default=0.37, help='mu (default 0.37)')
-    p.add_argument('--efficiency', type=_positive_float, default=0.8,
-                   help='drivetrain efficiency (default 0.8)')
+    p.add_argument('--friction', type=real('', above=0.0, at_most=3.0), default=0.37,
+                   help='tire friction coefficient mu, (0, 3] (default 0.37)')
+    p.add_argument('--efficiency', type=real('', above=0.0, at_most=1.0,
+                                             why='a fraction: 0.8 is 80 %'),
+                   default=0.8, help='drivetrain efficiency, (0, 1] (default 0.8)')
 
     p = add('caster-rig', _caster_rig, 'Sec. 4.1: caster rig, Table 4.1 configurations at the '
             'rig speeds')
-    p.add_argument('--initial-angle', type=float, default=175.0,
-                   help='theta5i [deg] (default 175)')
+    p.add_argument('--initial-angle', type=real('deg', at_least=-360.0, at_most=360.0),
+                   default=175.0, help='theta5i [deg], -360 to 360 (default 175)')
 
     p = add('solidworks', _solidworks, 'Sec. 4.2: Table 4.4 torque tests on the simplified '
             'vehicle')
     p.add_argument('--robot', default='solidworks_test_vehicle')
-    p.add_argument('--duration', type=_positive_float, default=10.0,
-                   help='run [s] (default 10)')
+    p.add_argument('--duration', type=_run_duration(10.0), default=10.0,
+                   help=f'run [s] (default 10, at most {MAX_RUN_DURATION:g})')
     return parser
 
 
+def _run(argv: list) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one study command; returns the exit status (2 on bad input)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    try:
-        return args.func(args)
-    except DdmrError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 2
+    """Run one study command; returns the exit status (2 on bad input, 130 on Ctrl-C)."""
+    argv, debug = pop_debug(sys.argv[1:] if argv is None else argv)
+    return run_guarded(_run, argv, debug=debug)
 
 
 if __name__ == '__main__':

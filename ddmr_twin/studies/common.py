@@ -147,7 +147,8 @@ def default_values(robot: RobotParameters, dimension: Dimension) -> list:
     ranges = TABLE_RANGES.get(robot.name)
     if ranges is None:
         raise ConfigError(f'robot {robot.name!r}: the thesis gives value ranges only for '
-                          f'{" and ".join(TABLE_RANGES)}; pass --values')
+                          f'{" and ".join(TABLE_RANGES)} (for another robot, run study '
+                          'sensitivity with --values)')
     sign = dimension.sign * _SYMBOLS[dimension.symbol][1]   # config alias of L1: -1
     return [sign * v + 0.0 for v in ranges[dimension.symbol]]
 
@@ -268,11 +269,37 @@ def run_trajectory_cases(cases: Sequence[tuple], dt: float = 1e-3, workers: int 
         return results
     context = multiprocessing.get_context('forkserver')
     context.set_forkserver_preload(['ddmr_twin.model'])
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                               initializer=_ignore_interrupts)
+    futures = []
+    try:
         futures = [(task, pool.submit(_summaries, task[2], task[3], dt)) for task in tasks]
         for task, future in futures:
             store(task, future.result())
+    except BaseException:
+        # Ctrl-C (or an error): do not wait for the running chunks, stop the workers now
+        _stop_pool(pool, [future for _, future in futures])
+        raise
+    pool.shutdown()
     return results
+
+
+def _ignore_interrupts() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle (no traceback per worker)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: ProcessPoolExecutor, futures: list) -> None:
+    processes = list((getattr(pool, '_processes', None) or {}).values())
+    for future in futures:
+        future.cancel()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=1.0)
 
 
 # --- output ------------------------------------------------------------------------------

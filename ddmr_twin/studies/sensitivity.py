@@ -72,7 +72,7 @@ class SensitivityResult:
         return {'robot': self.robot, 'trajectory': self.trajectory, 'dimension': self.dimension,
                 'symbol': self.symbol, 'default': self.default,
                 'slope_deg': TRAJECTORY_SLOPES_DEG[self.trajectory],
-                'points': [asdict(p) for p in self.points]}
+                'results': [asdict(p) for p in self.points]}
 
     def column(self, name: str) -> list:
         return [getattr(p, name) for p in self.points]
