@@ -29,7 +29,7 @@ import importlib
 from ddmr_twin.drive.base import DriveInterface, GroundTruth, LoopTiming, WheelStates
 from ddmr_twin.errors import ConfigError
 
-# mode -> 'module:Class'; a later issue fills in the CAN backend behind 'hardware'
+# mode -> 'module:Class' (hardware: ODrive or DBC motor controllers over CAN)
 BACKENDS = {
     'sim': 'ddmr_twin.drive.sim:SimDrive',
     'hardware': 'ddmr_twin.drive.hardware:CanDrive',

@@ -15,7 +15,7 @@
 """
 The drive interface: wheel velocity set-points in, wheel states out.
 
-Sim (:mod:`ddmr_twin.drive.sim`) and hardware (CAN motor controllers, a later issue) both
+Sim (:mod:`ddmr_twin.drive.sim`) and hardware (:mod:`ddmr_twin.drive.hardware`, CAN) both
 implement it; the node only ever talks to this class, so everything downstream of "wheel
 states and torques" (odometry, inverse model, forces, diagnostics) is shared.
 """
@@ -109,3 +109,7 @@ class DriveInterface(abc.ABC):
 
     def clear_fault(self) -> None:
         """Leave the fault state if the cause is gone (default: nothing to clear)."""
+
+    def diagnostic_reports(self) -> list:
+        """Drive-specific statuses (``control.diagnostics.StatusReport``) for /diagnostics."""
+        return []

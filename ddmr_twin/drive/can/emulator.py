@@ -1,0 +1,540 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A robot on the bus without a robot: two emulated motor controllers driving the model.
+
+``python -m ddmr_twin can-emulator --robot nico_bot --interface socketcan --channel vcan0``
+(any python-can interface), or ``-p can.emulator:=true`` in the node (a ``virtual`` bus in
+the node's process). The physics is the sim drive's (:class:`ddmr_twin.drive.sim.SimDrive`,
+un-threaded: PI wheel velocity loops standing in for the controllers' velocity loops, the
+motor limit and the forward model), stepped here at ``physics_rate`` against the wall
+clock. Its robot file may differ from the node's: a "true" robot against the nominal one.
+
+ODrive (0.6 or 0.5 layouts of :mod:`~ddmr_twin.drive.can.odrive`): heartbeat and encoder
+estimates at ODrive's default rates (100 ms, 10 ms), Iq and bus voltage/current cyclic only
+when their rates are set (else on RTR only, as a real ODrive), the axis state machine (IDLE
+-> CLOSED_LOOP_CONTROL on Set_Axis_State, velocity control mode required), errors cleared by
+Clear_Errors, and the watchdog: without Set_Input_Vel for ``watchdog_timeout`` an armed axis
+reports WATCHDOG_TIMER_EXPIRED and goes IDLE. An axis that is not in closed loop holds zero
+speed in the emulation (a real one coasts).
+
+DBC (:mod:`~ddmr_twin.drive.can.dbc`): the command frame's velocity and enable signals, the
+feedback and status messages of the mapping, at ``encoder_rate`` and 10 Hz; without a
+command for ``watchdog_timeout`` the controller reports fault code 5 and holds zero until
+commands return.
+
+Feedback can be degraded: ``noise`` (Gaussian, on the reported velocity [rev/s] and current
+[A]), ``drop_rate`` (probability that a feedback frame is not sent), :meth:`CanEmulator.mute`
+(a motor falls silent for a while), :meth:`CanEmulator.inject_garbage` (malformed, unknown
+and error frames), :meth:`CanEmulator.inject_error` (an axis error). The command line takes
+the same as lines on stdin (``truth``, ``mute left 0.5``, ``garbage``, ``error right``,
+``quit``) and prints the ground truth as JSON lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import signal
+import sys
+import threading
+import time
+
+import can
+from ddmr_twin.drive.can import odrive
+from ddmr_twin.drive.can.settings import CanSettings, create_codec
+from ddmr_twin.drive.can.units import current_from_wheel_torque, motor_revolutions
+from ddmr_twin.errors import ConfigError, HardwareError
+
+TICKS_PER_WAKEUP = 2
+STATUS_RATE = 10.0              # [Hz] DBC status message
+
+
+class _Axis:
+
+    def __init__(self, offset: float) -> None:
+        self.state = odrive.IDLE
+        self.velocity_mode = False
+        self.input_velocity = 0.0   # [rev/s]
+        self.last_input = None      # monotonic time of the last set-point
+        self.error = 0
+        self.offset = offset        # encoder position at wheel angle 0 [rev]
+        self.muted_until = 0.0
+        self.enabled = False        # DBC
+        self.fault = 0              # DBC fault code
+
+    @property
+    def running(self) -> bool:
+        return self.state == odrive.CLOSED_LOOP_CONTROL
+
+
+class CanEmulator:
+    """Two emulated controllers on ``interface``/``channel`` driving the forward model."""
+
+    def __init__(self, robot, interface: str = 'virtual', channel: str = 'ddmr_twin',
+                 settings: CanSettings | None = None, noise: float = 0.0,
+                 drop_rate: float = 0.0, encoder_rate: float = 100.0,
+                 heartbeat_rate: float = 10.0, iq_rate: float = 0.0, bus_rate: float = 0.0,
+                 watchdog_timeout: float = 0.5, physics_rate: float = 1000.0,
+                 controller_bandwidth: float = 10.0, bus_voltage: float = 48.0,
+                 encoder_offsets: tuple = (12.25, -3.5), seed: int = 0,
+                 bus_options: dict | None = None) -> None:
+        for name, value, low, high in (('noise', noise, 0.0, 1e3),
+                                       ('drop_rate', drop_rate, 0.0, 1.0),
+                                       ('encoder_rate', encoder_rate, 1.0, 10000.0),
+                                       ('heartbeat_rate', heartbeat_rate, 0.1, 1000.0),
+                                       ('iq_rate', iq_rate, 0.0, 10000.0),
+                                       ('bus_rate', bus_rate, 0.0, 10000.0),
+                                       ('watchdog_timeout', watchdog_timeout, 0.0, 60.0)):
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ConfigError(f'{name} = {value!r}: allowed range is [{low:g}, {high:g}]')
+        self.robot = robot
+        self.interface = interface
+        self.channel = channel
+        self.settings = settings if settings is not None else CanSettings()
+        self.protocol = self.settings.protocol
+        self.firmware = self.settings.odrive_firmware
+        self.codec = create_codec(self.settings) if self.protocol == 'dbc' else None
+        self.node_ids = tuple(self.settings.node_ids)
+        self.directions = tuple(self.settings.directions)
+        self.noise = noise
+        self.drop_rate = drop_rate
+        self.rates = {'encoder': encoder_rate, 'heartbeat': heartbeat_rate, 'iq': iq_rate,
+                      'bus': bus_rate, 'status': STATUS_RATE}
+        self.watchdog_timeout = watchdog_timeout
+        self.physics_rate = physics_rate
+        self.controller_bandwidth = controller_bandwidth
+        self.bus_voltage = bus_voltage
+        self.bus_options = dict(bus_options or {})
+        self._random = random.Random(seed)
+        self._axes = (_Axis(encoder_offsets[0]), _Axis(encoder_offsets[1]))
+        self._lock = threading.Lock()
+        self._pending = []          # RTR answers: (side, kind)
+        self._sim = None
+        self.bus = None
+        self._thread = None
+        self._running = False
+        self.frames_sent = 0
+        self.commands_received = 0
+        self.send_errors = 0
+
+    # life cycle -------------------------------------------------------------------------
+    def start(self) -> None:
+        from ddmr_twin.drive.sim import SimDrive
+        sim = SimDrive(self.robot, physics_rate=self.physics_rate,
+                       controller_bandwidth=self.controller_bandwidth, threaded=False)
+        sim.open()
+        try:
+            self.bus = can.Bus(interface=self.interface, channel=self.channel,
+                               ignore_config=True, **self.bus_options)
+        except Exception as err:  # noqa: B902 - backends raise CanError, OSError, ...
+            raise HardwareError(f'cannot open the CAN bus: interface {self.interface!r}, '
+                                f'channel {self.channel!r}: {type(err).__name__}: {err}'
+                                ) from err
+        self._sim = sim
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name='ddmr_twin_can_emulator',
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
+
+    # fault injection --------------------------------------------------------------------
+    def mute(self, side: int | None, seconds: float) -> None:
+        """No feedback from ``side`` (None: both) for ``seconds``."""
+        until = time.monotonic() + seconds
+        with self._lock:
+            for index in ((0, 1) if side is None else (side,)):
+                self._axes[index].muted_until = until
+
+    def inject_error(self, side: int, bits: int | None = None) -> None:
+        """Raise an axis error (ODrive: state IDLE; DBC: a fault code)."""
+        with self._lock:
+            axis = self._axes[side]
+            if self.protocol == 'odrive':
+                axis.error |= bits if bits is not None else 0x20   # DRV_FAULT (0.6)
+                axis.state = odrive.IDLE
+            else:
+                axis.fault = bits if bits is not None else 1
+
+    def garbage_frames(self) -> list:
+        """Frames a robust host must drop and count, for the node's ids."""
+        if self.protocol == 'odrive':
+            node = self.node_ids[0]
+            return [
+                can.Message(arbitration_id=odrive.arbitration_id(node, odrive.HEARTBEAT),
+                            is_extended_id=False, data=b'\x01\x02\x03'),
+                can.Message(arbitration_id=odrive.arbitration_id(
+                    node, odrive.GET_ENCODER_ESTIMATES), is_extended_id=False,
+                    data=b'\x00\x00\xc0\x7f\x00\x00\x80\x7f'),          # NaN, +Inf
+                can.Message(arbitration_id=odrive.arbitration_id(node, 0x1E),
+                            is_extended_id=False, data=bytes(8)),         # unknown id
+                can.Message(arbitration_id=0x004, is_error_frame=True, is_extended_id=False,
+                            data=bytes([0, 0x10, 0, 0, 0, 0, 0, 0])),   # error-passive
+            ]
+        frames = []
+        names = self.codec.message_names()
+        message = self.codec.database.get_message_by_name(names['encoder'])
+        frames.append(can.Message(arbitration_id=message.frame_id + self.codec.offsets[0],
+                                  is_extended_id=False, data=b'\x01\x02'))
+        frames.append(can.Message(arbitration_id=0x004, is_error_frame=True,
+                                  is_extended_id=False, data=bytes([0, 0x10, 0, 0, 0, 0, 0, 0])))
+        return frames
+
+    def inject_garbage(self) -> int:
+        frames = self.garbage_frames()
+        for frame in frames:
+            self._send(frame)
+        return len(frames)
+
+    # ground truth -----------------------------------------------------------------------
+    def truth(self) -> dict:
+        """Return the model's state: pose, wheel angles/speeds/torques, controller states."""
+        with self._lock:
+            states = self._sim.read()
+            axes = [{'state': odrive.state_name(a.state), 'error': a.error,
+                     'enabled': a.enabled, 'fault': a.fault} for a in self._axes]
+        truth = states.ground_truth
+        return {'x': truth.x, 'y': truth.y, 'yaw': truth.yaw,
+                'forward_speed': truth.forward_speed, 'yaw_rate': truth.yaw_rate,
+                'wheel_angles': list(states.position), 'wheel_speeds': list(states.velocity),
+                'wheel_torques': list(states.effort), 'axes': axes,
+                'frames_sent': self.frames_sent, 'commands_received': self.commands_received}
+
+    # the loop ---------------------------------------------------------------------------
+    def _send(self, message) -> None:
+        try:
+            self.bus.send(message, timeout=0.0)
+            self.frames_sent += 1
+        except can.CanError:
+            self.send_errors += 1
+
+    def _receive(self) -> None:
+        bus = self.bus
+        while True:
+            try:
+                message = bus.recv(0.0)
+            except can.CanError:
+                return
+            if message is None:
+                return
+            if self.protocol == 'odrive':
+                self._odrive_frame(message)
+            else:
+                self._dbc_frame(message)
+
+    def _odrive_frame(self, message) -> None:
+        if message.is_extended_id or message.is_error_frame:
+            return
+        node, cmd_id = message.arbitration_id >> 5, message.arbitration_id & 0x1F
+        if node not in self.node_ids:
+            return
+        side = self.node_ids.index(node)
+        axis = self._axes[side]
+        if message.is_remote_frame:
+            kind = {odrive.GET_ENCODER_ESTIMATES: 'encoder', odrive.GET_IQ: 'iq',
+                    odrive.GET_BUS_VOLTAGE_CURRENT: 'bus', odrive.HEARTBEAT: 'heartbeat',
+                    odrive.GET_ERROR: 'error'}.get(cmd_id)
+            if kind is not None:
+                self._pending.append((side, kind))
+            return
+        command = odrive.decode_command(bytes(message.data), cmd_id, self.firmware)
+        if command is None:
+            return
+        self.commands_received += 1
+        name, values = command
+        now = time.monotonic()
+        if name == 'input_vel':
+            if math.isfinite(values[0]):
+                axis.input_velocity = values[0]
+                axis.last_input = now
+        elif name == 'controller_mode':
+            axis.velocity_mode = values[0] == odrive.VELOCITY_CONTROL
+        elif name == 'axis_state':
+            if values[0] == odrive.CLOSED_LOOP_CONTROL:
+                if axis.error == 0 and axis.velocity_mode:
+                    axis.state = odrive.CLOSED_LOOP_CONTROL
+                    axis.last_input = now
+                    axis.input_velocity = 0.0
+            elif values[0] == odrive.IDLE:
+                axis.state = odrive.IDLE
+        elif name == 'clear_errors':
+            axis.error = 0
+        elif name == 'estop':
+            axis.error |= 0x2000000 if self.firmware == '0.6' else 0x4000
+            axis.state = odrive.IDLE
+
+    def _dbc_frame(self, message) -> None:
+        if message.is_remote_frame:
+            names = self.codec.message_names()
+            for side, offset in enumerate(self.codec.offsets):
+                for kind, name in names.items():
+                    frame_id = self.codec.database.get_message_by_name(name).frame_id
+                    if message.arbitration_id == frame_id + offset:
+                        self._pending.append((side, name))
+            return
+        command = self.codec.device_decode_command(message)
+        if command is None:
+            return
+        self.commands_received += 1
+        side, velocity, enabled = command
+        axis = self._axes[side]
+        axis.last_input = time.monotonic()
+        if axis.fault == 5:
+            axis.fault = 0
+        axis.enabled = enabled and axis.fault == 0 and math.isfinite(velocity)
+        axis.input_velocity = velocity if axis.enabled else 0.0
+
+    def _loop(self) -> None:
+        period = TICKS_PER_WAKEUP / self.physics_rate
+        next_time = time.monotonic() + period
+        due = {kind: next_time for kind in self.rates}
+        while self._running:
+            delay = next_time - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+            now = time.monotonic()
+            with self._lock:
+                self._receive()
+                self._watchdog(now)
+                setpoints = []
+                for side, axis in enumerate(self._axes):
+                    active = axis.running if self.protocol == 'odrive' else axis.enabled
+                    speed = axis.input_velocity * 2.0 * math.pi / self.robot.motor.gear_ratio
+                    setpoints.append(self.directions[side] * speed if active else 0.0)
+                self._sim.set_wheel_velocities(*setpoints)
+                self._sim.advance(TICKS_PER_WAKEUP)
+                frames = self._feedback(now, due)
+            for frame in frames:
+                self._send(frame)
+            next_time += period
+            if next_time <= now - 0.1:
+                next_time = now + period        # a long stall: resynchronise
+
+    def _watchdog(self, now: float) -> None:
+        if self.watchdog_timeout <= 0.0:
+            return
+        for axis in self._axes:
+            if axis.last_input is None or now - axis.last_input <= self.watchdog_timeout:
+                continue
+            if self.protocol == 'odrive' and axis.running:
+                axis.error |= odrive.WATCHDOG_ERROR[self.firmware]
+                axis.state = odrive.IDLE
+            elif self.protocol == 'dbc' and axis.enabled:
+                axis.fault = 5
+                axis.enabled = False
+                axis.input_velocity = 0.0
+
+    def _feedback(self, now: float, due: dict) -> list:
+        requested = set(self._pending)
+        self._pending.clear()
+        cyclic = set()
+        for kind, rate in self.rates.items():
+            if rate > 0.0 and now >= due[kind]:
+                cyclic.add(kind)
+                due[kind] += 1.0 / rate
+                if due[kind] <= now:
+                    due[kind] = now + 1.0 / rate
+        if not cyclic and not requested:
+            return []
+        states = self._sim.read()
+        motor = self.robot.motor
+        frames = []
+        for side, axis in enumerate(self._axes):
+            if now < axis.muted_until:
+                continue
+            direction = self.directions[side]
+            wheel_speed = states.velocity[side]
+            position = motor_revolutions(states.position[side], motor.gear_ratio,
+                                         direction) + axis.offset
+            velocity = motor_revolutions(wheel_speed, motor.gear_ratio, direction)
+            current = direction * current_from_wheel_torque(motor, side, states.effort[side],
+                                                            wheel_speed)
+            if self.noise > 0.0:
+                velocity += self._random.gauss(0.0, self.noise)
+                current += self._random.gauss(0.0, self.noise)
+            if self.protocol == 'odrive':
+                frames.extend(self._odrive_feedback(side, axis, cyclic, requested, position,
+                                                    velocity, current))
+            else:
+                frames.extend(self._dbc_feedback(side, axis, cyclic, requested, position,
+                                                 velocity, current))
+        if self.drop_rate > 0.0:
+            frames = [f for f in frames if self._random.random() >= self.drop_rate]
+        return frames
+
+    def _odrive_feedback(self, side, axis, cyclic, requested, position, velocity,
+                         current) -> list:
+        node = self.node_ids[side]
+        frames = []
+        if 'encoder' in cyclic or (side, 'encoder') in requested:
+            frames.append(odrive.encoder_estimates(node, position, velocity))
+        if 'iq' in cyclic or (side, 'iq') in requested:
+            frames.append(odrive.iq(node, current, current))
+        if 'bus' in cyclic or (side, 'bus') in requested:
+            frames.append(odrive.bus_voltage_current(node, self.bus_voltage, abs(current)
+                                                     * 0.1))
+        if 'heartbeat' in cyclic or (side, 'heartbeat') in requested:
+            frames.append(odrive.heartbeat(node, axis.error, axis.state, 0, self.firmware,
+                                           motor_error_flag=bool(axis.error)))
+        if (side, 'error') in requested and self.firmware == '0.6':
+            frames.append(odrive.get_error(node, axis.error, axis.error))
+        return frames
+
+    def _dbc_feedback(self, side, axis, cyclic, requested, position, velocity,
+                      current) -> list:
+        names = self.codec.message_names()
+        which = set()
+        if 'encoder' in cyclic:
+            which.update(names.get(k) for k in ('encoder', 'current') if k in names)
+        if 'status' in cyclic:
+            which.update(names.get(k) for k in ('status', 'bus') if k in names)
+        which.update(name for s, name in requested if s == side)
+        if not which:
+            return []
+        return self.codec.device_frames(side, position, velocity, current, axis.fault,
+                                        self.bus_voltage, which)
+
+
+# the command line -------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='python -m ddmr_twin can-emulator',
+        description='A simulated robot on a CAN bus: two motor controllers (ODrive CAN '
+                    'Simple or a DBC-described controller) driving the forward model, '
+                    'answering the twin node in hardware mode as the real controllers would.')
+    parser.add_argument('--robot', default='nico_bot',
+                        help='the "true" robot: name in config/ or a YAML file')
+    parser.add_argument('--interface', default='socketcan', help='python-can interface')
+    parser.add_argument('--channel', default='vcan0', help='python-can channel')
+    parser.add_argument('--protocol', choices=('odrive', 'dbc'), default=None,
+                        help="default odrive (or the parameter file's can.protocol)")
+    parser.add_argument('--firmware', choices=('0.6', '0.5'), default=None,
+                        help='ODrive firmware layouts (default 0.6)')
+    parser.add_argument('--params-file', default=None,
+                        help='take the can.* settings (ids, directions, DBC mapping) from '
+                             'this node parameter file, e.g. config/can_dbc_example.yaml')
+    parser.add_argument('--noise', type=float, default=0.0,
+                        help='Gaussian noise on reported velocity [rev/s] and current [A]')
+    parser.add_argument('--drop-rate', type=float, default=0.0,
+                        help='probability that a feedback frame is not sent (0..1)')
+    parser.add_argument('--encoder-rate', type=float, default=100.0,
+                        help='encoder feedback rate [Hz] (ODrive default 100)')
+    parser.add_argument('--iq-rate', type=float, default=0.0,
+                        help='cyclic Iq rate [Hz] (0: on RTR only, the ODrive default)')
+    parser.add_argument('--bus-rate', type=float, default=0.0,
+                        help='cyclic bus voltage/current rate [Hz] (0: RTR only)')
+    parser.add_argument('--watchdog-timeout', type=float, default=0.5,
+                        help='[s] without set-points an armed axis faults (0: off)')
+    parser.add_argument('--duration', type=float, default=0.0,
+                        help='stop after this [s] (0: until SIGINT/SIGTERM or quit)')
+    parser.add_argument('--seed', type=int, default=0, help='noise and drop seed')
+    return parser
+
+
+def _settings_from_file(path: str | None, protocol: str | None,
+                        firmware: str | None) -> CanSettings:
+    values = {}
+    if path:
+        import yaml
+        from ddmr_twin.drive.can.settings import can_values_from_tree
+        try:
+            with open(path, encoding='utf-8') as stream:
+                tree = yaml.safe_load(stream) or {}
+        except (OSError, yaml.YAMLError) as err:
+            raise ConfigError(f'--params-file {path}: {err}') from None
+        values = can_values_from_tree(tree)
+    if protocol is not None:
+        values['can.protocol'] = protocol
+    if firmware is not None:
+        values['can.odrive.firmware'] = firmware
+    from ddmr_twin.drive.can.settings import can_settings_from_values
+    return can_settings_from_values(values)
+
+
+def main(argv: list | None = None) -> int:
+    """``can-emulator``: run until SIGINT/SIGTERM, ``quit`` on stdin or ``--duration``."""
+    from ddmr_twin.config import load_robot
+    parser = _parser()
+    args = parser.parse_args(argv)
+    for name in ('noise', 'drop_rate', 'encoder_rate', 'iq_rate', 'bus_rate',
+                 'watchdog_timeout', 'duration'):
+        if not math.isfinite(getattr(args, name)):
+            parser.error(f'--{name.replace("_", "-")} must be finite')
+    settings = _settings_from_file(args.params_file, args.protocol, args.firmware)
+    robot = load_robot(args.robot)
+    emulator = CanEmulator(robot, args.interface, args.channel, settings, noise=args.noise,
+                           drop_rate=args.drop_rate, encoder_rate=args.encoder_rate,
+                           iq_rate=args.iq_rate, bus_rate=args.bus_rate,
+                           watchdog_timeout=args.watchdog_timeout, seed=args.seed,
+                           bus_options={'fd': settings.fd} if args.interface in (
+                               'udp_multicast',) else {})
+    done = threading.Event()
+
+    def _stop(signum, frame):
+        done.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    emulator.start()
+    print(json.dumps({'ready': True, 'robot': robot.name, 'protocol': settings.protocol,
+                      'interface': args.interface, 'channel': args.channel}), flush=True)
+    sides = {'left': 0, 'right': 1, 'both': None}
+
+    def _commands():
+        for line in sys.stdin:
+            words = line.split()
+            if not words:
+                continue
+            try:
+                if words[0] == 'truth':
+                    print(json.dumps(emulator.truth()), flush=True)
+                elif words[0] == 'mute':
+                    emulator.mute(sides[words[1]], float(words[2]))
+                elif words[0] == 'garbage':
+                    print(json.dumps({'garbage': emulator.inject_garbage()}), flush=True)
+                elif words[0] == 'error':
+                    emulator.inject_error(sides[words[1]],
+                                          int(words[2], 0) if len(words) > 2 else None)
+                elif words[0] == 'quit':
+                    done.set()
+                    return
+                else:
+                    print(json.dumps({'error': f'unknown command {words[0]!r}'}), flush=True)
+            except (IndexError, KeyError, ValueError) as err:
+                print(json.dumps({'error': f'{line.strip()!r}: {err}'}), flush=True)
+            else:
+                continue
+        else:
+            return              # end of stdin (e.g. /dev/null): keep running
+        done.set()
+
+    threading.Thread(target=_commands, name='can_emulator_stdin', daemon=True).start()
+    try:
+        done.wait(args.duration if args.duration > 0 else None)
+    finally:
+        truth = emulator.truth()
+        emulator.stop()
+    print(json.dumps({'final': truth}), flush=True)
+    return 0

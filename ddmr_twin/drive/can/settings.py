@@ -1,0 +1,181 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The bus and controller settings of hardware mode (the node's ``can.*`` parameters)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+from ddmr_twin.drive.can.dbc import DbcMapping
+from ddmr_twin.errors import ConfigError
+
+PROTOCOLS = ('odrive', 'dbc')
+
+
+def _integer(name: str, value, low: int, high: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(f'{name} = {value!r}: expected an integer in [{low}, {high}]')
+
+
+@dataclass(frozen=True)
+class CanSettings:
+    """Validated ``can.*`` parameters."""
+
+    interface: str = 'socketcan'
+    channel: str = 'can0'
+    bitrate: int = 500000
+    fd: bool = False
+    protocol: str = 'odrive'
+    node_ids: tuple = (0, 1)            # can.left.node_id, can.right.node_id
+    directions: tuple = (1, -1)         # can.left.direction, can.right.direction
+    feedback_timeout: float = 0.1       # [s]
+    odrive_firmware: str = '0.6'        # can.odrive.firmware
+    auto_rearm: bool = False
+    emulator: bool = False              # run the emulator in-process on a virtual bus
+    emulator_robot: str = ''            # '' = the node's robot
+    dbc: DbcMapping = field(default_factory=DbcMapping)
+
+    def __post_init__(self) -> None:
+        if not self.interface:
+            raise ConfigError("can.interface = '': expected a python-can interface name")
+        _integer('can.bitrate', self.bitrate, 1000, 8_000_000)
+        if self.protocol not in PROTOCOLS:
+            raise ConfigError(f"can.protocol = {self.protocol!r}: expected 'odrive' or 'dbc'")
+        for side, name in enumerate(('left', 'right')):
+            _integer(f'can.{name}.node_id', self.node_ids[side], 0, 0x3F)
+            if self.directions[side] not in (1, -1) or isinstance(self.directions[side], bool):
+                raise ConfigError(f'can.{name}.direction = {self.directions[side]!r}: '
+                                  'expected 1 or -1')
+        if self.protocol == 'odrive' and self.node_ids[0] == self.node_ids[1]:
+            raise ConfigError(f'can.left.node_id = can.right.node_id = {self.node_ids[0]}: '
+                              'the two motors need different node ids')
+        if not (isinstance(self.feedback_timeout, (int, float)) and
+                math.isfinite(self.feedback_timeout) and 0.005 <= self.feedback_timeout <= 10):
+            raise ConfigError(f'can.feedback_timeout = {self.feedback_timeout!r}: allowed '
+                              'range is [0.005, 10] s')
+        if self.odrive_firmware not in ('0.6', '0.5'):
+            raise ConfigError(f'can.odrive.firmware = {self.odrive_firmware!r}: expected '
+                              "'0.6' or '0.5'")
+
+    def bus_options(self) -> dict:
+        """Keyword arguments of ``can.Bus`` (besides interface and channel)."""
+        return {'bitrate': self.bitrate, 'fd': self.fd}
+
+
+def create_codec(settings: CanSettings):
+    """Build the host codec of ``settings.protocol`` (its module imported now)."""
+    if settings.protocol == 'odrive':
+        from ddmr_twin.drive.can.odrive import OdriveCodec
+        return OdriveCodec(settings.node_ids, settings.odrive_firmware)
+    from ddmr_twin.drive.can.dbc import DbcCodec
+    return DbcCodec(settings.dbc)
+
+
+#: the node's ``can.*`` parameters: (name, default, description, unit)
+CAN_PARAMETERS = (
+    ('can.interface', 'socketcan', 'python-can interface (socketcan, udp_multicast, virtual, '
+     'pcan, ...)', ''),
+    ('can.channel', 'can0', 'python-can channel (can0, vcan0, a multicast group, ...)', ''),
+    ('can.bitrate', 500000, 'bus bit rate (ignored by virtual buses)', 'bit/s'),
+    ('can.fd', False, 'CAN FD bus', ''),
+    ('can.protocol', 'odrive', "motor controller protocol: 'odrive' (CAN Simple) or 'dbc'", ''),
+    ('can.left.node_id', 0, 'ODrive node id of the left motor (W1)', ''),
+    ('can.right.node_id', 1, 'ODrive node id of the right motor (W2)', ''),
+    ('can.left.direction', 1, 'sign from forward rotation of the left wheel to its '
+     "controller's positive direction (+1 or -1)", ''),
+    ('can.right.direction', -1, 'the same for the right wheel (mirrored mounting: -1)', ''),
+    ('can.feedback_timeout', 0.1, 'a motor without encoder feedback for this is a fault: '
+     'both motors are commanded to zero', 's'),
+    ('can.odrive.firmware', '0.6', "ODrive frame layouts: '0.6' (Pro, S1, Micro) or '0.5' "
+     '(v3.6)', ''),
+    ('can.auto_rearm', False, 'clear a controller fault and re-arm by itself after 1 s '
+     '(false: ~/clear_faults does it)', ''),
+    ('can.emulator', False, 'run the CAN emulator in the node on a virtual bus (no '
+     'hardware)', ''),
+    ('can.emulator_robot', '', "the emulator's robot ('' = the node's robot)", ''),
+    ('can.dbc.file', '', 'DBC file (path, or a name in config/), with can.protocol: dbc', ''),
+    ('can.dbc.left_id_offset', 0, 'added to every frame id of the DBC for the left '
+     'controller', ''),
+    ('can.dbc.right_id_offset', 1, 'the same for the right controller', ''),
+    ('can.dbc.velocity_setpoint', 'MotorCommand.VelocitySetpoint', 'velocity set-point '
+     'signal (Message.Signal)', ''),
+    ('can.dbc.velocity_setpoint_scale', 60.0, 'set-point signal units per motor rev/s (60: '
+     'rpm)', ''),
+    ('can.dbc.enable', 'MotorCommand.Enable', "enable signal of the command message ('' = "
+     'none)', ''),
+    ('can.dbc.position', 'MotorFeedback.EncoderCount', "encoder position signal ('' = "
+     'integrate the velocity)', ''),
+    ('can.dbc.position_unit', 'counts', "'counts' or 'revolutions'", ''),
+    ('can.dbc.counts_per_revolution', 4096.0, 'encoder counts per motor revolution', ''),
+    ('can.dbc.counter_bits', 16, 'width of the wrapping counter (0: no wrap)', ''),
+    ('can.dbc.velocity', 'MotorFeedback.Speed', "velocity signal ('' = differentiate the "
+     'position)', ''),
+    ('can.dbc.velocity_scale', 60.0, 'velocity signal units per motor rev/s (60: rpm)', ''),
+    ('can.dbc.current', 'MotorFeedback.Current', "motor current signal ('' = none)", ''),
+    ('can.dbc.current_scale', 1.0, 'current signal units per ampere', ''),
+    ('can.dbc.fault', 'MotorStatus.Fault', "fault code signal, 0 = none ('' = none)", ''),
+    ('can.dbc.bus_voltage', 'MotorStatus.BusVoltage', "bus voltage signal ('' = none)", ''),
+)
+CAN_DEFAULTS = {name: default for name, default, _, _ in CAN_PARAMETERS}
+
+
+def can_values_from_tree(tree: dict) -> dict:
+    """Collect the ``can.*`` values of a ROS 2 parameter file tree."""
+    values = {}
+
+    def walk(node, prefix):
+        for key, value in node.items():
+            name = f'{prefix}.{key}'
+            if isinstance(value, dict):
+                walk(value, name)
+            elif name in CAN_DEFAULTS:
+                values[name] = value
+
+    for section in (tree or {}).values():
+        parameters = section.get('ros__parameters', {}) if isinstance(section, dict) else {}
+        if isinstance(parameters.get('can'), dict):
+            walk(parameters['can'], 'can')
+    return values
+
+
+def can_settings_from_values(values: dict) -> CanSettings:
+    """Build CanSettings from ``can.*`` values (missing ones take their defaults)."""
+    merged = dict(CAN_DEFAULTS)
+    merged.update({k: v for k, v in values.items() if k in CAN_DEFAULTS})
+    for name, value in merged.items():
+        default = CAN_DEFAULTS[name]
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f'{name} = {value!r}: expected true or false')
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                raise ConfigError(f'{name} = {value!r}: expected a string')
+        elif isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f'{name} = {value!r}: expected a number')
+            merged[name] = float(value)
+        elif isinstance(value, float) and value.is_integer():
+            merged[name] = int(value)
+    dbc = DbcMapping(**{name[len('can.dbc.'):]: value for name, value in merged.items()
+                        if name.startswith('can.dbc.')})
+    return CanSettings(
+        interface=merged['can.interface'], channel=merged['can.channel'],
+        bitrate=merged['can.bitrate'], fd=merged['can.fd'], protocol=merged['can.protocol'],
+        node_ids=(merged['can.left.node_id'], merged['can.right.node_id']),
+        directions=(merged['can.left.direction'], merged['can.right.direction']),
+        feedback_timeout=merged['can.feedback_timeout'],
+        odrive_firmware=merged['can.odrive.firmware'], auto_rearm=merged['can.auto_rearm'],
+        emulator=merged['can.emulator'], emulator_robot=merged['can.emulator_robot'], dbc=dbc)

@@ -1,0 +1,228 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""CAN codecs on fixed byte strings: ODrive CAN Simple 0.6 / 0.5 and the shipped DBC."""
+
+import math
+import struct
+import subprocess
+import sys
+
+import can
+from ddmr_twin.config import load_robot
+from ddmr_twin.drive.can import odrive
+from ddmr_twin.drive.can.codec import BusFeedback, CurrentFeedback, EncoderFeedback, \
+    MalformedFrame, StatusFeedback, UnexpectedFrame
+from ddmr_twin.drive.can.dbc import DbcCodec, DbcMapping
+from ddmr_twin.drive.can.settings import can_settings_from_values, CanSettings
+from ddmr_twin.drive.can.units import current_from_wheel_torque, wheel_torque_from_current
+from ddmr_twin.errors import ConfigError
+import pytest
+
+
+def frame(arbitration_id, data, **kw):
+    return can.Message(arbitration_id=arbitration_id, is_extended_id=False, data=data, **kw)
+
+
+def test_codecs_and_transport_import_neither_ros_nor_the_model():
+    code = ('import sys\n'
+            'import ddmr_twin.drive.can.odrive, ddmr_twin.drive.can.dbc\n'
+            'import ddmr_twin.drive.can.transport, ddmr_twin.drive.can.settings\n'
+            'bad = [m for m in sys.modules if m == "rclpy" or m.startswith("ddmr_twin.model")]\n'
+            'print(bad)\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            check=True)
+    assert result.stdout.strip() == '[]'
+
+
+# ODrive 0.6: ids and byte layouts of can_simple_messages.hpp ---------------------------------
+def test_odrive_ids_are_node_id_shifted_by_five_or_command_id():
+    assert odrive.arbitration_id(1, 0x0C) == 0x2C          # the ODrive docs' example
+    assert odrive.set_input_vel(3, 1.0).arbitration_id == 3 << 5 | 0x0D
+
+
+def test_odrive_06_command_frames_byte_for_byte():
+    assert bytes(odrive.set_input_vel(0, 1.5, 0.25).data) == struct.pack('<ff', 1.5, 0.25)
+    assert bytes(odrive.set_input_vel(0, -2.0).data).hex() == '000000c000000000'
+    state = odrive.set_axis_state(1, odrive.CLOSED_LOOP_CONTROL)
+    assert state.arbitration_id == 0x27 and bytes(state.data).hex() == '0800000000000000'
+    mode = odrive.set_controller_mode(0)
+    assert mode.arbitration_id == 0x0B and bytes(mode.data).hex() == '0200000001000000'
+    clear = odrive.clear_errors(0)
+    assert clear.arbitration_id == 0x18 and bytes(clear.data) == b'\x00'
+    request = odrive.rtr(1, odrive.GET_IQ)
+    assert request.is_remote_frame and request.arbitration_id == 0x34 and request.dlc == 8
+
+
+def test_odrive_05_layouts_differ_where_the_firmware_differs():
+    assert bytes(odrive.set_axis_state(0, 1, '0.5').data).hex() == '01000000'
+    assert bytes(odrive.clear_errors(0, '0.5').data) == b''
+    codec = odrive.OdriveCodec((0, 1), '0.5')
+    # 0.5 heartbeat: u32 error, u8 state, then the motor/encoder/controller error flags
+    beat = codec.decode(frame(0x21, bytes.fromhex('000800000801' + '0000')))
+    assert beat == StatusFeedback(1, 'CLOSED_LOOP_CONTROL', True,
+                                  ('WATCHDOG_TIMER_EXPIRED',), 0x800)
+
+
+def test_odrive_06_feedback_decodes_from_fixed_bytes():
+    codec = odrive.OdriveCodec((0, 1))
+    encoder = codec.decode(frame(0x09, bytes.fromhex('0000204100002040')))   # 10.0, 2.5
+    assert encoder == EncoderFeedback(0, 10.0, 2.5)
+    current = codec.decode(frame(0x34, struct.pack('<ff', 3.0, -1.5)))
+    assert current == CurrentFeedback(1, -1.5, 3.0)
+    bus = codec.decode(frame(0x17, struct.pack('<ff', 48.0, 2.0)))
+    assert bus == BusFeedback(0, 48.0, 2.0)
+    # axis error DRV_FAULT | WATCHDOG_TIMER_EXPIRED, state IDLE, procedure result 0
+    beat = codec.decode(frame(0x01, bytes.fromhex('2000000101000000')))
+    assert beat.state == 'IDLE' and not beat.running
+    assert beat.errors == ('DRV_FAULT', 'WATCHDOG_TIMER_EXPIRED')
+    assert codec.decode(frame(0x21, bytes.fromhex('0000000008000000'))).running
+
+
+@pytest.mark.parametrize('message, error', [
+    (frame(0x01, b'\x01\x02\x03'), MalformedFrame),                          # short
+    (frame(0x09, bytes(9)[:8] + b''), None),                                 # zeros: fine
+    (frame(0x09, bytes.fromhex('0000c07f00000000')), MalformedFrame),        # NaN position
+    (frame(0x14, bytes.fromhex('000000000000807f')), MalformedFrame),        # +Inf Iq
+    (frame(0x09, bytes(12)), MalformedFrame),                                # too long
+    (frame(0x1E, bytes(8)), UnexpectedFrame),                                # unknown cmd
+])
+def test_odrive_malformed_and_unknown_frames_raise(message, error):
+    codec = odrive.OdriveCodec((0, 1))
+    if error is None:
+        assert codec.decode(message) == EncoderFeedback(0, 0.0, 0.0)
+    else:
+        with pytest.raises(error):
+            codec.decode(message)
+
+
+def test_odrive_host_commands_rtr_other_nodes_and_error_frames_are_not_feedback():
+    codec = odrive.OdriveCodec((0, 1))
+    assert codec.decode(odrive.set_input_vel(0, 1.0)) is None               # own echo
+    assert codec.decode(odrive.rtr(1, odrive.GET_IQ)) is None               # a request
+    assert codec.decode(frame(5 << 5 | 0x09, bytes(8))) is None              # another node
+    assert codec.decode(can.Message(arbitration_id=0x4, is_error_frame=True)) is None
+    assert codec.decode(frame(0x03, bytes(8))) is None                       # Get_Error: known
+
+
+def test_odrive_round_trip_through_the_device_encoders():
+    codec = odrive.OdriveCodec((4, 7))
+    assert codec.decode(odrive.encoder_estimates(7, -123.25, 4.5)) == \
+        EncoderFeedback(1, -123.25, 4.5)
+    assert codec.decode(odrive.iq(4, 1.0, 2.0)) == CurrentFeedback(0, 2.0, 1.0)
+    name, values = odrive.decode_command(bytes(codec.velocity_command(1, 3.5).data),
+                                         odrive.SET_INPUT_VEL)
+    assert name == 'input_vel' and values == (3.5, 0.0)
+    frames = codec.activation(0)
+    assert [f.arbitration_id & 0x1F for f in frames] == [0x0B, 0x07]
+    assert [f.arbitration_id & 0x1F for f in codec.deactivation(1)] == [0x07]
+
+
+def test_odrive_configuration_errors_name_the_parameter():
+    with pytest.raises(ConfigError, match='can.odrive.firmware'):
+        odrive.OdriveCodec((0, 1), '0.4')
+    with pytest.raises(ConfigError, match='can.right.node_id'):
+        odrive.OdriveCodec((0, 64))
+    with pytest.raises(ConfigError, match='different node ids'):
+        odrive.OdriveCodec((2, 2))
+
+
+# DBC --------------------------------------------------------------------------------------
+def dbc_codec(**changes):
+    return DbcCodec(DbcMapping(file='generic_motor_controller.dbc', **changes))
+
+
+def test_dbc_feedback_from_fixed_bytes():
+    codec = dbc_codec()
+    # EncoderCount 0x0800 = 2048 counts = 0.5 rev; Speed -600 * 0.1 = -60 rpm = -1 rev/s;
+    # Current 125 * 0.01 = 1.25 A
+    encoder, current = codec.decode(frame(0x111, bytes.fromhex('0008a8fd7d000000'),
+                                          timestamp=1.0))
+    assert encoder == EncoderFeedback(1, 0.5, -1.0)
+    assert current == CurrentFeedback(1, 1.25)
+    status, bus = codec.decode(frame(0x120, bytes.fromhex('0201c012' + '00000000')))
+    assert status.errors == ('OVER_TEMPERATURE',) and not status.running
+    assert bus.voltage == pytest.approx(48.0)
+    assert codec.decode(frame(0x130, bytes(8))) is None                       # not ours
+
+
+def test_dbc_counter_unwraps_in_both_directions():
+    codec = dbc_codec()
+    payload = lambda count: struct.pack('<HhhH', count, 0, 0, 0)  # noqa: E731
+    counts = [65000, 65500, 200, 900, 100, 65300, 64000]            # across the wrap, both ways
+    positions = [codec.decode(frame(0x110, payload(c)))[0].position for c in counts]
+    expected = [65000, 65500, 65736, 66436, 65636, 65300, 64000]
+    assert positions == pytest.approx([e / 4096.0 for e in expected], abs=1e-12)
+
+
+def test_dbc_command_encoding_and_the_emulator_side_round_trip():
+    codec = dbc_codec()
+    command = codec.velocity_command(1, 2.0)                # 2 rev/s = 120 rpm = 12000 raw
+    assert command.arbitration_id == 0x101
+    assert bytes(command.data) == struct.pack('<iB3x', 12000, 1)
+    assert codec.device_decode_command(command) == (1, pytest.approx(2.0), True)
+    stop = codec.deactivation(0)[0]
+    assert codec.device_decode_command(stop) == (0, 0.0, False)
+    frames = codec.device_frames(0, position=17.25, velocity=-3.0, current=-2.5, fault=0)
+    decoded = [codec.decode(f) for f in frames]
+    encoder, current = decoded[0]
+    # 17.25 rev = 70656 counts, wrapped to 5120: the first reading is 1.25 rev
+    assert encoder.position == pytest.approx(1.25) and encoder.velocity == pytest.approx(-3.0)
+    assert current.current == pytest.approx(-2.5)
+    assert decoded[1][0].running
+
+
+def test_dbc_malformed_frames_and_bad_mappings():
+    codec = dbc_codec()
+    with pytest.raises(MalformedFrame):
+        codec.decode(frame(0x110, b'\x01\x02'))
+    with pytest.raises(ConfigError, match='can.dbc.velocity'):
+        dbc_codec(velocity='MotorFeedback.NoSuchSignal')
+    with pytest.raises(ConfigError, match='can.dbc.file'):
+        DbcCodec(DbcMapping(file='no_such_file.dbc'))
+    with pytest.raises(ConfigError, match='position_unit'):
+        DbcMapping(position_unit='furlongs')
+
+
+def test_dbc_without_position_integrates_the_velocity_with_frame_timestamps():
+    codec = dbc_codec(position='')
+    speed = lambda rpm: struct.pack('<Hhh2x', 0, int(rpm * 10), 0)  # noqa: E731
+    codec.decode(frame(0x110, speed(60.0), timestamp=10.0))
+    encoder = codec.decode(frame(0x110, speed(60.0), timestamp=10.5))[0]
+    assert encoder.position == pytest.approx(0.5)          # 1 rev/s for 0.5 s
+
+
+# settings and the torque formula -----------------------------------------------------------
+def test_can_settings_validation_names_the_parameter():
+    with pytest.raises(ConfigError, match='can.left.direction'):
+        can_settings_from_values({'can.left.direction': 2})
+    with pytest.raises(ConfigError, match='can.protocol'):
+        can_settings_from_values({'can.protocol': 'canopen'})
+    with pytest.raises(ConfigError, match='can.feedback_timeout'):
+        can_settings_from_values({'can.feedback_timeout': 0.0})
+    assert can_settings_from_values({}) == CanSettings()
+
+
+def test_wheel_torque_formula_and_its_inverse():
+    motor = load_robot('nico_bot').motor
+    # tau = G eta k_t (I - I0 sgn w): 30 * 0.85 * 0.05 * (10 - 2.55) for the left motor
+    assert wheel_torque_from_current(motor, 0, 10.0, 1.0) == pytest.approx(
+        30 * 0.85 * 0.05 * (10.0 - 2.55))
+    assert wheel_torque_from_current(motor, 1, -10.0, -1.0) == pytest.approx(
+        30 * 0.85 * 0.05 * (-10.0 + 2.75))
+    assert wheel_torque_from_current(motor, 0, 1.0, 0.0) == pytest.approx(30 * 0.85 * 0.05)
+    for torque, speed in ((5.0, 2.0), (-3.0, 2.0), (4.0, -1.0), (0.0, 0.0)):
+        current = current_from_wheel_torque(motor, 1, torque, speed)
+        assert wheel_torque_from_current(motor, 1, current, speed) == pytest.approx(torque)
+    assert math.isfinite(current)

@@ -1,0 +1,279 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The transport and CanDrive on python-can's ``virtual`` bus against the CAN emulator.
+
+Real buses and real frames, in one process: every fault goes through the bus (a muted
+controller, garbage frames, a peer whose receive queue is full, an axis error).
+"""
+
+import itertools
+import math
+import struct
+import threading
+import time
+
+import can
+from ddmr_twin.config import load_robot
+from ddmr_twin.control.diagnostics import DiagnosticLevel
+from ddmr_twin.drive.can import odrive
+from ddmr_twin.drive.can.emulator import CanEmulator
+from ddmr_twin.drive.can.settings import CanSettings
+from ddmr_twin.drive.can.transport import CanTransport
+from ddmr_twin.drive.hardware import CanDrive
+from ddmr_twin.errors import HardwareError
+import pytest
+
+ROBOT = load_robot('nico_bot')
+_channels = itertools.count()
+
+
+def channel() -> str:
+    return f'test_can_drive_{next(_channels)}'
+
+
+def wait_for(predicate, timeout: float = 3.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+class Rig:
+    """An emulator and a CanDrive on one virtual channel."""
+
+    def __init__(self, settings=None, **emulator_options) -> None:
+        self.channel = channel()
+        self.settings = settings or CanSettings(interface='virtual', channel=self.channel)
+        if settings is not None:
+            from dataclasses import replace
+            self.settings = replace(settings, interface='virtual', channel=self.channel)
+        self.emulator = CanEmulator(ROBOT, 'virtual', self.channel, self.settings,
+                                    **emulator_options)
+        self.emulator.start()
+        self.drive = CanDrive(ROBOT, self.settings)
+        self.tx = []
+        self.drive.add_frame_tap(lambda direction, m: direction == 'tx' and self.tx.append(m))
+        self.drive.open()
+        self.drive.start()
+
+    def armed(self) -> bool:
+        return all(m.arming == 'armed' for m in self.drive._motors)
+
+    def run(self, left: float, right: float, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.drive.set_wheel_velocities(left, right)
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        self.drive.close()
+        self.emulator.stop()
+
+
+@pytest.fixture
+def rig():
+    rigs = []
+
+    def make(*args, **kwargs):
+        rigs.append(Rig(*args, **kwargs))
+        return rigs[-1]
+    yield make
+    for made in rigs:
+        made.close()
+
+
+# the transport ------------------------------------------------------------------------------
+@pytest.mark.filterwarnings('ignore::pytest.PytestUnhandledThreadExceptionWarning')
+def test_reader_survives_bad_handlers_and_detects_its_own_death_and_stall():
+    name = channel()
+    seen = []
+    block = threading.Event()
+
+    def handler(message):
+        if message.data[0] == 1:
+            raise ValueError('a bad frame')
+        if message.data[0] == 2:
+            block.wait(1.0)         # a handler that hangs: the reader stalls
+        if message.data[0] == 3:
+            raise SystemExit        # not an Exception: the thread ends
+        seen.append(message.data[0])
+
+    transport = CanTransport('virtual', name, handler)
+    transport.open()
+    peer = can.Bus(interface='virtual', channel=name, ignore_config=True)
+    try:
+        for first in (0, 1, 1, 0):
+            peer.send(can.Message(arbitration_id=0x10, data=[first]))
+        assert wait_for(lambda: len(seen) == 2)
+        assert transport.counters['handler_errors'] == 2 and transport.health() == ''
+        peer.send(can.Message(arbitration_id=0x10, data=[2]))
+        assert wait_for(lambda: 'stalled' in transport.health(), 2.0)
+        block.set()
+        assert wait_for(lambda: transport.health() == '')
+        peer.send(can.Message(arbitration_id=0x10, data=[3]))
+        assert wait_for(lambda: transport.health() == 'CAN reader thread died')
+    finally:
+        peer.shutdown()
+        transport.close()
+
+
+def test_a_bus_that_cannot_be_opened_names_interface_and_channel():
+    with pytest.raises(HardwareError, match="interface 'no_such_interface', channel 'x9'"):
+        CanTransport('no_such_interface', 'x9', lambda m: None).open()
+    drive = CanDrive(ROBOT, CanSettings(interface='socketcan', channel='ddmr_no_such_can'))
+    with pytest.raises(HardwareError, match="'socketcan', channel 'ddmr_no_such_can'"):
+        drive.open()
+    drive.close()
+
+
+# the drive against the emulator ----------------------------------------------------------------
+def test_drive_arms_follows_set_points_and_reads_the_emulated_encoders(rig):
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    r.run(4.0, 2.0, 1.0)
+    states = r.drive.read()
+    truth = r.emulator.truth()
+    # encoder frames every 10 ms: the reading lags the model by at most ~1.5 periods at
+    # <= 4.5 rad/s, plus float32 rounding of ~12 motor revolutions (1e-6 rev)
+    for side in (0, 1):
+        assert states.position[side] == pytest.approx(truth['wheel_angles'][side], abs=0.08)
+        assert states.velocity[side] == pytest.approx(truth['wheel_speeds'][side], abs=0.2)
+        # the torque estimate from Iq inverts the emulator's current exactly (same
+        # formula); the lag between frames and the model bounds the difference
+        assert states.effort[side] == pytest.approx(truth['wheel_torques'][side], abs=1.5)
+    assert states.velocity[0] == pytest.approx(4.0, abs=0.3)
+    assert states.velocity[1] == pytest.approx(2.0, abs=0.3)
+    assert states.fault is None
+    # Iq is not cyclic on a default ODrive: the drive polled it with RTR
+    assert all(m.polls['current'] > 10 for m in r.drive._motors)
+    reports = {report.name: report for report in r.drive.diagnostic_reports()}
+    assert reports['left motor'].value('axis_state') == 'CLOSED_LOOP_CONTROL'
+    assert 'polling Iq' in reports['left motor'].message
+
+
+def test_cyclic_iq_needs_no_polling(rig):
+    r = rig(iq_rate=100.0)
+    assert wait_for(r.armed, 2.0)
+    before = [m.polls['current'] for m in r.drive._motors]
+    r.run(1.0, 1.0, 0.3)
+    assert [m.polls['current'] for m in r.drive._motors] == before
+
+
+def test_feedback_timeout_zeroes_both_motors_and_recovers_by_itself(rig):
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    r.run(3.0, 3.0, 0.3)
+    r.emulator.mute(0, 0.4)
+    assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
+    fault = r.drive.read().fault
+    assert 'left motor (node 0): no encoder feedback' in fault
+    r.tx.clear()
+    r.run(3.0, 3.0, 0.1)
+    velocities = [struct.unpack('<ff', bytes(m.data))[0] for m in r.tx
+                  if m.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
+    assert velocities and all(v == 0.0 for v in velocities)   # no non-zero set-point
+    reports = {report.name: report for report in r.drive.diagnostic_reports()}
+    assert reports['left motor'].level == DiagnosticLevel.ERROR
+    assert wait_for(lambda: r.drive.read().fault is None, 1.5)
+    reports = {report.name: report for report in r.drive.diagnostic_reports()}
+    assert reports['left motor'].level == DiagnosticLevel.WARN
+    assert 'recovering' in reports['left motor'].message
+    r.run(3.0, 3.0, 0.3)
+    assert r.drive.read().velocity[0] > 1.0
+
+
+def test_garbage_frames_are_dropped_and_counted(rig):
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    r.run(2.0, 2.0, 0.2)
+    assert r.emulator.inject_garbage() == 4
+    assert wait_for(lambda: r.drive.counters['unexpected'] == 1 and
+                    r.drive.counters['malformed'] == 2 and
+                    r.drive.transport.counters['error_frames'] == 1, 1.0)
+    assert r.drive.transport.counters['error_passive'] == 1
+    r.run(2.0, 2.0, 0.1)
+    states = r.drive.read()
+    assert all(math.isfinite(v) for v in states.position + states.velocity + states.effort)
+    assert states.fault is None and r.drive.transport.health() == ''
+    report = r.drive.diagnostic_reports()[0]
+    assert report.level == DiagnosticLevel.WARN and report.value('malformed') == '2'
+
+
+def test_send_errors_are_counted_then_an_error_then_recovery(rig):
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    # a peer on the bus whose receive queue holds one frame and is never read: every send
+    # after the first fails (python-can's virtual bus raises CanOperationError)
+    peer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True, rx_queue_size=1)
+    try:
+        assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
+        assert 'CAN send failing' in r.drive.read().fault
+        assert r.drive.transport.counters['send_errors'] >= 5
+    finally:
+        peer.shutdown()
+    assert wait_for(lambda: r.drive.read().fault is None, 1.0)
+
+
+def test_controller_error_is_named_and_cleared_by_clear_fault(rig):
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    r.emulator.inject_error(1)
+    assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
+    assert 'right motor (node 1): IDLE, errors DRV_FAULT' in r.drive.read().fault
+    time.sleep(0.3)
+    assert r.drive.read().fault is not None            # latched: no auto re-arm by default
+    r.drive.clear_fault()
+    assert wait_for(lambda: r.drive.read().fault is None and r.armed(), 2.0)
+
+
+def test_auto_rearm(rig):
+    r = rig(CanSettings(auto_rearm=True))
+    assert wait_for(r.armed, 2.0)
+    r.emulator.inject_error(0)
+    assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
+    assert wait_for(lambda: r.drive.read().fault is None and r.armed(), 3.0)
+    assert r.drive.counters['rearms'] == 1
+
+
+def test_stop_sends_zero_velocity_then_idle(rig):
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    r.run(2.0, 2.0, 0.2)
+    r.tx.clear()
+    r.drive.stop()
+    commands = [(m.arbitration_id >> 5, m.arbitration_id & 0x1F, bytes(m.data)) for m in r.tx]
+    assert commands[-4:] == [
+        (0, odrive.SET_INPUT_VEL, bytes(8)), (1, odrive.SET_INPUT_VEL, bytes(8)),
+        (0, odrive.SET_AXIS_STATE, struct.pack('<I4x', odrive.IDLE)),
+        (1, odrive.SET_AXIS_STATE, struct.pack('<I4x', odrive.IDLE))]
+    assert wait_for(lambda: all(a['state'] == 'IDLE' for a in r.emulator.truth()['axes']))
+
+
+def test_firmware_05_and_the_dbc_controller_drive_too(rig):
+    for settings in (CanSettings(odrive_firmware='0.5'), CanSettings(
+            protocol='dbc', dbc=CanSettings().dbc.__class__(file='generic_motor_controller.dbc'))):
+        r = rig(settings)
+        assert wait_for(r.armed, 2.0)
+        r.run(-3.0, 3.0, 0.6)
+        states = r.drive.read()
+        truth = r.emulator.truth()
+        assert states.fault is None
+        for side in (0, 1):
+            assert states.position[side] == pytest.approx(truth['wheel_angles'][side],
+                                                          abs=0.08)
+        assert states.velocity[0] == pytest.approx(-3.0, abs=0.3)
