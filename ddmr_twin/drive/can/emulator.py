@@ -419,7 +419,9 @@ class CanEmulator:
 
 # the command line -------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from ddmr_twin.arguments import ArgumentParser, real
+
+    parser = ArgumentParser(
         prog='python -m ddmr_twin can-emulator',
         description='A simulated robot on a CAN bus: two motor controllers (ODrive CAN '
                     'Simple or a DBC-described controller) driving the forward model, '
@@ -435,19 +437,26 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--params-file', default=None,
                         help='take the can.* settings (ids, directions, DBC mapping) from '
                              'this node parameter file, e.g. config/can_dbc_example.yaml')
-    parser.add_argument('--noise', type=float, default=0.0,
+    parser.add_argument('--noise', type=real(at_least=0.0, at_most=1e3),
+                        default=0.0,
                         help='Gaussian noise on reported velocity [rev/s] and current [A]')
-    parser.add_argument('--drop-rate', type=float, default=0.0,
+    parser.add_argument('--drop-rate', type=real(at_least=0.0, at_most=1.0),
+                        default=0.0,
                         help='probability that a feedback frame is not sent (0..1)')
-    parser.add_argument('--encoder-rate', type=float, default=100.0,
+    parser.add_argument('--encoder-rate', type=real('Hz', at_least=1.0, at_most=10000.0),
+                        default=100.0,
                         help='encoder feedback rate [Hz] (ODrive default 100)')
-    parser.add_argument('--iq-rate', type=float, default=0.0,
+    parser.add_argument('--iq-rate', type=real('Hz', at_least=0.0, at_most=10000.0),
+                        default=0.0,
                         help='cyclic Iq rate [Hz] (0: on RTR only, the ODrive default)')
-    parser.add_argument('--bus-rate', type=float, default=0.0,
+    parser.add_argument('--bus-rate', type=real('Hz', at_least=0.0, at_most=10000.0),
+                        default=0.0,
                         help='cyclic bus voltage/current rate [Hz] (0: RTR only)')
-    parser.add_argument('--watchdog-timeout', type=float, default=0.5,
+    parser.add_argument('--watchdog-timeout', type=real('s', at_least=0.0, at_most=60.0),
+                        default=0.5,
                         help='[s] without set-points an armed axis faults (0: off)')
-    parser.add_argument('--duration', type=float, default=0.0,
+    parser.add_argument('--duration', type=real('s', at_least=0.0),
+                        default=0.0,
                         help='stop after this [s] (0: until SIGINT/SIGTERM or quit)')
     parser.add_argument('--seed', type=int, default=0, help='noise and drop seed')
     return parser
@@ -478,10 +487,6 @@ def main(argv: list | None = None) -> int:
     from ddmr_twin.config import load_robot
     parser = _parser()
     args = parser.parse_args(argv)
-    for name in ('noise', 'drop_rate', 'encoder_rate', 'iq_rate', 'bus_rate',
-                 'watchdog_timeout', 'duration'):
-        if not math.isfinite(getattr(args, name)):
-            parser.error(f'--{name.replace("_", "-")} must be finite')
     settings = _settings_from_file(args.params_file, args.protocol, args.firmware)
     robot = load_robot(args.robot)
     emulator = CanEmulator(robot, args.interface, args.channel, settings, noise=args.noise,
