@@ -17,9 +17,17 @@ The ddmr_twin ROS 2 node: the digital twin of a DDMR with live force monitoring.
 
 ``ros2 run ddmr_twin twin_node --ros-args --params-file config/archie_junior.yaml`` or
 ``python -m ddmr_twin node --ros-args ...``. A lifecycle node that configures and activates
-itself at start-up (``on_configure`` builds the robot, the drive and the publishers and
-compiles the model; ``on_activate`` starts the drive and the timers; ``on_deactivate`` puts
-the drive in its safe state; ``on_cleanup`` releases it).
+itself at start-up (``autostart: true``; with ``false`` it stays Unconfigured for a lifecycle
+manager). ``on_configure`` builds the robot, the drive and the publishers and compiles the
+model; ``on_activate`` starts the drive and the periodic threads; ``on_deactivate`` puts the
+drive in its safe state; ``on_cleanup`` releases it; ``shutdown`` ends the process. Only an
+active node takes ``cmd_vel``; the command gate is reset on deactivation and activation.
+Invalid transitions are refused (:mod:`ddmr_twin.ros.lifecycle`).
+
+Time: one clock, the node's ROS clock (system time, or ``/clock`` with ``use_sim_time``,
+settable at run time). The command gate, the stamps and the sim drive's physics all follow
+it (:mod:`ddmr_twin.control.clock`); with ``sim.publish_clock`` the simulation is the clock
+and the node publishes it on ``/clock``.
 
 Data flow (everything after the drive is the same in sim and hardware mode)::
 
@@ -44,6 +52,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from ddmr_twin.config import load_robot, robot_from_mapping
 from ddmr_twin.control import CommandGate, DiagnosticsWindow, FilteredDerivative, \
     WheelOdometry
+from ddmr_twin.control.clock import clock_report, RateMeter
 from ddmr_twin.control.diagnostics import command_report, DiagnosticLevel, loop_report, \
     StatusReport
 from ddmr_twin.control.filters import percentile
@@ -51,7 +60,9 @@ from ddmr_twin.drive import create_drive
 from ddmr_twin.errors import ConfigError, DdmrError, ModelError
 from ddmr_twin.model import InverseDynamicsTracker, MotorModel
 from ddmr_twin.model.channels import channel_index
+from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.interface import TOPICS
+from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import NodeSettings, PARAMETER_INDEX, PARAMETERS, \
     settings_from_values
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -65,6 +76,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -79,7 +91,7 @@ MESSAGE_TYPES = {
     'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
 }
 # published by this file (not through the channel table); /tf goes through tf2_ros
-_SPECIAL = ('cmd_vel', '/tf')
+_SPECIAL = ('cmd_vel', '/tf', '/clock')
 
 
 def _stamp(nanoseconds: int) -> TimeMsg:
@@ -109,11 +121,14 @@ class PeriodicThread:
     The node's periodic work (command gate, publishing) runs in such threads, not in rclpy
     timers: every wake-up of rclpy's Python executor rebuilds its wait set over all of the
     node's services and topics, which costs several times the work itself. Publishers are
-    thread-safe; the executor is left with cmd_vel, services and the 1 Hz diagnostics.
+    thread-safe; the executor is left with cmd_vel and the services. The period is steady
+    time divided by ``speed`` (the simulation's real-time factor when it is the clock); the
+    callbacks read the node's clock, so a step over a clock that stood still has dt = 0.
     """
 
-    def __init__(self, name: str, rate: float, callback: Callable[[], None]) -> None:
-        self.period = 1.0 / rate
+    def __init__(self, name: str, rate: float, callback: Callable[[], None],
+                 speed: float = 1.0) -> None:
+        self.period = 1.0 / (rate * speed)
         self.callback = callback
         self._running = True
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
@@ -161,8 +176,12 @@ class TwinNode(LifecycleNode):
         self._command_lock = threading.Lock()     # gate and set-points: cmd_vel vs thread
         self._state_lock = threading.Lock()       # published state vs diagnostics
         self._threads: list = []
+        self._active = False
+        self.autostarted = False
+        self._clock_publisher = None
         self._declare_parameters()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        refuse_invalid_transitions(self)
 
     # parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -206,6 +225,11 @@ class TwinNode(LifecycleNode):
 
     def _on_set_parameters(self, parameters: list) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
+        if changes.get('use_sim_time') is False and self.get_parameter(
+                'sim.publish_clock').value:
+            return SetParametersResult(successful=False, reason='use_sim_time: the node '
+                                       'publishes /clock (sim.publish_clock) and follows it')
+        changes.pop('use_sim_time', None)   # rclpy's TimeSource takes it (both ways)
         for name in changes:
             if name not in PARAMETER_INDEX and not name.startswith('robot.'):
                 return SetParametersResult(successful=False, reason=f'{name}: unknown parameter')
@@ -246,12 +270,36 @@ class TwinNode(LifecycleNode):
 
     # life cycle ------------------------------------------------------------------------
     def startup(self) -> bool:
-        """Configure and activate (what a lifecycle manager would do); False on failure."""
+        """
+        Configure and activate (what a lifecycle manager would do); False on failure.
+
+        With ``autostart: false`` only the parameters are checked (a bad file still stops
+        the node at start-up) and the node stays Unconfigured.
+        """
+        if not self.get_parameter('autostart').value:
+            try:
+                if self.declaration_error is not None:
+                    raise self.declaration_error
+                settings_from_values(self._parameter_values())
+            except ConfigError as err:
+                self.configure_error = err
+                return False
+            self.get_logger().info('autostart: false: Unconfigured, waiting for a lifecycle '
+                                   'manager (~/change_state)')
+            return True
         self.trigger_configure()
         if self.configure_error is not None or self.settings is None:
             return False
         self.trigger_activate()
-        return self.drive is not None and bool(self._twin_timers)
+        self.autostarted = self._active
+        return self.drive is not None and self._active
+
+    def now_ns(self) -> int:
+        """Return the node's clock [ns]: ROS time, or the simulation's when it is the source."""
+        drive = self.drive
+        if drive is not None and getattr(drive, 'is_clock_source', False):
+            return drive.now_ns()
+        return self.get_clock().now().nanoseconds
 
     def on_configure(self, state) -> TransitionCallbackReturn:
         try:
@@ -267,6 +315,14 @@ class TwinNode(LifecycleNode):
         if self.declaration_error is not None:
             raise self.declaration_error
         settings = settings_from_values(self._parameter_values())
+        self.configure_error = None
+        if settings.publish_clock and settings.mode != 'sim':
+            raise ConfigError('sim.publish_clock = True: only in sim mode (mode: '
+                              f'{settings.mode})')
+        if settings.publish_clock and not self.get_parameter('use_sim_time').value:
+            self.set_parameters([Parameter('use_sim_time', value=True)])
+            self.get_logger().info('sim.publish_clock: the node follows its own /clock '
+                                   '(use_sim_time set to true)')
         mapping = self._robot_mapping()
         if mapping is not None:
             robot = robot_from_mapping(mapping, source='parameter robot')
@@ -276,12 +332,17 @@ class TwinNode(LifecycleNode):
         primary, secondary = self._resolve_terrain(settings)
         self.robot = robot.replace(**{'terrain.slope_primary': primary,
                                       'terrain.slope_secondary': secondary})
+        clock_options = {}
+        if settings.mode == 'sim':      # the model follows the node's clock, or is the clock
+            clock_options = {'clock': lambda: self.get_clock().now().nanoseconds,
+                             'real_time_factor': settings.real_time_factor
+                             if settings.publish_clock else 0.0}
         self.drive = create_drive(
             settings.mode, self.robot, physics_rate=settings.physics_rate,
             controller_bandwidth=settings.controller_bandwidth,
             controller_damping=settings.controller_damping,
             initial_heading=settings.initial_heading,
-            lateness_limit=settings.thresholds.loop_lateness_limit)
+            lateness_limit=settings.thresholds.loop_lateness_limit, **clock_options)
         self.drive.open()
         wheels = self.robot.drive_wheels
         self.wheel_radius = wheels.radius
@@ -303,6 +364,8 @@ class TwinNode(LifecycleNode):
         self._energy = [0.0, 0.0]          # mechanical, electrical [J]
         self._last_power = None
         self._model_fault = None
+        self._clock_meter = RateMeter()
+        self._clock_before = None
         self.hardware_id = settings.hardware_id or self.robot.name
         self.settings = settings
         self._create_interfaces()
@@ -349,6 +412,13 @@ class TwinNode(LifecycleNode):
                                                       self._on_cmd_vel, 10,
                                                       event_callbacks=SubscriptionEventCallbacks())
         self._service = self.create_service(Trigger, '~/reset_odometry', self._on_reset_odometry)
+        self._twist_watch = TwistTypeWatch(self._subscription.topic_name,
+                                           settings.use_stamped_vel)
+        self._clock_publisher = None
+        if settings.publish_clock:
+            self._clock_publisher = self.create_publisher(
+                Clock, '/clock', 10, event_callbacks=PublisherEventCallbacks())
+            self._topic_publishers['/clock'] = self._clock_publisher
         self.tf_broadcaster = None
         if settings.enable_odom_tf:
             try:
@@ -375,12 +445,16 @@ class TwinNode(LifecycleNode):
         with self._state_lock:
             self.odometry.update(*start.position, *start.velocity)
             self._last_read_ns = start.stamp_ns
+        with self._command_lock:
+            self.gate.reset()       # nothing heard before activation is applied
+        self._active = True
+        speed = settings.real_time_factor if settings.publish_clock else 1.0
         self._threads = [
-            PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control),
-            PeriodicThread('ddmr_twin_publish', settings.publish_rate, self._on_publish),
-        ]
-        self._twin_timers = [
-            self.create_timer(1.0 / settings.diagnostics_rate, self._on_diagnostics),
+            PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control, speed),
+            PeriodicThread('ddmr_twin_publish', settings.publish_rate, self._on_publish, speed),
+            # diagnostics on the steady clock: they go on when ROS time stands still
+            PeriodicThread('ddmr_twin_diagnostics', settings.diagnostics_rate,
+                           self._on_diagnostics),
         ]
         self.get_logger().info(
             f'{settings.mode} mode, robot {self.robot.name}: physics {settings.physics_rate:g} '
@@ -393,12 +467,15 @@ class TwinNode(LifecycleNode):
             thread.stop()
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._active = False        # deaf from now on
         self._stop_threads()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
         if self.drive is not None:
             self.drive.stop()
+            with self._command_lock:
+                self.gate.reset()
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
@@ -408,9 +485,11 @@ class TwinNode(LifecycleNode):
     def on_shutdown(self, state) -> TransitionCallbackReturn:
         self.on_deactivate(state)
         self._release()
+        end_context_after_response(self)    # Finalized: the process ends
         return TransitionCallbackReturn.SUCCESS
 
     def _release(self) -> None:
+        self._active = False
         self._stop_threads()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
@@ -418,6 +497,7 @@ class TwinNode(LifecycleNode):
         for publisher in self._topic_publishers.values():
             self.destroy_publisher(publisher)
         self._topic_publishers = {}
+        self._clock_publisher = None
         if self._subscription is not None:
             self.destroy_subscription(self._subscription)
             self._subscription = None
@@ -449,16 +529,20 @@ class TwinNode(LifecycleNode):
 
     # callbacks -------------------------------------------------------------------------
     def _on_cmd_vel(self, message) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        if not self._active:        # inactive means deaf (diff_drive_controller too)
+            self.gate.ignore()
+            self.get_logger().warning('cmd_vel ignored: the node is not active',
+                                      throttle_duration_sec=5.0)
+            return
+        now_ns = self.now_ns()
         if isinstance(message, TwistStamped):
             stamp_ns = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
             twist = message.twist
         else:
             stamp_ns, twist = 0, message
-        with self._command_lock:
-            result = self.gate.submit(twist.linear.x, twist.angular.z, now_ns, stamp_ns)
-        if result in ('accepted', 'clamped'):
-            self._on_control()      # apply at once: the latency is one physics tick
+        with self._command_lock:    # applied on the command thread's next step
+            result = self.gate.submit(twist.linear.x, twist.angular.z, now_ns, stamp_ns,
+                                      self._steady_ns())
         if result in ('non_finite', 'absurd'):
             self.get_logger().warning(
                 f'cmd_vel rejected ({result}): linear.x {twist.linear.x}, angular.z '
@@ -467,13 +551,22 @@ class TwinNode(LifecycleNode):
             self.get_logger().warning('stale cmd_vel dropped (older than cmd_vel_timeout)',
                                       throttle_duration_sec=1.0)
 
+    def _steady_ns(self) -> int | None:
+        """Return the steady clock for drives that run in real time whatever ROS time does."""
+        if getattr(self.drive, 'follows_node_clock', False):
+            return None
+        return time.monotonic_ns()
+
     def _on_control(self) -> None:
         """Step the command gate and hand the wheel set-points to the drive."""
         drive = self.drive
         if drive is None:
             return
+        now_ns = self.now_ns()
+        if self._clock_publisher is not None:
+            self.publish('/clock', Clock(clock=_stamp(now_ns)))
         with self._command_lock:    # one writer at a time: set-points stay in order
-            command = self.gate.update(self.get_clock().now().nanoseconds)
+            command = self.gate.update(now_ns, self._steady_ns())
             left = (command.linear - self.half_track * command.angular) / self.wheel_radius
             right = (command.linear + self.half_track * command.angular) / self.wheel_radius
             try:
@@ -628,15 +721,30 @@ class TwinNode(LifecycleNode):
             ('ticks', str(timing.ticks))))
         self._overruns_reported = timing.overruns
         reports.append(loop)
+        reports.append(self._clock_report())
         drive_fault = fault or self._model_fault
         reports.append(StatusReport(
             'drive', DiagnosticLevel.ERROR if drive_fault else DiagnosticLevel.OK,
             drive_fault or f'{settings.mode} drive running', (('mode', settings.mode),)))
         return reports
 
+    def _clock_report(self) -> StatusReport:
+        now, steady = self.now_ns(), time.monotonic_ns()
+        before, self._clock_before = self._clock_before, now
+        source = 'sim' if self._clock_publisher is not None else (
+            '/clock' if self.get_parameter('use_sim_time').value else 'system')
+        return clock_report(source, now, self._clock_meter.sample(now, steady),
+                            self.settings.real_time_factor if source == 'sim' else 1.0,
+                            before is not None and now <= before,
+                            getattr(self.drive, 'clock_skips', 0))
+
     def _on_diagnostics(self) -> None:
+        if self._subscription is not None:
+            for warning in self._twist_watch.check(
+                    self.get_publishers_info_by_topic(self._subscription.topic_name)):
+                self.get_logger().warning(warning)
         array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
+        array.header.stamp = _stamp(self.now_ns())
         for report in self.diagnostic_reports():
             array.status.append(DiagnosticStatus(
                 level=bytes([int(report.level)]), name=f'{self.get_name()}: {report.name}',

@@ -58,7 +58,7 @@ def test_limiter_deceleration_and_jerk():
     limiter.reset(1.0)
     assert limiter.step(0.0, 0.1) == pytest.approx(0.9)         # slowing down: 1 m/s^2
     jerk = SpeedLimiter(AxisLimits(max_jerk=1.0))
-    assert jerk.step(1.0, 0.1) == pytest.approx(1.0 * 2 * 0.01)   # from rest: 2 j dt^2
+    assert jerk.step(1.0, 0.1) == pytest.approx(1.0 * 0.01)   # from rest: j dt^2 (control_toolbox)
 
 
 def test_axis_limits_validation_names_the_parameter():

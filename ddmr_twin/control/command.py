@@ -21,6 +21,24 @@ The command input: validation, staleness, timeout and limits of (v, w) commands.
   commands older than the timeout (counted), and keeps the last good one;
 * ``update`` returns the limited command for now: the last good command while it is fresh,
   zero after ``cmd_vel_timeout`` (the limiter then brakes within the deceleration limits).
+
+Timing follows Jazzy's diff_drive_controller (ros-controls/ros2_controllers, branch jazzy,
+``diff_drive_controller/src/diff_drive_controller.cpp``): the age of a command is counted
+from its header stamp (``update_reference_from_subscribers``: ``time - header.stamp``), a
+zero stamp (and an unstamped ``Twist``) counts from its receipt (the subscription callback
+sets it to ``now()``), ``cmd_vel_timeout`` 0 disables the timeout, and the limiter steps
+once per control period with that period's length (``update_and_write_commands``), however
+often commands arrive: a new command is applied on the next step. All times are one clock,
+the node's (ROS time: system time, or ``/clock`` with ``use_sim_time``). Two guards go
+beyond diff_drive_controller: a stamp from the future counts from its receipt (a clock
+offset between machines cannot keep a command alive), and a clock that jumps back drops the
+last command (the limiter brakes), and one that jumps forward by more than ``MAX_STEP``
+(the first ``/clock`` taking ROS time from 0 to the simulator's time, a bag's clock
+skipping) is a step of dt = 0: the output holds instead of taking the whole gap's change.
+
+For drives that run on the wall clock whatever the ROS clock does (hardware), the node also
+passes a steady clock (``steady_ns``): a command then times out after ``cmd_vel_timeout`` of
+steady time too, so a stalled ``/clock`` cannot keep real motors running.
 """
 
 from __future__ import annotations
@@ -51,6 +69,8 @@ class CommandStatistics:
     clamped: int = 0
     stale_dropped: int = 0
     timeouts: int = 0
+    ignored_inactive: int = 0   # commands received while the node was not active
+    clock_jumps_back: int = 0
 
     @property
     def rejected(self) -> int:
@@ -60,6 +80,8 @@ class CommandStatistics:
 class CommandGate:
     """Validates, times out and limits velocity commands (diff_drive_controller semantics)."""
 
+    MAX_STEP = 1.0      # [s] a longer step is a clock jump (100 control periods at 100 Hz)
+
     def __init__(self, linear: AxisLimits, angular: AxisLimits, timeout: float,
                  absurd_linear: float = 100.0, absurd_angular: float = 100.0) -> None:
         self.linear_limiter = SpeedLimiter(linear)
@@ -68,10 +90,14 @@ class CommandGate:
         self.absurd_linear = float(absurd_linear)
         self.absurd_angular = float(absurd_angular)
         self.statistics = CommandStatistics()
-        self._target = (0.0, 0.0)
-        self._received_ns = None     # receive time of the last good command
-        self._source_stamp_ns = 0
         self._last_update_ns = None
+        self._forget()
+
+    def _forget(self) -> None:
+        self._target = (0.0, 0.0)
+        self._stamp_ns = None        # the last good command's stamp (its age counts from it)
+        self._steady_ns = None       # its receipt on the steady clock (None: not given)
+        self._source_stamp_ns = 0
         self._timed_out = True
 
     def set_limits(self, linear: AxisLimits, angular: AxisLimits, timeout: float) -> None:
@@ -83,11 +109,17 @@ class CommandGate:
     def timed_out(self) -> bool:
         return self._timed_out
 
-    def submit(self, linear: float, angular: float, now_ns: int, stamp_ns: int = 0) -> str:
+    def _too_old(self, age_ns: int) -> bool:
+        return self.timeout > 0.0 and age_ns > self.timeout * 1e9
+
+    def submit(self, linear: float, angular: float, now_ns: int, stamp_ns: int = 0,
+               steady_ns: int | None = None) -> str:
         """
         Offer a command received at ``now_ns`` (stamped ``stamp_ns``, 0 if unstamped).
 
-        Returns ``'accepted'``, ``'clamped'``, ``'non_finite'``, ``'absurd'`` or ``'stale'``.
+        ``steady_ns`` is the receipt time on a steady clock, for the steady timeout (see the
+        module). Returns ``'accepted'``, ``'clamped'``, ``'non_finite'``, ``'absurd'`` or
+        ``'stale'``.
         """
         stats = self.statistics
         if not (math.isfinite(linear) and math.isfinite(angular)):
@@ -96,7 +128,8 @@ class CommandGate:
         if abs(linear) > self.absurd_linear or abs(angular) > self.absurd_angular:
             stats.rejected_absurd += 1
             return 'absurd'
-        if stamp_ns > 0 and now_ns - stamp_ns > self.timeout * 1e9:
+        stamp_ns = now_ns if stamp_ns <= 0 else min(stamp_ns, now_ns)
+        if self._too_old(now_ns - stamp_ns):
             stats.stale_dropped += 1
             return 'stale'
         result = 'accepted'
@@ -108,17 +141,29 @@ class CommandGate:
             result = 'clamped'
         stats.accepted += 1
         self._target = (float(linear), float(angular))
-        self._received_ns = now_ns
-        self._source_stamp_ns = stamp_ns if stamp_ns > 0 else now_ns
+        self._stamp_ns = stamp_ns
+        self._steady_ns = steady_ns
+        self._source_stamp_ns = stamp_ns
         return result
 
-    def update(self, now_ns: int) -> VelocityCommand:
-        """Return the limited command at ``now_ns`` (call at the control rate)."""
-        dt = 0.0 if self._last_update_ns is None else max(0.0, (now_ns - self._last_update_ns)
-                                                          * 1e-9)
+    def update(self, now_ns: int, steady_ns: int | None = None) -> VelocityCommand:
+        """
+        Return the limited command at ``now_ns`` (call once per control period).
+
+        The limiter steps by the time since the last call; a clock that did not advance
+        (dt = 0) holds the output.
+        """
+        if self._last_update_ns is not None and now_ns < self._last_update_ns:
+            self.statistics.clock_jumps_back += 1     # e.g. a looping bag's /clock
+            self._forget()
+            self._last_update_ns = now_ns
+        dt = 0.0 if self._last_update_ns is None else (now_ns - self._last_update_ns) * 1e-9
+        if dt > self.MAX_STEP:
+            dt = 0.0
         self._last_update_ns = now_ns
-        fresh = self._received_ns is not None and \
-            now_ns - self._received_ns <= self.timeout * 1e9
+        fresh = self._stamp_ns is not None and not self._too_old(now_ns - self._stamp_ns)
+        if fresh and steady_ns is not None and self._steady_ns is not None:
+            fresh = not self._too_old(steady_ns - self._steady_ns)
         if not fresh and not self._timed_out:
             self.statistics.timeouts += 1
         self._timed_out = not fresh
@@ -129,8 +174,12 @@ class CommandGate:
                                not fresh)
 
     def reset(self) -> None:
-        """Forget the last command and the limiter memory (e.g. after a drive fault)."""
-        self._target = (0.0, 0.0)
-        self._received_ns = None
+        """Forget the last command and the limiter memory (drive fault, (de)activation)."""
+        self._forget()
+        self._last_update_ns = None
         self.linear_limiter.reset()
         self.angular_limiter.reset()
+
+    def ignore(self) -> None:
+        """Count a command that arrived while the node was not active (it is not used)."""
+        self.statistics.ignored_inactive += 1

@@ -15,15 +15,27 @@
 """
 Velocity, acceleration and jerk limits with the semantics of ros2_control's diff_drive_controller.
 
-As in ``diff_drive_controller/speed_limiter.cpp`` (Jazzy), a limit set to NaN is disabled,
-the jerk limit acts first, then the acceleration limit, then the velocity limit::
+Jazzy's diff_drive_controller (ros-controls/ros2_controllers, branch jazzy,
+``diff_drive_controller/include/diff_drive_controller/speed_limiter.hpp``) delegates to
+``control_toolbox::RateLimiter`` (ros-controls/control_toolbox, branch jazzy,
+``control_toolbox/include/control_toolbox/rate_limiter.hpp``); this module follows that
+file. A limit set to NaN is disabled; the jerk limit acts first, then the acceleration
+limit, then the velocity limit, on the last two outputs v0, v1::
 
-    dv = clamp((v - v0) - (v0 - v1), -max_jerk 2 dt^2, max_jerk 2 dt^2) ...
+    if (dv - dv0) (v - v0) > 0:     (only while the acceleration grows, control_toolbox #240)
+        v = v0 + dv0 + clamp(dv - dv0, -max_jerk dt^2, max_jerk dt^2)
     v = v0 + clamp(v - v0, -max_deceleration dt, max_acceleration dt)   (moving forward)
     v = clamp(v, min_velocity, max_velocity)
 
-Acceleration means speeding up (|v| grows), deceleration slowing down (|v| shrinks), so the
-same limits hold in reverse. ``min_velocity`` NaN means ``-max_velocity``.
+with dv = v - v0 and dv0 = v0 - v1. Acceleration means speeding up (|v| grows),
+deceleration slowing down (|v| shrinks), so the same limits hold in reverse.
+``min_velocity`` NaN means ``-max_velocity``.
+
+A step of length dt = 0 holds the output, as ``RateLimiter::limit`` does (its acceleration
+clamp is then [0, 0]): a clock that does not advance (``use_sim_time`` with a paused or
+absent ``/clock``) cannot make the command jump. Unlike diff_drive_controller, which also
+shifts its two-sample history on such a step, a zero-length step leaves the memory as it
+is, so the jerk limit's acceleration estimate survives it.
 """
 
 from __future__ import annotations
@@ -103,15 +115,23 @@ class SpeedLimiter:
         v0, v1 = self.previous, self.before_previous
         dv = value - v0
         dv0 = v0 - v1
-        bound = self.limits.max_jerk * 2.0 * dt * dt
-        return v0 + dv0 + max(-bound, min(bound, dv - dv0))
+        change = dv - dv0
+        if change * dv <= 0.0:
+            return value        # the acceleration shrinks: no jerk limit (control_toolbox #240)
+        bound = self.limits.max_jerk * dt * dt
+        return v0 + dv0 + max(-bound, min(bound, change))
 
     def step(self, target: float, dt: float) -> float:
-        """Return the limited command for ``target`` after ``dt`` [s] since the last step."""
-        value = float(target)
-        if dt > 0.0:
-            value = self.limit_jerk(value, dt)
-            value = self.limit_acceleration(value, dt)
+        """
+        Return the limited command for ``target`` after ``dt`` [s] since the last step.
+
+        ``dt <= 0`` (the clock did not advance) holds the last output (within the velocity
+        limits, which may have changed) and leaves the memory of the last two outputs alone.
+        """
+        if not dt > 0.0:
+            return self.limit_velocity(self.previous)
+        value = self.limit_jerk(float(target), dt)
+        value = self.limit_acceleration(value, dt)
         value = self.limit_velocity(value)
         self.before_previous, self.previous = self.previous, value
         return value

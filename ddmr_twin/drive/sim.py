@@ -22,11 +22,14 @@ model's wheel angles theta_3, theta_4 exactly.
 
 The loop runs in its own thread with deadline scheduling (``next += period``), not in an
 rclpy timer; one compiled call per tick does the PI loops, the motor limit and the RK4 step.
-The thread wakes every ``TICKS_PER_WAKEUP`` (2) periods and runs that many ticks back to back.
-Every tick advances exactly ``dt`` of model time, so the physics does not depend on the
-scheduling jitter; each wake-up's lateness (actual minus scheduled start) is recorded. The
-wheel states are stamped with the model's clock (the wall-clock start plus model time): a
-late tick delays the data, never its consistency with the stamp.
+The thread wakes every ``TICKS_PER_WAKEUP`` (2) physics periods of the steady clock and
+runs the ticks that are due (:class:`~ddmr_twin.control.clock.ModelPacer`): the model
+follows the node's clock (``clock``: system time, or ``/clock`` with ``use_sim_time``), or,
+with ``real_time_factor`` > 0, it is the clock (the node publishes it on ``/clock``). Every
+tick advances exactly ``dt`` of model time, so the physics does not depend on the scheduling
+jitter; each wake-up's lateness (actual minus scheduled start) is recorded. The wheel states
+are stamped with the model's clock (``epoch + model time``): a late tick delays the data,
+never its consistency with the stamp.
 """
 
 from __future__ import annotations
@@ -35,8 +38,10 @@ import math
 import sys
 import threading
 import time
+from typing import Callable
 
 from ddmr_twin.config import RobotParameters
+from ddmr_twin.control.clock import ModelPacer
 from ddmr_twin.control.filters import Histogram
 from ddmr_twin.control.wheel_controller import pi_step, PIController, wheel_controller_gains
 from ddmr_twin.drive.base import DriveInterface, GroundTruth, LoopTiming, WheelStates
@@ -90,13 +95,18 @@ class SimDrive(DriveInterface):
     """Forward-model robot with PI wheel controllers, running at ``physics_rate`` [Hz]."""
 
     provides_ground_truth = True
+    follows_node_clock = True       # the model's time is the node's clock (see ModelPacer)
 
     def __init__(self, robot: RobotParameters, physics_rate: float = 1000.0,
                  controller_bandwidth: float = 10.0, controller_damping: float = 1.0,
                  initial_heading: float = 0.0, lateness_limit: float = 0.002,
-                 threaded: bool = True) -> None:
+                 threaded: bool = True, clock: Callable[[], int] | None = None,
+                 real_time_factor: float = 0.0) -> None:
         if not (math.isfinite(physics_rate) and 10.0 <= physics_rate <= 10000.0):
             raise ConfigError(f'physics_rate = {physics_rate!r}: allowed range is [10, 10000]')
+        if not (math.isfinite(real_time_factor) and 0.0 <= real_time_factor <= 100.0):
+            raise ConfigError(f'sim.real_time_factor = {real_time_factor!r}: allowed range is '
+                              '(0, 100]')
         self.robot = robot
         self.physics_rate = float(physics_rate)
         self.dt = 1.0 / self.physics_rate
@@ -115,7 +125,11 @@ class SimDrive(DriveInterface):
         self._applied_stamp = 0
         self._torque = (0.0, 0.0)
         self._applied = np.zeros(2)
-        self._epoch_ns = None       # wall-clock ns of model time 0 while the loop runs
+        # the clock: the node's (follow it) or the model's own (real_time_factor > 0)
+        self._pacer = ModelPacer(int(round(1e9 / self.physics_rate)), clock or time.time_ns,
+                                 real_time_factor, max_burst=max(50, int(
+                                     TICKS_PER_WAKEUP * max(real_time_factor, 1.0) * 5)))
+        self._running_clock = False
         self._saturated_steps = 0
         self._fault = None
         self._lateness = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
@@ -163,9 +177,11 @@ class SimDrive(DriveInterface):
             sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         self._running = True
         with self._lock:
-            # the wall-clock time of model time 0: the encoders' acquisition stamps follow
-            # the model's clock, so a late tick does not shift the data against its stamp
-            self._epoch_ns = time.time_ns() - int(round(self._model.time * 1e9))
+            # the encoders' acquisition stamps follow the model's clock, so a late tick does
+            # not shift the data against its stamp
+            clock = self._pacer.clock
+            self._pacer.start(time.monotonic_ns(), clock() if clock is not None else 0)
+            self._running_clock = True
         self._thread = threading.Thread(target=self._loop, name='ddmr_twin_physics',
                                         daemon=True)
         self._thread.start()
@@ -181,7 +197,7 @@ class SimDrive(DriveInterface):
             for controller in self._controllers:
                 controller.reset()
             self._torque = (0.0, 0.0)
-            self._epoch_ns = None       # stopped: stamps are the wall clock again
+            self._running_clock = False     # stopped: stamps are the node's clock again
 
     def close(self) -> None:
         self.stop()
@@ -205,8 +221,7 @@ class SimDrive(DriveInterface):
             torque = self._torque
             saturated = self._saturated_steps
             fault = self._fault
-            stamp_ns = time.time_ns() if self._epoch_ns is None \
-                else self._epoch_ns + int(round(model.time * 1e9))
+            stamp_ns = self._stamp_locked()
         current = tuple(float(self.motor.current_from_wheel_torque(torque[side], side,
                                                                    speeds[side]))
                         for side in (0, 1))
@@ -215,6 +230,27 @@ class SimDrive(DriveInterface):
                             state.drive_energy, samples)
         return WheelStates(stamp_ns, (state.wheel_angle_left, state.wheel_angle_right),
                            speeds, torque, current, saturated, fault, truth)
+
+    def _stamp_locked(self) -> int:
+        pacer = self._pacer
+        if self._running_clock or pacer.is_source:
+            return pacer.stamp_ns()
+        return pacer.now_ns()
+
+    def now_ns(self) -> int:
+        """Return the drive's clock [ns]: the node's clock it follows, or the model's own."""
+        with self._lock:
+            return self._pacer.now_ns()
+
+    @property
+    def is_clock_source(self) -> bool:
+        """Tell whether the model is the clock (``real_time_factor`` > 0)."""
+        return self._pacer.is_source
+
+    @property
+    def clock_skips(self) -> int:
+        """Count the re-anchorings to the clock (a clock jump, or the CPU fell behind)."""
+        return self._pacer.skips
 
     def timing(self) -> LoopTiming:
         with self._lock:
@@ -227,9 +263,7 @@ class SimDrive(DriveInterface):
             if self._fault is not None and self._model is not None:
                 self._model = ForwardModel(self.robot, dt=self.dt,
                                            initial_heading=self.initial_heading)
-                if self._epoch_ns is not None:
-                    self._epoch_ns = time.time_ns()     # the new model starts at time 0
-            self._fault = None
+            self._fault = None      # the drive's clock runs on: the stamps stay continuous
 
     # the physics loop ------------------------------------------------------------------
     def advance(self, steps: int = 1) -> None:
@@ -248,7 +282,7 @@ class SimDrive(DriveInterface):
             elif stamp != self._applied_stamp:
                 self._applied_stamp = stamp
                 if stamp > 0:
-                    self._latency.add((time.time_ns() - stamp) * 1e-9)
+                    self._latency.add((self._pacer.now_ns() - stamp) * 1e-9)
             controllers = self._controllers
             x, p, work, out, method = model.kernel_buffers()
             applied = self._applied
@@ -263,12 +297,15 @@ class SimDrive(DriveInterface):
                     controller.reset()
             self._torque = (float(applied[0]), float(applied[1]))
             model.record_step(*self._torque)
+            self._pacer.advanced()
 
     def _loop(self) -> None:
-        # Wake every TICKS_PER_WAKEUP physics periods and run that many ticks back to back:
-        # each tick is still one dt of model time with the latest set-points, the model runs
-        # at most one period ahead of the wall clock, and the thread sleeps half as often
-        # (each sleep and wake-up costs more CPU than a compiled tick).
+        # Wake every TICKS_PER_WAKEUP physics periods of the steady clock and run the ticks
+        # that are due on the drive's clock (usually TICKS_PER_WAKEUP; more at a real-time
+        # factor above 1 or after a short stall, none while the followed clock stands
+        # still): each tick is still one dt of model time with the latest set-points, and
+        # the thread sleeps half as often as it ticks (each sleep and wake-up costs more CPU
+        # than a compiled tick).
         period_ns = int(round(1e9 / self.physics_rate)) * TICKS_PER_WAKEUP
         limit_ns = self.lateness_limit * 1e9
         next_ns = time.monotonic_ns() + period_ns
@@ -281,10 +318,10 @@ class SimDrive(DriveInterface):
             self._lateness.add(late_ns * 1e-9)
             if late_ns > limit_ns:
                 self._overruns += 1
-            for _ in range(TICKS_PER_WAKEUP):
+            with self._lock:
+                due = self._pacer.due(now)
+            for _ in range(due):
                 self._tick()
             next_ns += period_ns
-            if now - next_ns > 100 * period_ns:
-                with self._lock:     # a long stall: resynchronise, do not race; the
-                    self._epoch_ns += now + period_ns - next_ns   # stamps skip it too
-                next_ns = now + period_ns
+            if next_ns <= now:
+                next_ns = now + period_ns   # late: the pacer catches up, no burst of wake-ups

@@ -156,6 +156,8 @@ TOPICS = (
           'loop timing, drive'),
     Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
           'importable and enable_odom_tf is true'),
+    Topic('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'simulation time, with sim.publish_clock '
+          '(at control_rate of simulated time)', sim_only=True),
 )
 
 SERVICES = (
@@ -175,6 +177,8 @@ DIAGNOSTICS = (
     ('loop timing', 'WARN: physics ticks later than diagnostics.loop_lateness_limit; '
      'lateness and cmd_vel-to-set-point latency p50/p99 [s]'),
     ('drive', 'ERROR: drive fault (safe state: zero set-points)'),
+    ('clock', 'WARN: ROS time stood still over the window (use_sim_time without /clock); '
+     'source (system, /clock, sim), ROS time, real-time factor achieved and target'),
 )
 
 

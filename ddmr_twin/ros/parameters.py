@@ -121,6 +121,14 @@ PARAMETERS = [
                   'counts as an overrun', 's', 1e-5, 1.0, read_only=True),
     ParameterSpec('diagnostics.hardware_id', '', 'hardware_id of the statuses (empty: the '
                   'robot name)', read_only=True),
+    # time and lifecycle (use_sim_time is rclpy's own parameter, settable at run time)
+    ParameterSpec('autostart', True, 'configure and activate at start-up (false: stay '
+                  'Unconfigured for a lifecycle manager)', read_only=True),
+    ParameterSpec('sim.publish_clock', False, 'the simulation is the clock: publish /clock '
+                  '(at control_rate) and use it (sets use_sim_time: true)', read_only=True),
+    ParameterSpec('sim.real_time_factor', 1.0, 'with sim.publish_clock: simulated time per '
+                  'real time, as far as the CPU allows (achieved: /diagnostics clock)', '',
+                  0.01, 100.0, read_only=True),
 ]
 
 PARAMETER_INDEX = {spec.name: spec for spec in PARAMETERS}
@@ -155,6 +163,9 @@ class NodeSettings:
     accel_filter_cutoff: float
     thresholds: DiagnosticThresholds
     hardware_id: str
+    autostart: bool = True
+    publish_clock: bool = False
+    real_time_factor: float = 1.0
 
 
 def _number(values: Mapping[str, Any], name: str) -> float:
@@ -243,4 +254,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
             number('diagnostics.chassis_splay_limit'),
             number('diagnostics.residual_warn'),
             number('diagnostics.loop_lateness_limit')),
-        hardware_id=_text(values, 'diagnostics.hardware_id'))
+        hardware_id=_text(values, 'diagnostics.hardware_id'),
+        autostart=_flag(values, 'autostart'),
+        publish_clock=_flag(values, 'sim.publish_clock'),
+        real_time_factor=number('sim.real_time_factor'))

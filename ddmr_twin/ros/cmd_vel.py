@@ -1,0 +1,62 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+The ``cmd_vel`` type check: one WARN when a publisher sends the other twist type.
+
+A ``geometry_msgs/msg/Twist`` publisher (teleop_twist_keyboard's default) on a
+``TwistStamped`` ``cmd_vel`` (or the reverse) is not matched by DDS: its commands never
+arrive, and nothing says why. :class:`TwistTypeWatch` looks at the publishers of the topic
+in the ROS graph (``Node.get_publishers_info_by_topic``) and returns one warning per
+foreign type, naming both types, the publishing nodes and the parameter that changes ours.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+TWIST = 'geometry_msgs/msg/Twist'
+TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
+
+
+class TwistTypeWatch:
+    """Remembers which foreign types on ``cmd_vel`` were reported (each once)."""
+
+    def __init__(self, topic: str, use_stamped_vel: bool) -> None:
+        self.topic = topic
+        self.use_stamped_vel = use_stamped_vel
+        self.expected = TWIST_STAMPED if use_stamped_vel else TWIST
+        self.reported: set = set()
+
+    def check(self, publishers: Iterable) -> list:
+        """Return the new warnings for ``publishers`` (objects with topic_type, node_name)."""
+        foreign: dict = {}
+        for info in publishers:
+            if info.topic_type != self.expected and info.topic_type not in self.reported:
+                namespace = getattr(info, 'node_namespace', '') or ''
+                name = f"{namespace.rstrip('/')}/{info.node_name}"
+                foreign.setdefault(info.topic_type, []).append(name)
+        warnings = []
+        for kind in sorted(foreign):
+            self.reported.add(kind)
+            other = not self.use_stamped_vel
+            hint = (f'set use_stamped_vel: {str(other).lower()} to take {kind}'
+                    if kind in (TWIST, TWIST_STAMPED) else f'publish {self.expected}')
+            warnings.append(
+                f'{self.topic}: {", ".join(sorted(foreign[kind]))} publishes {kind}, but this '
+                f'node subscribes {self.expected} (use_stamped_vel: '
+                f'{str(self.use_stamped_vel).lower()}): those commands are not received; '
+                f'{hint}')
+        return warnings

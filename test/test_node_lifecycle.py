@@ -1,0 +1,154 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+The node under a lifecycle manager: autostart, transitions by service, inactive means deaf.
+
+Issue 10 items 2 and 3. :class:`LifecycleManager` does what nav2's lifecycle manager (or
+``ros2 lifecycle set``) does: ``lifecycle_msgs/srv/ChangeState`` and ``GetState`` on the
+node's ``~/change_state`` and ``~/get_state``.
+"""
+
+import time
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from nav_msgs.msg import Odometry
+from node_harness import Harness, overrides, start_node_process, STARTUP_TIMEOUT
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+ACCELERATION = 0.1      # [m/s^2] linear.x.max_acceleration (Archie Junior's file value)
+TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
+               'activate': Transition.TRANSITION_ACTIVATE,
+               'deactivate': Transition.TRANSITION_DEACTIVATE,
+               'cleanup': Transition.TRANSITION_CLEANUP}
+
+
+class LifecycleManager:
+    """Drives ``node_name``'s transitions through its lifecycle services."""
+
+    def __init__(self, node, spin_until, node_name: str = '/ddmr_twin') -> None:
+        self.spin_until = spin_until
+        self.change = node.create_client(ChangeState, f'{node_name}/change_state')
+        self.get = node.create_client(GetState, f'{node_name}/get_state')
+
+    def _call(self, client, request, timeout: float = STARTUP_TIMEOUT):
+        assert self.spin_until(lambda: client.service_is_ready(), timeout)
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), 'no response'
+        return future.result()
+
+    def state(self) -> str:
+        return self._call(self.get, GetState.Request()).current_state.label
+
+    def set(self, transition: str) -> bool:  # noqa: A003 - as `ros2 lifecycle set`
+        """Request ``transition`` by id (as nav2 does); shutdown by label (any state)."""
+        request = ChangeState.Request()
+        if transition == 'shutdown':
+            request.transition.label = 'shutdown'
+        else:
+            request.transition.id = TRANSITIONS[transition]
+        return self._call(self.change, request).success
+
+
+def _speed(h) -> float:
+    return h.recorder.last('odom').twist.twist.linear.x
+
+
+def test_lifecycle_manager_brings_the_node_up_and_down():
+    h = Harness(overrides(robot_preset='nico_bot', autostart=False, cmd_vel_timeout=0.5,
+                          linear__x__max_acceleration=ACCELERATION),
+                topics={'odom': Odometry})
+    node = h.node
+    manager = LifecycleManager(h.client, h.spin_until)
+    try:
+        assert h.started, node.configure_error
+        assert manager.state() == 'unconfigured' and node.drive is None
+        assert not manager.set('activate')                  # invalid: refused, no crash
+        assert manager.state() == 'unconfigured'
+        assert manager.set('configure') and manager.state() == 'inactive'
+        # item 3: inactive means deaf (the subscription exists, the commands are dropped)
+        assert h.wait_for_subscriber()
+        h.drive(0.3, 0.0, 0.3)
+        assert node.gate.statistics.ignored_inactive > 0
+        assert node.gate.statistics.accepted == 0
+        assert manager.set('activate') and manager.state() == 'active'
+        h.recorder.clear()
+        h.spin_until(lambda: len(h.recorder.messages.get('odom', [])) > 10, 5.0)
+        assert abs(_speed(h)) < 1e-3                        # nothing heard before applies
+        h.drive(0.3, 0.0, 0.6)
+        before = _speed(h)
+        assert 0.0 < before <= ACCELERATION * 0.6 + 0.005
+        # deactivate while moving, command on while inactive, activate: no jump (the issue
+        # saw 0.06 -> 0.30 m/s in 0.5 s); the limiter restarts from rest
+        assert manager.set('deactivate') and manager.state() == 'inactive'
+        h.drive(0.3, 0.0, 0.3)
+        assert manager.set('activate')
+        h.recorder.clear()
+        h.drive(0.3, 0.0, 0.5)
+        speeds = [m.twist.twist.linear.x for m in h.recorder.messages['odom']]
+        assert max(speeds) <= before + ACCELERATION * 0.5 + 0.005, (before, max(speeds))
+        assert not manager.set('configure')                 # invalid while active
+        assert manager.set('deactivate') and manager.set('cleanup')
+        assert manager.state() == 'unconfigured' and node.drive is None
+        assert manager.set('configure') and manager.state() == 'inactive'   # again
+        assert manager.set('shutdown')
+        # Finalized: the node ends its context (the process would exit)
+        end = time.monotonic() + 5.0
+        while h.context.ok() and time.monotonic() < end:
+            try:
+                h.executor.spin_once(timeout_sec=0.01)
+            except ExternalShutdownException:
+                break
+        assert not h.context.ok()
+        assert node.drive is None
+    finally:
+        h.close()
+
+
+def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
+    # the observed crash: a lifecycle manager's configure to a node that activated itself
+    namespace = '/lifecycle_under_test'
+    process = start_node_process('-p', 'robot_preset:=nico_bot', '-r', f'__ns:={namespace}')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    client = rclpy.create_node('lifecycle_manager', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(client)
+
+    def spin_until(predicate, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and process.poll() is None:
+            if predicate():
+                return True
+            executor.spin_once(timeout_sec=0.02)
+        return predicate()
+    try:
+        manager = LifecycleManager(client, spin_until, f'{namespace}/ddmr_twin')
+        assert spin_until(lambda: manager.state() == 'active', STARTUP_TIMEOUT)
+        assert not manager.set('configure')
+        assert manager.state() == 'active' and process.poll() is None
+        assert manager.set('shutdown')
+        code = process.wait(timeout=10.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        _, err = process.communicate(timeout=10.0)
+        executor.shutdown(timeout_sec=1.0)
+        client.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert code == 0, err
+    assert "'configure' refused" in err and 'autostart: false' in err, err

@@ -1,0 +1,242 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+The node's clock on real topics: use_sim_time with and without /clock, the twin as the clock.
+
+Issue 10 items 1 (one clock: sim time both ways, limits at dt = 0), 4 (the limiter's period
+does not depend on the cmd_vel rate), 11 (Twist on a TwistStamped cmd_vel: one WARN) and 12
+(command age from the stamp). The /clock here is published by the test, so sim time is
+under its control; robot nico_bot (86 kg, quick to settle).
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from node_harness import Harness, overrides, stamp_seconds
+import pytest
+from rcl_interfaces.msg import Log
+import rclpy
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+S = 1_000_000_000
+TOPICS = {'odom': Odometry, '/diagnostics': DiagnosticArray, '/clock': Clock,
+          '/rosout': Log}
+BASE = {'robot_preset': 'nico_bot', 'diagnostics_rate': 10.0, 'publish_rate': 50.0}
+
+
+def _clock_status(array):
+    return next(s for s in array.status if s.name.endswith(': clock'))
+
+
+def _values(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+class SimClock:
+    """The test's /clock: advanced by hand or at a factor of the steady clock."""
+
+    def __init__(self, harness, start_ns: int) -> None:
+        self.harness = harness
+        self.publisher = harness.client.create_publisher(Clock, '/clock', 10)
+        self.now_ns = start_ns
+
+    def publish(self) -> None:
+        message = Clock()
+        message.clock.sec, message.clock.nanosec = divmod(self.now_ns, S)
+        self.publisher.publish(message)
+
+    def run(self, seconds: float, factor: float = 2.0, command=None, rate: float = 20.0):
+        """Advance by ``seconds`` of sim time at ``factor``, sending ``command`` at ``rate``."""
+        h = self.harness
+        end_ns = self.now_ns + int(seconds * S)
+        last, next_command = time.monotonic(), 0.0
+        while self.now_ns < end_ns:
+            now = time.monotonic()
+            self.now_ns = min(end_ns, self.now_ns + int((now - last) * factor * S))
+            last = now
+            self.publish()
+            if command is not None and now >= next_command:
+                h.send(*command, stamp_ns=self.now_ns)
+                next_command = now + 1.0 / rate
+            h.executor.spin_once(timeout_sec=0.003)
+
+    def settle(self, predicate, timeout: float = 5.0) -> bool:
+        """Spin with the clock standing still (republished) until ``predicate``."""
+        def check():
+            self.publish()
+            return predicate()
+        return self.harness.spin_until(check, timeout)
+
+
+def test_use_sim_time_the_node_follows_clock_or_stands_still():
+    h = Harness(overrides(**BASE, use_sim_time=True, linear__x__max_acceleration=0.2,
+                          cmd_vel_timeout=0.3), topics=TOPICS)
+    try:
+        assert h.started, h.node.configure_error
+        assert h.wait_for_subscriber()
+        node, recorder = h.node, h.recorder
+        # no /clock: ROS time is 0, nothing moves, commands do not drive on, and
+        # /diagnostics (on the steady clock) says why
+        for _ in range(10):
+            h.send(0.3, 0.0, stamp_ns=0)
+            h.spin_for(0.03)
+        assert h.spin_until(lambda: len(recorder.messages.get('/diagnostics', [])) >= 2, 3.0)
+        status = _clock_status(recorder.last('/diagnostics'))
+        assert status.level == b'\x01' and '/clock' in status.message
+        odom = recorder.messages['odom']
+        assert all(stamp_seconds(m) == 0.0 for m in odom)       # the ROS clock, not wall
+        assert all(m.pose.pose.position.x == 0.0 and m.twist.twist.linear.x == 0.0
+                   for m in odom)
+        # /clock from 50 s at 2x real time: the robot drives within the acceleration limit
+        clock = SimClock(h, 50 * S)
+        recorder.clear()
+        clock.run(1.0, command=(0.3, 0.0))
+        speed = recorder.last('odom').twist.twist.linear.x
+        # 0.2 m/s^2 for at most 1 s (<= 0.2 m/s; the PI loop lags behind the set-point);
+        # moving at all shows the model follows /clock
+        assert 0.02 < speed <= 0.2 + 0.01, speed
+        stamps = [stamp_seconds(m) for m in recorder.messages['odom']]
+        assert 50.0 <= min(stamps) and max(stamps) <= clock.now_ns / S + 1e-9
+        diagnostics = recorder.last('/diagnostics')
+        assert abs(stamp_seconds(diagnostics) - clock.now_ns / S) < 0.3
+        # commands stop: after cmd_vel_timeout of sim time the robot brakes to rest
+        timeouts = node.gate.statistics.timeouts
+        clock.run(1.0)
+        assert node.gate.statistics.timeouts == timeouts + 1
+        assert abs(recorder.last('odom').twist.twist.linear.x) < 0.02
+        # item 12: the age counts from the stamp: stamped 0.25 s ago with a 0.3 s timeout,
+        # the command expires 0.05 s after it arrives (counted from receipt: 0.3 s)
+        accepted = node.gate.statistics.accepted
+        h.send(0.3, 0.0, stamp_ns=clock.now_ns - 250_000_000)
+        assert clock.settle(lambda: node.gate.statistics.accepted == accepted + 1)
+        assert clock.settle(lambda: not node.gate.timed_out)
+        clock.now_ns += 100_000_000
+        assert clock.settle(lambda: node.gate.timed_out, 2.0)
+        # use_sim_time can be switched at run time, both ways
+        assert node.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
+        recorder.clear()
+        assert h.spin_until(lambda: recorder.last('odom') is not None and abs(
+            stamp_seconds(recorder.last('odom')) - time.time()) < 1.0, 3.0)
+        assert node.set_parameters([Parameter('use_sim_time', value=True)])[0].successful
+        recorder.clear()
+        assert clock.settle(lambda: recorder.last('odom') is not None and abs(
+            stamp_seconds(recorder.last('odom')) - clock.now_ns / S) < 0.1, 3.0)
+    finally:
+        h.close()
+
+
+def test_twin_publishes_clock_faster_than_real_time():
+    factor = 4.0
+    h = Harness(overrides(**BASE, **{'sim__publish_clock': True,
+                                     'sim__real_time_factor': factor}), topics=TOPICS)
+    try:
+        assert h.started, h.node.configure_error
+        node, recorder = h.node, h.recorder
+        assert node.get_parameter('use_sim_time').value is True
+        assert h.wait_for_subscriber()
+        start_wall = time.monotonic()
+        end = start_wall + 1.5
+        while time.monotonic() < end:
+            h.send(0.5, 0.0, stamp_ns=node.now_ns())      # stamped with the sim clock
+            h.spin_for(0.02)
+        wall = time.monotonic() - start_wall
+        clocks = [m.clock.sec + 1e-9 * m.clock.nanosec for m in recorder.messages['/clock']]
+        assert clocks == sorted(clocks)
+        achieved = (clocks[-1] - clocks[0]) / wall
+        status = _clock_status(recorder.last('/diagnostics'))
+        print(f'real-time factor: target {factor}, achieved {achieved:.2f} over {wall:.2f} s, '
+              f'/diagnostics {_values(status)["real_time_factor"]}')
+        # "as far as the CPU allows": on the shared 2-core machine at least 2x; and the sim
+        # clock never runs faster than asked (5 % for the window edges)
+        assert 2.0 < achieved <= factor * 1.05
+        assert float(_values(status)['real_time_factor']) > 2.0
+        assert _values(status)['source'] == 'sim'
+        # the physics runs in sim time: odom speed over sim-time stamps is the command
+        odom = [m for m in recorder.messages['odom'] if stamp_seconds(m) >= clocks[-1] - 1.0]
+        dx = odom[-1].pose.pose.position.x - odom[0].pose.pose.position.x
+        dt = stamp_seconds(odom[-1]) - stamp_seconds(odom[0])
+        assert dx / dt == pytest.approx(0.5, rel=0.02)
+        assert stamp_seconds(odom[-1]) <= clocks[-1] + 0.1
+        # the twin is the clock: use_sim_time cannot be switched off under it
+        assert not node.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
+    finally:
+        h.close()
+
+
+def _speed_at(odom, t):
+    """Odom speed interpolated at stamp ``t``."""
+    for before, after in zip(odom, odom[1:]):
+        t0, t1 = stamp_seconds(before), stamp_seconds(after)
+        if t0 <= t <= t1:
+            v0, v1 = before.twist.twist.linear.x, after.twist.twist.linear.x
+            return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+    raise AssertionError(f'no odom around {t}')
+
+
+def _jerk_limited_run(rate: float) -> float:
+    h = Harness(overrides(**BASE, linear__x__max_jerk=0.5, linear__x__max_acceleration=2.0),
+                topics={'odom': Odometry})
+    try:
+        assert h.started, h.node.configure_error
+        assert h.wait_for_subscriber()
+        start = h.client.get_clock().now().nanoseconds / S
+        h.drive(1.0, 0.0, 1.7, rate=rate)
+        return _speed_at(h.recorder.messages['odom'], start + 1.5)
+    finally:
+        h.close()
+
+
+def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
+    # item 4: each message ran an extra limiter step (0.224 vs 0.275 m/s at 2 s): now the
+    # limiter steps at control_rate only. v = j t^2 / 2 = 0.56 m/s at 1.5 s before the PI
+    # loop's lag; the two runs differ by the first command's phase against the 10 ms
+    # control period and the 20 ms odom sampling: 3 %
+    slow, fast = _jerk_limited_run(10.0), _jerk_limited_run(200.0)
+    assert 0.2 < slow < 0.5 * 0.5 * 1.5 ** 2 + 0.01
+    assert slow == pytest.approx(fast, rel=0.03), (slow, fast)
+
+
+def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning():
+    h = Harness(overrides(**BASE), topics={'/rosout': Log})
+    # teleop_twist_keyboard in a process (DDS participant) of its own: one participant
+    # cannot hold both types on one topic
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    teleop_node = rclpy.create_node('teleop_twist_keyboard', context=context)
+    try:
+        assert h.started, h.node.configure_error
+        teleop = teleop_node.create_publisher(Twist, 'cmd_vel', 10)
+        for _ in range(3):
+            teleop.publish(Twist())
+
+        def warnings():
+            return [m for m in h.recorder.messages.get('/rosout', [])
+                    if m.name == 'ddmr_twin' and 'geometry_msgs/msg/Twist,' in m.msg]
+        assert h.spin_until(lambda: warnings(), 5.0)
+        h.spin_for(0.5)         # five more checks at diagnostics_rate: no repetition
+        (warning,) = warnings()
+        assert warning.level == Log.WARN
+        assert 'geometry_msgs/msg/TwistStamped' in warning.msg
+        assert 'use_stamped_vel: false' in warning.msg
+        assert '/teleop_twist_keyboard' in warning.msg
+        assert h.node.gate.statistics.accepted == 0
+    finally:
+        teleop_node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        h.close()
