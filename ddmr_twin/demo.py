@@ -70,6 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from ddmr_twin.config import load_robot
     from ddmr_twin.model import s_path
@@ -79,7 +80,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     path = s_path(dt=1.0 / COMMAND_RATE)
     duration = path.duration if args.duration is None else min(args.duration, path.duration)
     context = rclpy.Context()
-    rclpy.init(context=context)
+    # no rclpy signal handlers: Ctrl-C raises KeyboardInterrupt here, and the twin's threads
+    # stop (destroy_node) before the context is shut down
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     parameters = [Parameter('robot_preset', value=args.robot),
                   Parameter('sim.slope_primary', value=math.radians(args.slope_deg)),
                   Parameter('sim.initial_heading', value=math.radians(args.heading_deg)),

@@ -61,6 +61,8 @@ from ddmr_twin.errors import ConfigError, DdmrError, ModelError
 from ddmr_twin.model import InverseDynamicsTracker, MotorModel
 from ddmr_twin.model.channels import channel_index
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
+from ddmr_twin.ros.entry import coerce_overrides, declaration_message, \
+    report_tf_unavailable, run_node, tf_unavailable_message
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import NodeSettings, PARAMETER_INDEX, PARAMETERS, \
@@ -70,9 +72,7 @@ from geometry_msgs.msg import TransformStamped, Twist, TwistStamped, Vector3Stam
     WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -168,6 +168,7 @@ class TwinNode(LifecycleNode):
         self.drive = None
         self.tf_broadcaster = None
         self.tf_warning = ''
+        self.log_failures = True          # main() prints the error line itself
         self._publish_taps: list = []
         self._topic_publishers: dict = {}
         self._twin_timers: list = []
@@ -185,6 +186,7 @@ class TwinNode(LifecycleNode):
 
     # parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
+        coerce_overrides(getattr(self, '_parameter_overrides', {}), PARAMETERS)
         for spec in PARAMETERS:
             default = math.nan if spec.default is None else spec.default
             self._declare(spec.name, default, _descriptor(spec))
@@ -202,8 +204,8 @@ class TwinNode(LifecycleNode):
             overrides = getattr(self, '_parameter_overrides', {})
             value = overrides[name].value if name in overrides else default
             if self.declaration_error is None:
-                self.declaration_error = ConfigError(
-                    f'{name} = {value!r}: {type(err).__name__}: {err}')
+                self.declaration_error = ConfigError(declaration_message(
+                    name, value, default, err, PARAMETER_INDEX.get(name)))
             self.declare_parameter(name, default, descriptor, ignore_override=True)
 
     def _parameter_values(self, changes: dict | None = None) -> dict:
@@ -306,7 +308,8 @@ class TwinNode(LifecycleNode):
             self._configure()
         except DdmrError as err:
             self.configure_error = err
-            self.get_logger().error(f'configuration failed: {err}')
+            if self.log_failures:
+                self.get_logger().error(f'configuration failed: {err}')
             self._release()
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
@@ -425,11 +428,9 @@ class TwinNode(LifecycleNode):
                 from tf2_ros import TransformBroadcaster
                 self.tf_broadcaster = TransformBroadcaster(self)
             except ImportError as err:
-                self.tf_warning = (f'tf2_ros is not importable ({err}): TF '
-                                   f'{settings.odom_frame_id} -> {settings.base_frame_id} '
-                                   'is not published; odom is. '
-                                   'Set enable_odom_tf: false to silence this.')
-                self.get_logger().warning(self.tf_warning)
+                self.tf_warning = tf_unavailable_message(err, settings.odom_frame_id,
+                                                         settings.base_frame_id)
+                report_tf_unavailable(self.get_logger(), err, self.tf_warning)
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         settings = self.settings
@@ -437,7 +438,8 @@ class TwinNode(LifecycleNode):
             self.drive.start()
         except DdmrError as err:
             self.configure_error = err
-            self.get_logger().error(f'activation failed: {err}')
+            if self.log_failures:
+                self.get_logger().error(f'activation failed: {err}')
             return TransitionCallbackReturn.FAILURE
         # the encoder readings now are odometry's reference (the robot may move before the
         # first publish tick, and hardware encoders do not start at zero)
@@ -756,23 +758,8 @@ class TwinNode(LifecycleNode):
 def main(argv: list | None = None) -> int:
     """Run the node; ``argv`` are the arguments after the program name (default sys.argv)."""
     args = list(sys.argv) if argv is None else ['twin_node', *argv]
-    rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = TwinNode()
-        if not node.startup():
-            print(f'error: {node.configure_error}', file=sys.stderr)
-            status = 2
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    prog = 'python -m ddmr_twin node' if argv is not None else 'ros2 run ddmr_twin twin_node'
+    return run_node(TwinNode, args, prog)
 
 
 __all__ = ['main', 'Parameter', 'TwinNode']

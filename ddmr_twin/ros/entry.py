@@ -1,0 +1,309 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The node's entry point: arguments checked before rclpy sees them, one error line, clean stop.
+
+:func:`run_node` is what ``python -m ddmr_twin node`` and ``ros2 run ddmr_twin twin_node``
+run. Before ``rclpy.init``:
+
+* ``--help`` prints the usage and the parameter table, exit 0;
+* ``--params-file FILE`` must exist and be valid YAML, ``-p`` needs ``NAME:=VALUE``
+  (rcl would print its own log line and a long RCLError traceback): one ``error:`` line,
+  exit 2.
+
+rclpy is initialised without its signal handlers: Ctrl-C and SIGTERM raise
+KeyboardInterrupt in the main thread, which spins in short slices; the node is then
+destroyed (its threads stopped, the drive put in a safe state) *before* the context is
+shut down, so no thread ever publishes on an invalid context. A stop by signal exits 0, as
+ROS nodes do.
+
+:func:`coerce_overrides` lets integers stand for float parameters (``-p physics_rate:=500``,
+``cmd_vel_timeout: 1`` in a YAML file), as the robot section already does.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import threading
+from typing import Callable, Iterable
+
+COMPILE_NOTICE_DELAY = 2.0      # [s] without a started node: say numba is compiling
+
+_KINDS = {float: 'a number', int: 'an integer', bool: 'true or false', str: 'a string',
+          list: 'a list'}
+
+
+class UsageError(Exception):
+    """A node argument that rcl would reject with a traceback."""
+
+
+def usage(prog: str) -> str:
+    """Return the node's usage and parameter table."""
+    from ddmr_twin.ros.parameters import PARAMETERS
+    lines = [f'usage: {prog} [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
+             '[-r FROM:=TO] ...]',
+             '',
+             'The ddmr_twin ROS 2 node: the twin of a differential-drive robot with casters '
+             '(sim mode: the forward model; hardware: the real robot). Stop it with Ctrl-C.',
+             '',
+             'examples:',
+             f'  {prog} --ros-args --params-file config/archie_junior.yaml',
+             f'  {prog} --ros-args -p robot_preset:=nico_bot -p physics_rate:=500',
+             '',
+             'parameters (name, default, unit: description):']
+    for spec in PARAMETERS:
+        default = 'from the robot' if spec.default is None else repr(spec.default)
+        unit = f' [{spec.unit}]' if spec.unit else ''
+        bounds = f', {spec.low:g} to {spec.high:g}' if spec.low is not None else ''
+        lines.append(f'  {spec.name} = {default}{unit}{bounds}: {spec.description}')
+    lines.append('  robot.* : the robot model, as the robot section of config/*.yaml')
+    return '\n'.join(lines)
+
+
+def check_arguments(args: list) -> None:
+    """
+    Raise UsageError for what rcl would turn into a traceback; ``args`` without argv[0].
+
+    Checks ``--params-file`` (exists, is a file, parses as YAML, is a mapping) and that
+    ``-p``/``--param``, ``-r``/``--remap`` have a ``NAME:=VALUE`` argument. Arguments before
+    ``--ros-args`` other than ``-h``/``--help`` are refused (the node takes no others).
+    """
+    ros = False
+    index = 0
+    while index < len(args):
+        token = args[index]
+        if token == '--ros-args':
+            ros = True
+        elif token == '--':
+            ros = False
+        elif not ros:
+            raise UsageError(f'unrecognized argument {token!r} (node settings go after '
+                             '--ros-args: -p NAME:=VALUE or --params-file FILE)')
+        elif token in ('-p', '--param', '-r', '--remap'):
+            value = args[index + 1] if index + 1 < len(args) else None
+            if value is None or ':=' not in value or value.startswith(':='):
+                raise UsageError(f'--ros-args {token}: expected NAME:=VALUE after it')
+            if token in ('-p', '--param'):
+                _check_parameter_value(value)
+            index += 1
+        elif token == '--params-file':
+            if index + 1 >= len(args):
+                raise UsageError('--ros-args --params-file: expected a file name after it')
+            check_params_file(args[index + 1])
+            index += 1
+        index += 1
+
+
+def _check_parameter_value(assignment: str) -> None:
+    import yaml
+    name, _, value = assignment.partition(':=')
+    try:
+        yaml.safe_load(value)
+    except yaml.YAMLError as err:
+        problem = getattr(err, 'problem', None) or err
+        raise UsageError(f'--ros-args -p {name}:={value}: the value is not valid YAML '
+                         f'({" ".join(str(problem).split())})') from None
+
+
+def check_params_file(path: str) -> None:
+    """Raise UsageError unless ``path`` is a readable YAML file holding a mapping."""
+    import yaml
+    prefix = f'--params-file {path}'
+    if not os.path.exists(path):
+        raise UsageError(f'{prefix}: no such file')
+    if os.path.isdir(path):
+        raise UsageError(f'{prefix}: is a folder, expected a YAML file')
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream)
+    except OSError as err:
+        raise UsageError(f'{prefix}: cannot read: {err.strerror}') from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        where = f' line {mark.line + 1} column {mark.column + 1}' if mark is not None else ''
+        problem = getattr(err, 'problem', None) or err
+        raise UsageError(f'{prefix}:{where}: not valid YAML: '
+                         f'{" ".join(str(problem).split())}') from None
+    if not isinstance(document, dict):
+        raise UsageError(f'{prefix}: expected a mapping such as /**: ros__parameters: ..., '
+                         f'got {type(document).__name__}')
+    for node, section in document.items():
+        _check_section(prefix, str(node), section)
+
+
+def _check_section(prefix: str, where: str, section) -> None:
+    # rcl's layout: node: ros__parameters: {...}, with namespaces as enclosing mappings
+    if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+        return
+    if isinstance(section, dict) and section and 'ros__parameters' not in section:
+        for name, inner in section.items():
+            _check_section(prefix, f'{where}/{name}', inner)
+        return
+    raise UsageError(f'{prefix}: {where}: expected a ros__parameters mapping')
+
+
+def coerce_overrides(overrides: dict, specs: Iterable) -> None:
+    """
+    Integers (and integer lists) given for float parameters become floats, in place.
+
+    ``overrides`` is rclpy's ``Node._parameter_overrides`` (name -> Parameter), before the
+    parameters are declared; ``specs`` the :class:`ParameterSpec` list.
+    """
+    from rclpy.parameter import Parameter
+    for spec in specs:
+        parameter = overrides.get(spec.name)
+        if parameter is None:
+            continue
+        value = parameter.value
+        floating = spec.default is None or isinstance(spec.default, float)
+        if floating and isinstance(value, int) and not isinstance(value, bool):
+            overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(value))
+        elif isinstance(spec.default, (list, tuple)) and spec.default \
+                and all(isinstance(v, float) for v in spec.default) \
+                and parameter.type_ == Parameter.Type.INTEGER_ARRAY:
+            overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                             [float(v) for v in value])
+
+
+def declaration_message(name: str, value, default, error: Exception, spec=None) -> str:
+    """Describe a failed ``declare_parameter`` in the user's terms: name, value, expected."""
+    kind = type(error).__name__
+    unit = f' {spec.unit}' if spec is not None and spec.unit else ''
+    if 'Type' in kind:
+        expected = _KINDS.get(type(default), type(default).__name__)
+        if isinstance(default, float) and math.isnan(default):
+            expected = 'a number'
+        return f'{name} = {value!r}: expected {expected}'
+    if 'Value' in kind and spec is not None and spec.low is not None:
+        return f'{name} = {value!r}: allowed range is [{spec.low:g}, {spec.high:g}]{unit}'
+    return f'{name} = {value!r}: {" ".join(str(error).split())}'
+
+
+_tf_reported = False
+
+
+def tf_unavailable_message(error: ImportError, odom_frame: str, base_frame: str) -> str:
+    """Return what to say when TF cannot be published (``enable_odom_tf``, no tf2_ros)."""
+    if _tf_missing(error):
+        return (f'tf2_ros is not installed: TF {odom_frame} -> {base_frame} is not published '
+                '(odom is). Install ros-jazzy-tf2-ros for TF, or set enable_odom_tf: false.')
+    return (f'tf2_ros is not importable ({error}): TF {odom_frame} -> {base_frame} is not '
+            'published; odom is. Set enable_odom_tf: false to silence this.')
+
+
+def report_tf_unavailable(logger, error: ImportError, message: str) -> None:
+    """
+    Log ``message``: once per process at INFO when tf2_ros is simply not installed.
+
+    A tf2_ros that is installed but fails to import is a WARN every time.
+    """
+    global _tf_reported
+    if not _tf_missing(error):
+        logger.warning(message)
+    elif not _tf_reported:
+        _tf_reported = True
+        logger.info(message)
+
+
+def _tf_missing(error: ImportError) -> bool:
+    return isinstance(error, ModuleNotFoundError) and (error.name or '').split('.')[0] in (
+        'tf2_ros', 'tf2_msgs', 'tf2_py')
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin node') -> int:
+    """
+    Run the node made by ``factory()`` until Ctrl-C/SIGTERM; ``args`` is argv with argv[0].
+
+    Returns 0 after a stop by signal, 2 on bad arguments or parameters (one ``error:``
+    line).
+    """
+    if any(a in ('-h', '--help') for a in _before_ros_args(args[1:])):
+        print(usage(prog))
+        return 0
+    try:
+        check_arguments(args[1:])
+    except UsageError as err:
+        sys.stderr.write(f'error: {err}\n{prog} --help lists the options and parameters\n')
+        return 2
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: B902 - rclpy raises RCLError (not exported) here
+        sys.stderr.write(f'error: the ROS arguments were refused: {" ".join(str(err).split())}\n')
+        return 2
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, _raise_interrupt)
+    node = None
+    executor = None
+    status = 0
+    notice = threading.Timer(COMPILE_NOTICE_DELAY, _compile_notice)
+    notice.daemon = True
+    try:
+        notice.start()
+        node = factory()
+        node.log_failures = False           # the error line below says it once
+        started = node.startup()
+        notice.cancel()
+        if not started:
+            sys.stderr.write(f'error: {node.configure_error}\n')
+            status = 2
+        else:
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)     # Ctrl-C acts within 0.1 s
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        notice.cancel()
+        for number in previous:              # a second Ctrl-C must not cut the clean-up
+            signal.signal(number, signal.SIG_IGN)
+        try:
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+            if node is not None:
+                node.destroy_node()         # threads stopped, drive safe: context still valid
+        finally:
+            rclpy.try_shutdown()
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+    return status
+
+
+def _before_ros_args(args: list) -> list:
+    return args[:args.index('--ros-args')] if '--ros-args' in args else list(args)
+
+
+def _compile_notice() -> None:
+    from rclpy.logging import get_logger
+    get_logger('ddmr_twin').info(
+        'starting: numba is compiling the model (the first start after an install or a '
+        'change of the model takes up to about 20 s; later starts load it from the cache)')
+
+
+__all__ = ['check_arguments', 'check_params_file', 'coerce_overrides', 'declaration_message',
+           'report_tf_unavailable', 'run_node', 'tf_unavailable_message', 'usage',
+           'UsageError']
