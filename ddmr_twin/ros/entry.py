@@ -268,7 +268,9 @@ def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin nod
         started = node.startup()
         notice.cancel()
         if not started:
-            sys.stderr.write(f'error: {node.configure_error}\n')
+            reason = node.configure_error or 'the node did not configure and activate (an ' \
+                'internal error: run with --debug or see the log)'
+            sys.stderr.write(f'error: {reason}\n')
             status = 2
         else:
             executor = SingleThreadedExecutor()
