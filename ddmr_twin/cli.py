@@ -45,6 +45,10 @@ DELEGATED = {
     'demo': ('ddmr_twin.demo', 'main', 'sim node driven along the vineyard S-path'),
     'log': ('ddmr_twin.recording.cli', 'main', 'MCAP bags: log info PATH, log recover IN OUT'),
     'can-emulator': ('ddmr_twin.drive.can.emulator', 'main', 'a simulated robot on a CAN bus'),
+    'replay': ('ddmr_twin.calibration.cli', 'replay_main',
+               'recompute the node estimates from a bag'),
+    'calibrate': ('ddmr_twin.calibration.cli', 'calibrate_main',
+                  'fit robot parameters to logged drives'),
 }
 
 

@@ -40,14 +40,14 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 from ddmr_twin.errors import ConfigError
 
 __all__ = [
     'BodyParameters', 'DriveWheelParameters', 'CasterParameters', 'MotorParameters',
     'TerrainParameters', 'ModelOptions', 'RobotParameters', 'load_robot', 'robot_from_mapping',
-    'robot_to_mapping', 'config_directory', 'available_robots',
+    'robot_to_mapping', 'config_directory', 'available_robots', 'parameter_range',
 ]
 
 
@@ -84,14 +84,17 @@ class BodyParameters:
     com_y: float = 0.0          # -L1 [m], G left of A (thesis L1 is to the right)
     com_height: float = 0.5     # h1 [m], G above the ground
 
+    #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
+    RANGES: ClassVar[dict] = {
+        'mass': (0.0, 1.0e5, True),
+        'yaw_inertia': (0.0, 1.0e6, True),
+        'com_x': (-100.0, 100.0),
+        'com_y': (-100.0, 100.0),
+        'com_height': (0.0, 100.0),
+    }
+
     def __post_init__(self) -> None:
-        _validate_numbers(self, 'robot.body', {
-            'mass': (0.0, 1.0e5, True),
-            'yaw_inertia': (0.0, 1.0e6, True),
-            'com_x': (-100.0, 100.0),
-            'com_y': (-100.0, 100.0),
-            'com_height': (0.0, 100.0),
-        })
+        _validate_numbers(self, 'robot.body', self.RANGES)
 
 
 @dataclass(frozen=True)
@@ -107,17 +110,20 @@ class DriveWheelParameters:
     friction_coefficient: float         # mu at zero speed [-], scaled by (3.50)
     scrub_torque_scale: float = 1.0     # calibration of M1, M2 (3.60)/(3.61); 0 = no contact patch
 
+    #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
+    RANGES: ClassVar[dict] = {
+        'radius': (0.0, 10.0, True),
+        'track_width': (0.0, 50.0, True),
+        'inertia': (0.0, 1.0e4),
+        'rolling_resistance_left': (0.0, 1.0, False, True),
+        'rolling_resistance_right': (0.0, 1.0, False, True),
+        'tire_pressure': (0.0, 1.0e8, True),
+        'friction_coefficient': (0.0, 3.0, True),
+        'scrub_torque_scale': (0.0, 10.0),
+    }
+
     def __post_init__(self) -> None:
-        _validate_numbers(self, 'robot.drive_wheels', {
-            'radius': (0.0, 10.0, True),
-            'track_width': (0.0, 50.0, True),
-            'inertia': (0.0, 1.0e4),
-            'rolling_resistance_left': (0.0, 1.0, False, True),
-            'rolling_resistance_right': (0.0, 1.0, False, True),
-            'tire_pressure': (0.0, 1.0e8, True),
-            'friction_coefficient': (0.0, 3.0, True),
-            'scrub_torque_scale': (0.0, 10.0),
-        })
+        _validate_numbers(self, 'robot.drive_wheels', self.RANGES)
 
     @property
     def half_track(self) -> float:
@@ -139,17 +145,20 @@ class CasterParameters:
     scrub_torque_scale: float = 1.0     # calibration of tau3, tau4 (3.44)/(3.48)
     enabled: bool = True                # False: caster forces F9..F16 are zero (Sec. 4.2.1)
 
+    #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
+    RANGES: ClassVar[dict] = {
+        'wheel_base': (0.0, 100.0, True),
+        'track_width': (0.0, 50.0, True),
+        'trail': (0.0, 10.0, True),
+        'rolling_resistance': (0.0, 1.0, False, True),
+        'tire_pressure': (0.0, 1.0e8, True),
+        'friction_coefficient': (0.0, 3.0, True),
+        'relaxation_angle': (0.0, math.pi / 2),
+        'scrub_torque_scale': (0.0, 10.0),
+    }
+
     def __post_init__(self) -> None:
-        _validate_numbers(self, 'robot.casters', {
-            'wheel_base': (0.0, 100.0, True),
-            'track_width': (0.0, 50.0, True),
-            'trail': (0.0, 10.0, True),
-            'rolling_resistance': (0.0, 1.0, False, True),
-            'tire_pressure': (0.0, 1.0e8, True),
-            'friction_coefficient': (0.0, 3.0, True),
-            'relaxation_angle': (0.0, math.pi / 2),
-            'scrub_torque_scale': (0.0, 10.0),
-        })
+        _validate_numbers(self, 'robot.casters', self.RANGES)
         if not isinstance(self.enabled, bool):
             raise ConfigError(f'robot.casters.enabled = {self.enabled!r}: expected true or false')
 
@@ -178,17 +187,20 @@ class MotorParameters:
     no_load_current_right: float = 0.0  # I0 [A]
     winding_resistance: float = 0.0     # R [ohm], copper loss I^2 R in electrical power
 
+    #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
+    RANGES: ClassVar[dict] = {
+        'torque_constant': (0.0, 100.0, True),
+        'gear_ratio': (0.0, 1.0e4, True),
+        'drivetrain_efficiency': (0.0, 1.0, True),
+        'nominal_torque': (0.0, 1.0e5, True),
+        'peak_torque': (0.0, 1.0e5, True),
+        'no_load_current_left': (0.0, 1.0e3),
+        'no_load_current_right': (0.0, 1.0e3),
+        'winding_resistance': (0.0, 1.0e3),
+    }
+
     def __post_init__(self) -> None:
-        _validate_numbers(self, 'robot.motor', {
-            'torque_constant': (0.0, 100.0, True),
-            'gear_ratio': (0.0, 1.0e4, True),
-            'drivetrain_efficiency': (0.0, 1.0, True),
-            'nominal_torque': (0.0, 1.0e5, True),
-            'peak_torque': (0.0, 1.0e5, True),
-            'no_load_current_left': (0.0, 1.0e3),
-            'no_load_current_right': (0.0, 1.0e3),
-            'winding_resistance': (0.0, 1.0e3),
-        })
+        _validate_numbers(self, 'robot.motor', self.RANGES)
         if self.peak_torque < self.nominal_torque:
             raise ConfigError(
                 f'robot.motor.peak_torque = {self.peak_torque!r}: allowed range is '
@@ -213,12 +225,15 @@ class TerrainParameters:
     slope_secondary: float = 0.0        # theta_2s [rad]; theta_1 = 0 drives straight up it
     gravity: float = 9.81               # g [m/s^2]
 
+    #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
+    RANGES: ClassVar[dict] = {
+        'slope_primary': (-math.radians(45.0), math.radians(45.0)),
+        'slope_secondary': (-math.radians(45.0), math.radians(45.0)),
+        'gravity': (0.0, 100.0, True),
+    }
+
     def __post_init__(self) -> None:
-        _validate_numbers(self, 'robot.terrain', {
-            'slope_primary': (-math.radians(45.0), math.radians(45.0)),
-            'slope_secondary': (-math.radians(45.0), math.radians(45.0)),
-            'gravity': (0.0, 100.0, True),
-        })
+        _validate_numbers(self, 'robot.terrain', self.RANGES)
 
 
 @dataclass(frozen=True)
@@ -230,8 +245,11 @@ class ModelOptions:
     load_passes: int = 2                # fixed-point passes of the loads <-> accelerations loop
     allow_com_outside_support: bool = False  # studies of extreme COM positions set this
 
+    #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
+    RANGES: ClassVar[dict] = {'standstill_speed': (0.0, 1.0, True)}
+
     def __post_init__(self) -> None:
-        _validate_numbers(self, 'robot.model', {'standstill_speed': (0.0, 1.0, True)})
+        _validate_numbers(self, 'robot.model', self.RANGES)
         if isinstance(self.load_passes, bool) or not isinstance(self.load_passes, int) \
                 or not 1 <= self.load_passes <= 20:
             raise ConfigError(
@@ -250,6 +268,29 @@ _GROUPS = {
     'terrain': TerrainParameters,
     'model': ModelOptions,
 }
+
+
+def parameter_range(key: str) -> tuple:
+    """
+    Return the valid range of a numeric robot parameter ``group.name`` (without ``robot.``).
+
+    Returns ``(low, high, low_open, high_open)``; raises ConfigError for an unknown or
+    non-numeric key. Cross-field limits (the COM inside the wheel polygon, peak torque at
+    least the nominal torque) are checked when a robot is built, not here.
+    """
+    group, _, name = key.partition('.')
+    cls = _GROUPS.get(group)
+    if cls is None:
+        raise ConfigError(f'robot.{key}: unknown parameter group {group!r} '
+                          f'(known: {", ".join(_GROUPS)})')
+    if name not in {f.name for f in fields(cls)}:
+        raise ConfigError(f'robot.{key}: unknown parameter '
+                          f'(known: {", ".join(f.name for f in fields(cls))})')
+    if name not in cls.RANGES:
+        raise ConfigError(f'robot.{key}: not a continuous numeric parameter')
+    low, high, *flags = cls.RANGES[name]
+    flags = list(flags) + [False] * (2 - len(flags))
+    return float(low), float(high), bool(flags[0]), bool(flags[1])
 
 
 @dataclass(frozen=True)

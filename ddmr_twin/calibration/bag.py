@@ -1,0 +1,342 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Reading drive logs from ROS 2 bags (MCAP) into arrays, without rclpy.
+
+A bag is a rosbag2 directory (``metadata.yaml`` plus ``*.mcap`` files) or one ``.mcap``
+file. Messages are decoded with ``mcap_ros2`` from the schemas stored in the file, so any
+robot's ``sensor_msgs/msg/JointState`` works, whatever driver recorded it. The files are
+read as a stream: a truncated file (a recorder killed mid-write, no summary section) is
+read up to the damage and the loss is reported as a warning.
+
+What the calibration needs per drive wheel (index 0 left W1, 1 right W2):
+
+* ``position`` theta_3, theta_4 [rad], ``velocity`` [rad/s] (NaN where the driver left it
+  empty: it is then derived from the positions), ``effort`` = wheel torque [N m];
+* ``current`` [A] when the bag also carries motor currents (the node's hardware mode), so
+  the measured torque can be rebuilt from current with the motor parameters.
+
+Time is the JointState ``header.stamp`` (sensor time), or the log time where the stamp is
+zero. Other topics (currents) are interpolated onto those instants by their own stamps, so
+topics logged with different latencies line up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import os
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+from ddmr_twin.errors import LogError
+import numpy as np
+
+DEFAULT_JOINTS = ('wheel_left_joint', 'wheel_right_joint')
+DEFAULT_TOPIC = '/joint_states'
+CASTER_JOINTS = ('caster_left_swivel_joint', 'caster_right_swivel_joint')
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+#: message types that carry motor currents [A] per wheel (vector.x left, vector.y right)
+CURRENT_TYPE = 'geometry_msgs/msg/Vector3Stamped'
+CURRENT_TOPIC_SUFFIX = 'motor_current'
+
+
+@dataclass
+class BagMessage:
+    """One decoded message."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    message: object
+
+
+@dataclass
+class BagContents:
+    """The files of one bag and what reading them found."""
+
+    path: Path
+    files: list
+    warnings: list = field(default_factory=list)
+    topics: dict = field(default_factory=dict)     # topic -> type name
+    metadata: dict = field(default_factory=dict)   # MCAP metadata records: name -> dict
+    message_count: int = 0                         # messages of every topic
+
+
+def bag_files(path: str | os.PathLike) -> list:
+    """Return the MCAP files of a bag directory (rosbag2 order) or the file ``path``."""
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise LogError(f'{path}: no such bag (expected a rosbag2 directory or a .mcap file)')
+    metadata = path / 'metadata.yaml'
+    files: list = []
+    if metadata.is_file():
+        import yaml
+        try:
+            info = yaml.safe_load(metadata.read_text(encoding='utf-8')) or {}
+            names = info.get('rosbag2_bagfile_information', {}).get('relative_file_paths', [])
+            files = [path / name for name in names if (path / name).is_file()]
+        except (yaml.YAMLError, AttributeError, OSError):
+            files = []
+    if not files:
+        files = sorted(path.glob('*.mcap'))
+    if not files:
+        raise LogError(f'{path}: no .mcap files in this bag directory')
+    return files
+
+
+def iter_messages(path: str | os.PathLike,
+                  topics: Iterable[str] | Callable[[str, str], bool] | None = None,
+                  contents: BagContents | None = None) -> Iterator[BagMessage]:
+    """
+    Decode the messages of ``topics`` (all when None) in file order.
+
+    ``topics`` is a collection of topic names or a predicate ``(topic, type_name) -> bool``.
+
+    Damaged or truncated files are read up to the damage; ``contents.warnings`` says so.
+    """
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap_ros2.decoder import DecoderFactory
+
+    if topics is None or callable(topics):
+        selected = topics
+    else:
+        names = set(topics)
+
+        def selected(topic, type_name):
+            return topic in names
+    contents = contents if contents is not None else BagContents(Path(path), [])
+    contents.files = bag_files(path)
+    factory = DecoderFactory()
+    for file in contents.files:
+        schemas: dict = {}
+        channels: dict = {}
+        decoders: dict = {}
+        count = 0
+        try:
+            with open(file, 'rb') as stream:
+                for record in StreamReader(stream, record_size_limit=1 << 30).records:
+                    if isinstance(record, Message):
+                        contents.message_count += 1
+                        channel = channels.get(record.channel_id)
+                        if channel is None:
+                            continue
+                        schema = schemas.get(channel.schema_id)
+                        type_name = schema.name if schema is not None else ''
+                        if selected is not None and not selected(channel.topic, type_name):
+                            continue
+                        decoder = decoders.get(channel.id)
+                        if decoder is None:
+                            decoder = factory.decoder_for(channel.message_encoding, schema)
+                            if decoder is None:
+                                continue
+                            decoders[channel.id] = decoder
+                        yield BagMessage(channel.topic, type_name, record.log_time,
+                                         decoder(record.data))
+                        count += 1
+                    elif isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                        schema = schemas.get(record.schema_id)
+                        contents.topics.setdefault(record.topic,
+                                                   schema.name if schema is not None else '')
+                    elif isinstance(record, Metadata):
+                        contents.metadata.setdefault(record.name, dict(record.metadata))
+        except OSError as err:
+            raise LogError(f'{file}: cannot read: {err.strerror or err}') from err
+        except Exception as err:  # noqa: B902 - mcap raises many types on damaged data
+            contents.warnings.append(
+                f'{file.name}: damaged or truncated ({type(err).__name__}: {err}); read '
+                f'{count} messages of the selected topics up to the damage')
+
+
+def _stamp_ns(message, log_time_ns: int) -> int:
+    header = getattr(message, 'header', None)
+    stamp = getattr(header, 'stamp', None)
+    if stamp is None:
+        return log_time_ns
+    ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return ns if ns > 0 else log_time_ns
+
+
+@dataclass(frozen=True)
+class DriveLog:
+    """The drive-wheel measurements of one bag as arrays (one row per JointState)."""
+
+    source: str
+    topic: str
+    start_ns: int               # stamp of the first row [ns]
+    time: np.ndarray            # (n,) [s] since start_ns, strictly increasing
+    position: np.ndarray        # (n, 2) theta_3, theta_4 [rad]
+    velocity: np.ndarray        # (n, 2) [rad/s]; NaN where the bag has none
+    effort: np.ndarray          # (n, 2) wheel torque [N m]; NaN where the bag has none
+    current: np.ndarray | None  # (n, 2) motor current [A], interpolated, or None
+    caster_angles: np.ndarray | None    # (n, 2) theta_5, theta_6 [rad] if logged
+    warnings: tuple = ()
+    metadata: dict = field(default_factory=dict)    # MCAP metadata records of the bag
+
+    @property
+    def duration(self) -> float:
+        return float(self.time[-1] - self.time[0]) if self.time.size else 0.0
+
+    @property
+    def has_effort(self) -> bool:
+        return bool(np.isfinite(self.effort).any())
+
+    @property
+    def has_velocity(self) -> bool:
+        return bool(np.isfinite(self.velocity).all())
+
+    def sample_period(self) -> float:
+        """Median interval between rows [s]."""
+        return float(np.median(np.diff(self.time))) if self.time.size > 1 else math.nan
+
+
+def _pick_topic(topics: dict, requested: str | None, source: str) -> str:
+    if requested is not None:
+        if requested not in topics:
+            raise LogError(f'{source}: no topic {requested!r} in the bag (topics: '
+                           f'{", ".join(sorted(topics)) or "none"})')
+        if topics[requested] != JOINT_STATE_TYPE:
+            raise LogError(f'{source}: topic {requested!r} is {topics[requested]}, expected '
+                           f'{JOINT_STATE_TYPE}')
+        return requested
+    if topics.get(DEFAULT_TOPIC) == JOINT_STATE_TYPE:
+        return DEFAULT_TOPIC
+    candidates = sorted(t for t, type_name in topics.items()
+                        if type_name == JOINT_STATE_TYPE and t.endswith('joint_states'))
+    if not candidates:
+        candidates = sorted(t for t, type_name in topics.items() if type_name == JOINT_STATE_TYPE)
+    if len(candidates) == 1:
+        return candidates[0]
+    if not candidates:
+        raise LogError(f'{source}: no {JOINT_STATE_TYPE} topic in the bag (topics: '
+                       f'{", ".join(sorted(topics)) or "none"})')
+    raise LogError(f'{source}: several JointState topics ({", ".join(candidates)}); '
+                   'choose one with --topic')
+
+
+def list_topics(path: str | os.PathLike) -> BagContents:
+    """Topics and types of a bag (reads the whole stream, decodes nothing)."""
+    contents = BagContents(Path(path), [])
+    for _ in iter_messages(path, topics=(), contents=contents):
+        pass
+    return contents
+
+
+def _joint_values(values, indices) -> tuple:
+    if len(values) <= max(indices):
+        return (math.nan, math.nan)
+    return (float(values[indices[0]]), float(values[indices[1]]))
+
+
+def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
+                   topic: str | None = None) -> DriveLog:
+    """
+    Read the two drive wheels' JointState (and motor currents, where logged) from a bag.
+
+    Raises LogError for an empty bag, a bag without the joints or without usable rows.
+    """
+    source = str(path)
+    contents = BagContents(Path(path), [])
+    messages: dict = {}
+
+    def selected(name: str, type_name: str) -> bool:
+        if topic is not None:
+            return name == topic
+        return type_name == JOINT_STATE_TYPE or (
+            type_name == CURRENT_TYPE and name.endswith(CURRENT_TOPIC_SUFFIX))
+
+    for item in iter_messages(path, selected, contents):
+        messages.setdefault(item.topic, []).append(item)
+    if not contents.message_count:
+        raise LogError(f'{source}: the bag holds no messages'
+                       + (f' ({contents.warnings[0]})' if contents.warnings else ''))
+    chosen = _pick_topic(contents.topics, topic, source)
+    rows: list = []
+    casters: list = []
+    currents: list = []
+    seen_names: set = set()
+    missing_rows = 0
+    for name in messages:
+        if contents.topics[name] == CURRENT_TYPE:
+            for item in messages[name]:
+                message = item.message
+                currents.append((_stamp_ns(message, item.log_time_ns),
+                                 float(message.vector.x), float(message.vector.y)))
+    for item in messages.get(chosen, []):
+        message = item.message
+        names = list(message.name)
+        seen_names.update(names)
+        try:
+            indices = (names.index(joints[0]), names.index(joints[1]))
+        except ValueError:
+            missing_rows += 1
+            continue
+        stamp = _stamp_ns(message, item.log_time_ns)
+        rows.append((stamp, *_joint_values(message.position, indices),
+                     *_joint_values(message.velocity, indices),
+                     *_joint_values(message.effort, indices)))
+        if all(n in names for n in CASTER_JOINTS):
+            ci = (names.index(CASTER_JOINTS[0]), names.index(CASTER_JOINTS[1]))
+            casters.append(_joint_values(message.position, ci))
+        else:
+            casters.append((math.nan, math.nan))
+    warnings = list(contents.warnings)
+    if not rows:
+        found = ', '.join(sorted(seen_names)) or 'none'
+        raise LogError(f'{source}: topic {chosen!r} has no JointState with the joints '
+                       f'{joints[0]}, {joints[1]} (joint names found: {found}); '
+                       'choose them with --joints LEFT,RIGHT')
+    if missing_rows:
+        warnings.append(f'{missing_rows} JointState messages on {chosen} lack the joints '
+                        f'{joints[0]}, {joints[1]}: skipped')
+    data = np.array(rows, dtype=float)
+    stamps = np.array([r[0] for r in rows], dtype=np.int64)
+    caster_data = np.array(casters, dtype=float)
+    order = np.argsort(stamps, kind='stable')
+    stamps, data, caster_data = stamps[order], data[order], caster_data[order]
+    keep = np.concatenate([[True], np.diff(stamps) > 0])      # duplicate stamps: first wins
+    finite = np.isfinite(data[:, 1:3]).all(axis=1)
+    if (~finite).any():
+        warnings.append(f'{int((~finite).sum())} rows with non-finite wheel positions skipped')
+    keep &= finite
+    if (~keep & finite).any():
+        warnings.append(f'{int((~keep & finite).sum())} rows with repeated stamps skipped')
+    stamps, data, caster_data = stamps[keep], data[keep], caster_data[keep]
+    if stamps.size < 2:
+        raise LogError(f'{source}: fewer than 2 usable JointState rows for the joints')
+    start = int(stamps[0])
+    time = (stamps - start) * 1e-9
+    current = None
+    if currents:
+        currents.sort()
+        ct = (np.array([c[0] for c in currents], dtype=np.int64) - start) * 1e-9
+        c = np.array([c[1:] for c in currents], dtype=float)
+        c = np.column_stack([ct, c])
+        current = np.column_stack([np.interp(time, ct, c[:, 1], left=np.nan, right=np.nan),
+                                   np.interp(time, ct, c[:, 2], left=np.nan, right=np.nan)])
+    has_casters = np.isfinite(caster_data).all()
+    return DriveLog(source, chosen, start, time, data[:, 1:3].copy(), data[:, 3:5].copy(),
+                    data[:, 5:7].copy(), current, caster_data if has_casters else None,
+                    tuple(warnings), dict(contents.metadata))
+
+
+__all__ = ['BagContents', 'BagMessage', 'bag_files', 'DEFAULT_JOINTS', 'DEFAULT_TOPIC',
+           'DriveLog', 'iter_messages', 'list_topics', 'read_drive_log']

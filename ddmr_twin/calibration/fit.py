@@ -1,0 +1,736 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Offline calibration of the robot parameters from drive logs (numpy/scipy, no ROS).
+
+This automates what the thesis did by hand for Nico Bot (Sec. 4.3.1.1): raise the drive
+rolling resistances until the model's drive forces match the measured ones, find the
+left/right imbalance, the torque-current relation and the contact-patch scrub-torque
+reduction. Two methods:
+
+``inverse`` (default)
+    The logged wheel speeds are resampled on a uniform grid, smoothed with a
+    Savitzky-Golay filter, which also gives the accelerations (a plain difference of 50 ms
+    samples gives the thesis's spiky inverse torques); the inverse model (3.36)/(3.37),
+    integrating the caster angles along the motion, predicts the drive forces F1, F2 the
+    motion needs; they are compared with the measured forces (wheel torque / r1, the
+    torque logged as effort or rebuilt from motor current, smoothed by the same filter).
+    Samples where either wheel is (nearly) at rest are masked: there sgn(v) of the
+    rolling resistance (3.58) is meaningless. ``scipy.optimize.least_squares`` fits the
+    parameters within their valid ranges with a robust loss.
+
+``forward``
+    The forward model is driven by the measured torques over short windows, each
+    re-initialised from the measured state (speeds, heading, the caster angles of the
+    inverse pass), and the simulated wheel speeds are matched to the measured ones
+    (multiple shooting: the forward model has unstable modes while the casters' scrub
+    forces saturate, docs/MODEL.md, so long open-loop runs drift).
+
+The 95 % intervals come from the Jacobian at the solution (Gauss-Newton covariance with
+the robust loss's weights), widened by the residuals' integrated autocorrelation time
+(smoothed residuals are not independent sample to sample). Parameters the data cannot
+move are reported (yaw inertia from straight driving), as are strongly correlated pairs.
+
+Fitted keys are the robot file's dotted keys under ``robot`` (``body.yaw_inertia``), any
+numeric one, bounded by its valid range, plus the synthetic per-wheel keys
+``torque_scale_left`` / ``torque_scale_right``: a factor on the measured wheel torque of
+that wheel (true torque = scale x logged torque), for logs whose torque is mis-scaled. They
+are not robot-file parameters: the calibrated file records them in a comment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Callable, Sequence
+
+from ddmr_twin.calibration.bag import DriveLog
+from ddmr_twin.config import parameter_range, RobotParameters
+from ddmr_twin.errors import CalibrationError, ConfigError
+from ddmr_twin.model import kernels as k
+from ddmr_twin.model.motor import MotorModel
+from ddmr_twin.model.parameters import pack
+import numpy as np
+
+TORQUE_SCALE_KEYS = ('torque_scale_left', 'torque_scale_right')
+TORQUE_SCALE_RANGE = (0.2, 5.0)
+METHODS = ('inverse', 'forward')
+CORRELATION_WARN = 0.95         # |rho| above: the pair is reported as strongly correlated
+RELATIVE_CI_WARN = 0.25         # 95 % half-width above this fraction: poorly identified
+RELATIVE_CI_REJECT = 0.5        # above this: not identified, the value is left unchanged
+GAP_PERIODS = 3.0               # a gap longer than this many sample periods is masked
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Numerical choices of the fit (defaults suit 20-100 Hz logs)."""
+
+    method: str = 'inverse'
+    smoothing_window: float = 0.3     # [s] Savitzky-Golay window (odd number of samples)
+    smoothing_order: int = 3
+    standstill_speed: float = 0.02    # [m/s] at least; raised to 5 sigma of the speed noise
+    settle_trails: float = 10.0       # mask until the casters travelled this many trails
+    caster_swivel_mask: float = math.radians(45.0)  # mask while a caster is misaligned more
+    torque_source: str = 'auto'       # 'effort', 'current' or 'auto' (current when logged)
+    loss: str = 'soft_l1'
+    loss_scale: float = 3.0           # robust loss: residuals beyond ~3 sigma count less
+    window: float = 2.0               # [s] forward method: length of a shooting window
+    block: float = 5.0                # [s] blocks of the cluster-robust covariance
+    forward_dt: float = 0.005         # [s] forward method: largest integration step
+    max_evaluations: int = 200
+
+
+@dataclass
+class Dataset:
+    """One bag, prepared on a uniform grid for both methods."""
+
+    source: str
+    dt: float                       # grid step [s]
+    time: np.ndarray                # (n,) [s]
+    wheel_speed: np.ndarray         # (n, 2) smoothed theta_3,4 dot [rad/s]
+    wheel_accel: np.ndarray         # (n, 2) their derivatives [rad/s^2]
+    wheel_speed_raw: np.ndarray     # (n, 2) resampled, unsmoothed [rad/s]
+    effort: np.ndarray              # (n, 2) resampled logged torque [N m]
+    current: np.ndarray | None      # (n, 2) resampled motor current [A]
+    valid: np.ndarray               # (n,) bool: not in a gap, not at the filter edges
+    moving: np.ndarray              # (n,) bool: both wheels above the standstill speed
+    caster_start: tuple             # (theta_5, theta_6) at the first sample [rad]
+    slope_primary: float | None     # [rad], None: the robot file's
+    slope_secondary: float | None
+    initial_heading: float          # theta_1i [rad]
+    speed_noise: float              # estimated noise of the wheel speeds [rad/s]
+    smoothing_samples: int
+    noise_reduction: float = 1.0    # noise of the smoothed / of the raw speeds
+    torque_source: str = 'effort'
+    mask: np.ndarray = None         # (n,) bool: samples in the inverse fit
+    warnings: list = field(default_factory=list)
+
+
+def savgol_coefficients(window: int, order: int, deriv: int = 0, delta: float = 1.0):
+    """
+    Savitzky-Golay convolution weights: the ``deriv``-th derivative at the window centre.
+
+    The least-squares polynomial of degree ``order`` through ``window`` (odd) samples of
+    spacing ``delta``; the same weights as scipy.signal.savgol_coeffs (use='dot'), computed
+    here so that a calibration does not pay for importing scipy.signal.
+    """
+    half = window // 2
+    x = np.arange(-half, half + 1, dtype=float)
+    vandermonde = x[:, None] ** np.arange(order + 1)[None, :]
+    pseudo = np.linalg.pinv(vandermonde)
+    return pseudo[deriv] * math.factorial(deriv) / delta ** deriv
+
+
+def savgol(values: np.ndarray, window: int, order: int, deriv: int = 0,
+           delta: float = 1.0) -> np.ndarray:
+    """Savitzky-Golay filter along axis 0 (edges: nearest value; callers mask them)."""
+    weights = savgol_coefficients(window, order, deriv, delta)[::-1]
+    half = window // 2
+    values = np.asarray(values, dtype=float)
+    padded = np.concatenate([np.repeat(values[:1], half, axis=0), values,
+                             np.repeat(values[-1:], half, axis=0)])
+    if values.ndim == 1:
+        return np.convolve(padded, weights, mode='valid')
+    return np.column_stack([np.convolve(padded[:, j], weights, mode='valid')
+                            for j in range(values.shape[1])])
+
+
+def _smoothing_gain(window: int, order: int) -> float:
+    """White-noise gain of the Savitzky-Golay smoother (centre point): sqrt(sum c^2)."""
+    return float(np.sqrt(np.sum(savgol_coefficients(window, order) ** 2)))
+
+
+def _odd(n: int) -> int:
+    return n if n % 2 == 1 else n + 1
+
+
+def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOptions(),
+            slope_primary: float | None = None, slope_secondary: float | None = None,
+            initial_heading: float = 0.0) -> Dataset:
+    """Resample, smooth and mask one log (see the module docstring)."""
+    if log.time.size < 10:
+        raise CalibrationError(f'{log.source}: only {log.time.size} samples; need >= 10')
+    dt = log.sample_period()
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise CalibrationError(f'{log.source}: cannot find a sample period')
+    n = int(math.floor(log.time[-1] / dt)) + 1
+    time = np.arange(n) * dt
+    # nearest logged sample: a grid point far from any is in a gap
+    idx = np.clip(np.searchsorted(log.time, time), 1, log.time.size - 1)
+    nearest = np.minimum(np.abs(log.time[idx] - time), np.abs(log.time[idx - 1] - time))
+    valid = nearest <= GAP_PERIODS * dt * 0.5 + 1e-9
+    window = _odd(max(options.smoothing_order + 2, int(round(options.smoothing_window / dt))))
+    if window > n:
+        raise CalibrationError(f'{log.source}: {log.duration:.3g} s is shorter than the '
+                               f'smoothing window ({options.smoothing_window} s)')
+
+    def resample(values):
+        return np.column_stack([np.interp(time, log.time, values[:, j]) for j in (0, 1)])
+
+    position = resample(log.position)
+    if log.has_velocity:
+        raw = resample(log.velocity)
+        speed = savgol(raw, window, options.smoothing_order)
+        accel = savgol(raw, window, options.smoothing_order, deriv=1, delta=dt)
+    else:
+        raw = np.gradient(position, dt, axis=0)
+        order = max(options.smoothing_order, 3)
+        speed = savgol(position, window, order, deriv=1, delta=dt)
+        accel = savgol(position, window, order, deriv=2, delta=dt)
+    noise = float(1.4826 * np.median(np.abs(raw - speed)[valid]))
+    effort = resample(log.effort) if log.has_effort else np.full((n, 2), np.nan)
+    current = resample(log.current) if log.current is not None else None
+    # a gap spoils the smoothing window around it; so do the filter's edges
+    valid = np.convolve((~valid).astype(float), np.ones(window), mode='same') < 0.5
+    half = window // 2
+    valid[:half] = False
+    valid[n - half:] = False
+    r1 = robot.drive_wheels.radius
+    threshold = max(options.standstill_speed, 5.0 * noise * r1)
+    moving = (np.abs(speed[:, 0]) * r1 > threshold) & (np.abs(speed[:, 1]) * r1 > threshold)
+    # at rest (both wheels below the threshold) the encoder noise is not motion: without
+    # this the casters would random-walk in the inverse model while the robot stands
+    resting = (np.abs(speed[:, 0]) * r1 <= threshold) & (np.abs(speed[:, 1]) * r1 <= threshold)
+    speed = np.where(resting[:, None], 0.0, speed)
+    accel = np.where(resting[:, None], 0.0, accel)
+    # the casters' initial angles are unknown unless logged: mask until they settled
+    travel = np.cumsum(np.abs(speed).mean(axis=1) * r1 * dt)
+    caster_start = (0.0, 0.0)
+    settled = np.ones(n, dtype=bool)
+    if log.caster_angles is not None:
+        caster_start = (float(log.caster_angles[0, 0]), float(log.caster_angles[0, 1]))
+    elif robot.casters.enabled:
+        settled = travel > options.settle_trails * robot.casters.trail
+    source = options.torque_source
+    if source == 'auto':
+        source = 'current' if current is not None and np.isfinite(current).any() else 'effort'
+    if source == 'current' and current is None:
+        raise CalibrationError(f'{log.source}: --torque-from current, but the bag has no '
+                               'motor currents')
+    measured = current if source == 'current' else effort
+    finite = np.isfinite(measured).all(axis=1)
+    if not finite.any():
+        raise CalibrationError(f'{log.source}: the bag has no measured wheel torques '
+                               '(JointState effort or motor currents); calibration compares '
+                               'measured with model drive forces')
+    dataset = Dataset(log.source, dt, time, speed, accel, raw, effort, current, valid, moving,
+                      caster_start, slope_primary, slope_secondary, initial_heading, noise,
+                      window, 1.0, source)
+    dataset.noise_reduction = _smoothing_gain(window, options.smoothing_order)
+    dataset.mask = valid & moving & settled & finite
+    if robot.casters.enabled:
+        # a caster far from trailing (after a reversal) swivels through its unstable
+        # equilibrium; which way it turns depends on noise, and the forces during the swivel
+        # with it: mask those samples (the caster kinematics do not depend on the fit)
+        _, _, samples = inverse_forces(dataset, robot)
+        calm = np.cos(samples[:, k.C_THETA9]) > math.cos(options.caster_swivel_mask)
+        calm &= np.cos(samples[:, k.C_THETA10]) > math.cos(options.caster_swivel_mask)
+        dataset.mask &= np.convolve((~calm).astype(float), np.ones(window), mode='same') < 0.5
+    if dataset.mask.sum() < 20:
+        raise CalibrationError(f'{log.source}: only {int(dataset.mask.sum())} usable samples '
+                               '(the robot must drive: samples at standstill are masked)')
+    return dataset
+
+
+# --- parameters -----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FitParameter:
+    """One fitted key with its initial value, bounds and scale."""
+
+    key: str
+    initial: float
+    low: float
+    high: float
+    scale: float
+
+
+def fit_parameters(robot: RobotParameters, keys: Sequence[str]) -> list:
+    """Check the ``--fit`` keys against the robot; ConfigError names an unknown one."""
+    out = []
+    seen = set()
+    for key in keys:
+        key = key.strip()
+        if key.startswith('robot.'):
+            key = key[len('robot.'):]
+        if not key or key in seen:
+            continue
+        seen.add(key)
+        if key in TORQUE_SCALE_KEYS:
+            low, high, low_open, high_open = (*TORQUE_SCALE_RANGE, False, False)
+            value = 1.0
+        else:
+            low, high, low_open, high_open = parameter_range(key)
+            group, _, name = key.partition('.')
+            value = getattr(getattr(robot, group), name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f'robot.{key}: not a numeric parameter')
+            value = float(value)
+        span = high - low
+        margin = 1e-9 * max(1.0, abs(low), abs(high)) if math.isfinite(span) else 1e-9
+        low_b = low + margin if low_open else low
+        high_b = high - margin if high_open else high
+        scale = abs(value) if value != 0.0 else min(1.0, 0.1 * span)
+        initial = min(max(value, low_b), high_b)
+        out.append(FitParameter(key, initial, low_b, high_b, scale))
+    if not out:
+        raise ConfigError('--fit: no parameter given')
+    return out
+
+
+def apply(robot: RobotParameters, parameters: Sequence[FitParameter], values) -> tuple:
+    """(robot with the values, per-wheel torque scales)."""
+    changes = {}
+    scales = [1.0, 1.0]
+    for parameter, value in zip(parameters, values):
+        if parameter.key in TORQUE_SCALE_KEYS:
+            scales[TORQUE_SCALE_KEYS.index(parameter.key)] = float(value)
+        else:
+            changes[parameter.key] = float(value)
+    try:
+        return (robot.replace(**changes) if changes else robot), tuple(scales)
+    except ConfigError as err:
+        raise CalibrationError(f'parameters left the valid region: {err}') from err
+
+
+# --- the model side -------------------------------------------------------------------
+
+def _robot_for(dataset: Dataset, robot: RobotParameters) -> RobotParameters:
+    changes = {}
+    if dataset.slope_primary is not None:
+        changes['terrain.slope_primary'] = dataset.slope_primary
+    if dataset.slope_secondary is not None:
+        changes['terrain.slope_secondary'] = dataset.slope_secondary
+    return robot.replace(**changes) if changes else robot
+
+
+def motion(dataset: Dataset, robot: RobotParameters) -> tuple:
+    """(v3, w, v3dot, wdot) on the grid from the smoothed wheel speeds, (3.18)-(3.21)."""
+    r1 = robot.drive_wheels.radius
+    l2 = robot.drive_wheels.half_track
+    s, a = dataset.wheel_speed, dataset.wheel_accel
+    w = 0.5 * r1 * (s[:, 1] - s[:, 0]) / l2
+    return (0.5 * r1 * (s[:, 0] + s[:, 1]), w,
+            0.5 * r1 * (a[:, 0] + a[:, 1]), 0.5 * r1 * (a[:, 1] - a[:, 0]) / l2)
+
+
+def _half_steps(values: np.ndarray) -> np.ndarray:
+    out = np.empty(2 * values.size - 1)
+    out[0::2] = values
+    out[1::2] = 0.5 * (values[:-1] + values[1:])
+    return out
+
+
+def inverse_forces(dataset: Dataset, robot: RobotParameters) -> tuple:
+    """Model drive forces (n, 2) [N] and kinematics (n, 5) along the logged motion."""
+    robot = _robot_for(dataset, robot)
+    v, w, vd, wd = motion(dataset, robot)
+    n = v.size
+    kin = np.empty((n, 5))
+    samples = np.empty((n, k.N_CHANNELS))
+    summary = np.empty(k.N_SUMMARY)
+    z0 = np.array([0.0, 0.0, dataset.initial_heading, *dataset.caster_start])
+    k.simulate_inverse(z0, _half_steps(v), _half_steps(w), _half_steps(vd), _half_steps(wd),
+                       dataset.dt, n - 1, pack(robot), robot.model.standstill_speed, 1, kin,
+                       samples, summary)
+    return samples[:, [k.C_F1, k.C_F2]], kin, samples
+
+
+def measured_torque(dataset: Dataset, robot: RobotParameters, scales: tuple,
+                    smooth: bool = True) -> np.ndarray:
+    """Measured wheel torques (n, 2) [N m]: effort, or rebuilt from current (Sec. 4.3.1.1)."""
+    if dataset.torque_source == 'current':
+        motor = MotorModel(robot.motor)
+        torque = np.column_stack([
+            motor.wheel_torque_from_current(dataset.current[:, side], side,
+                                            dataset.wheel_speed[:, side]) for side in (0, 1)])
+    else:
+        torque = dataset.effort
+    torque = torque * np.asarray(scales)
+    if smooth:
+        filled = np.where(np.isfinite(torque), torque, 0.0)
+        torque = savgol(filled, dataset.smoothing_samples,
+                        3 if dataset.smoothing_samples > 4 else 1)
+    return torque
+
+
+def inverse_residual(dataset: Dataset, robot: RobotParameters, scales: tuple) -> np.ndarray:
+    """Model minus measured drive force [N] at the masked samples, both wheels (m, 2)."""
+    model, _, _ = inverse_forces(dataset, robot)
+    measured = measured_torque(dataset, robot, scales) / robot.drive_wheels.radius
+    return (model - measured)[dataset.mask]
+
+
+@dataclass
+class ShootingWindows:
+    """The forward method's windows of one dataset: start rows and initial states."""
+
+    starts: np.ndarray          # (B,) grid index of each window's first sample
+    length: int                 # samples per window (including the first)
+    substeps: int               # integration steps per grid step
+    states: np.ndarray          # (B, N_STATE) initial states
+    mask: np.ndarray            # (B, length) compared samples
+
+
+def shooting_windows(dataset: Dataset, robot: RobotParameters,
+                     options: FitOptions) -> ShootingWindows:
+    """Windows of ``options.window`` seconds, initialised from the measured motion."""
+    robot = _robot_for(dataset, robot)
+    length = max(3, int(round(options.window / dataset.dt)) + 1)
+    substeps = max(1, int(math.ceil(dataset.dt / options.forward_dt - 1e-9)))
+    n = dataset.time.size
+    _, kin, _ = inverse_forces(dataset, robot)
+    v, w, _, _ = motion(dataset, robot)
+    starts = []
+    start = 0
+    while start + length <= n:
+        if dataset.valid[start:start + length].all():
+            starts.append(start)
+            start += length - 1
+        else:
+            start += 1
+    if not starts:
+        raise CalibrationError(f'{dataset.source}: no gap-free window of {options.window} s')
+    starts = np.array(starts)
+    states = np.zeros((starts.size, k.N_STATE))
+    states[:, k.X_YAW] = kin[starts, 2]
+    states[:, k.X_V] = v[starts]
+    states[:, k.X_W] = w[starts]
+    states[:, k.X_CASTER_LEFT] = kin[starts, 3]
+    states[:, k.X_CASTER_RIGHT] = kin[starts, 4]
+    rows = starts[:, None] + np.arange(length)[None, :]
+    mask = dataset.valid[rows].copy()
+    mask[:, 0] = False
+    return ShootingWindows(starts, length, substeps, states, mask)
+
+
+def forward_speeds(dataset: Dataset, robot: RobotParameters, scales: tuple,
+                   windows: ShootingWindows) -> np.ndarray:
+    """Return the simulated wheel speeds (B, length, 2) [rad/s] of every window."""
+    robot_d = _robot_for(dataset, robot)
+    torque = measured_torque(dataset, robot_d, scales)
+    steps = (windows.length - 1) * windows.substeps
+    fine = dataset.dt / windows.substeps
+    local = np.arange(2 * steps + 1) * (0.5 * fine)
+    table = np.empty((windows.starts.size, 2 * steps + 1, 2))
+    for b, start in enumerate(windows.starts):
+        t = dataset.time[start] + local
+        for side in (0, 1):
+            table[b, :, side] = np.interp(t, dataset.time, torque[:, side])
+    p = pack(robot_d)
+    ps = np.ascontiguousarray(np.broadcast_to(p, (windows.starts.size, p.size)))
+    x = windows.states.copy()
+    n_rec = windows.length
+    states = np.empty((windows.starts.size, n_rec, k.N_STATE))
+    samples = np.empty((windows.starts.size, n_rec, k.N_CHANNELS))
+    k.simulate_forward_batch(x, table, fine, steps, k.METHOD_RK4, ps, windows.substeps,
+                             states, samples)
+    r1 = robot_d.drive_wheels.radius
+    l2 = robot_d.drive_wheels.half_track
+    v, w = states[:, :, k.X_V], states[:, :, k.X_W]
+    return np.stack([(v - l2 * w) / r1, (v + l2 * w) / r1], axis=-1)
+
+
+def forward_residual(dataset: Dataset, robot: RobotParameters, scales: tuple,
+                     windows: ShootingWindows) -> np.ndarray:
+    """Return simulated minus measured wheel speed [rad/s] at the compared samples."""
+    simulated = forward_speeds(dataset, robot, scales, windows)
+    rows = windows.starts[:, None] + np.arange(windows.length)[None, :]
+    measured = dataset.wheel_speed[rows]
+    diff = simulated - measured
+    if not np.all(np.isfinite(diff)):
+        diff = np.where(np.isfinite(diff), diff, 1e3)
+    return diff[windows.mask]
+
+
+# --- the fit --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ParameterResult:
+    """One row of the calibration table."""
+
+    key: str
+    initial: float
+    fitted: float
+    interval: tuple             # 95 % (low, high)
+    identifiable: bool
+    note: str = ''
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """What :func:`calibrate` found."""
+
+    method: str
+    unit: str                   # of the residuals: 'N' (inverse) or 'rad/s' (forward)
+    parameters: tuple           # ParameterResult
+    rms_before: float
+    rms_after: float
+    rms_before_per_wheel: tuple
+    rms_after_per_wheel: tuple
+    samples: int
+    correlation: np.ndarray
+    warnings: tuple
+    evaluations: int
+    robot: RobotParameters      # the calibrated robot
+    torque_scales: tuple
+
+    def fitted_values(self) -> dict:
+        """Fitted robot-file keys (dotted, under ``robot``) -> value; synthetic keys apart."""
+        return {p.key: p.fitted for p in self.parameters
+                if p.identifiable and p.key not in TORQUE_SCALE_KEYS}
+
+    def as_dict(self) -> dict:
+        return {
+            'method': self.method, 'residual_unit': self.unit,
+            'rms_before': self.rms_before, 'rms_after': self.rms_after,
+            'rms_before_per_wheel': list(self.rms_before_per_wheel),
+            'rms_after_per_wheel': list(self.rms_after_per_wheel),
+            'samples': self.samples, 'evaluations': self.evaluations,
+            'parameters': [{'key': p.key, 'initial': p.initial, 'fitted': p.fitted,
+                            'ci95': list(p.interval), 'identifiable': p.identifiable,
+                            'note': p.note} for p in self.parameters],
+            'correlation': self.correlation.tolist(),
+            'warnings': list(self.warnings),
+        }
+
+
+class _Problem:
+    """Residuals of every dataset for a vector of normalised parameters."""
+
+    def __init__(self, datasets, robot, parameters, options, progress=None):
+        self.datasets = datasets
+        self.robot = robot
+        self.parameters = parameters
+        self.options = options
+        self.scale = np.array([p.scale for p in parameters])
+        self.evaluations = 0
+        self.progress = progress
+        self.windows = None
+        if options.method == 'forward':
+            self.windows = [shooting_windows(d, robot, options) for d in datasets]
+
+    def groups(self) -> np.ndarray:
+        """Block label of every residual (blocks of ``options.block`` s per dataset)."""
+        labels = []
+        for i, dataset in enumerate(self.datasets):
+            if self.options.method == 'forward':
+                w = self.windows[i]
+                rows = (w.starts[:, None] + np.arange(w.length)[None, :])[w.mask]
+            else:
+                rows = np.flatnonzero(dataset.mask)
+            block = np.floor(dataset.time[rows] / self.options.block).astype(np.int64)
+            labels.append(np.repeat(block + i * 10_000_000, 2))
+        return np.concatenate(labels)
+
+    def values(self, u):
+        return np.asarray(u) * self.scale
+
+    def per_dataset(self, u) -> list:
+        robot, scales = apply(self.robot, self.parameters, self.values(u))
+        self.evaluations += 1
+        if self.progress is not None:
+            self.progress(self.evaluations)
+        if self.options.method == 'forward':
+            return [forward_residual(d, robot, scales, w)
+                    for d, w in zip(self.datasets, self.windows)]
+        return [inverse_residual(d, robot, scales) for d in self.datasets]
+
+    def __call__(self, u) -> np.ndarray:
+        return np.concatenate([r.ravel() for r in self.per_dataset(u)])
+
+
+def _jacobian(problem: _Problem, u: np.ndarray, low: np.ndarray, high: np.ndarray,
+              r0: np.ndarray | None = None) -> tuple:
+    """Forward-difference Jacobian of the residuals in the normalised parameters."""
+    if r0 is None:
+        r0 = problem(u)
+    jac = np.empty((r0.size, u.size))
+    for j in range(u.size):
+        h = 1e-4 * max(1.0, abs(u[j]))
+        step = h if u[j] + h <= high[j] else -h
+        uj = u.copy()
+        uj[j] += step
+        jac[:, j] = (problem(uj) - r0) / step
+    return r0, jac
+
+
+def calibrate(datasets: Sequence[Dataset], robot: RobotParameters, keys: Sequence[str],
+              options: FitOptions = FitOptions(),
+              progress: Callable[[int], None] | None = None) -> CalibrationResult:
+    """
+    Fit ``keys`` of ``robot`` to the datasets (see the module docstring).
+
+    Raises CalibrationError when nothing can be fitted (no key has any effect on the data).
+    """
+    from scipy.optimize import least_squares
+
+    if options.method not in METHODS:
+        raise CalibrationError(f'method {options.method!r}: expected one of {", ".join(METHODS)}')
+    parameters = fit_parameters(robot, keys)
+    warnings: list = []
+    for dataset in datasets:
+        warnings.extend(f'{dataset.source}: {w}' for w in dataset.warnings)
+    problem = _Problem(list(datasets), robot, parameters, options, progress)
+    unit = 'rad/s' if options.method == 'forward' else 'N'
+    u0 = np.array([p.initial for p in parameters]) / problem.scale
+    low = np.array([p.low for p in parameters]) / problem.scale
+    high = np.array([p.high for p in parameters]) / problem.scale
+    r0, jac0 = _jacobian(problem, u0, low, high)
+    if r0.size <= len(parameters):
+        raise CalibrationError(f'only {r0.size} residuals for {len(parameters)} parameters')
+    column = np.linalg.norm(jac0, axis=0)
+    strongest = float(column.max()) if column.size else 0.0
+    active = column > 1e-7 * max(strongest, 1e-300)
+    if strongest == 0.0:
+        active[:] = False
+    notes = {}
+    for j, parameter in enumerate(parameters):
+        if not active[j]:
+            notes[j] = _no_effect_reason(parameter.key, datasets)
+            warnings.append(f'{parameter.key}: {notes[j]}; left unchanged')
+    if not active.any():
+        raise CalibrationError('none of the parameters has any effect on the residuals of '
+                               'these logs: ' + '; '.join(f'{parameters[j].key}: {notes[j]}'
+                                                          for j in notes))
+    index = np.flatnonzero(active)
+
+    def full(ua):
+        u = u0.copy()
+        u[index] = ua
+        return u
+
+    sigma0 = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-12)
+
+    def scaled(ua):
+        return problem(full(ua)) / sigma
+
+    ua = u0[index]
+    for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
+        sigma = sigma0
+        solution = least_squares(scaled, ua, bounds=(low[index], high[index]),
+                                 loss=options.loss, f_scale=options.loss_scale,
+                                 x_scale=1.0, max_nfev=options.max_evaluations,
+                                 method='trf')
+        ua = solution.x
+        r = problem(full(ua))
+        sigma0 = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
+    u_fit = full(ua)
+    r1_, jac = _jacobian(problem, u_fit, low, high, r)
+    ja = jac[:, index]
+    z = r1_ / sigma0
+    c = options.loss_scale
+    weights = 1.0 / np.sqrt(1.0 + (z / c) ** 2) if options.loss == 'soft_l1' else np.ones_like(z)
+    # cluster-robust (sandwich) covariance over blocks of options.block seconds: residuals
+    # of smoothed signals are correlated sample to sample, and a systematic misfit is
+    # correlated with the regressors; both widen the interval, as they should
+    groups = problem.groups()
+    hessian = ja.T @ (weights[:, None] * ja)
+    score = ja * (weights * r1_)[:, None]
+    labels, inverse_index = np.unique(groups, return_inverse=True)
+    block_scores = np.zeros((labels.size, index.size))
+    np.add.at(block_scores, inverse_index, score)
+    meat = block_scores.T @ block_scores * (labels.size / max(labels.size - 1, 1))
+    bread = np.linalg.pinv(hessian)
+    covariance = bread @ meat @ bread
+    per = problem.per_dataset(u_fit)
+    # few blocks: Student's t with (blocks - 1) degrees of freedom instead of 1.96
+    from scipy.special import stdtrit
+    quantile = float(stdtrit(max(labels.size - 1, 1), 0.975))
+    sd = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    with np.errstate(invalid='ignore', divide='ignore'):
+        correlation = covariance / np.outer(sd, sd)
+    correlation = np.nan_to_num(correlation)
+    values = problem.values(u_fit)
+    rows = []
+    scale_active = problem.scale[index]
+    for j, parameter in enumerate(parameters):
+        if not active[j]:
+            rows.append(ParameterResult(parameter.key, parameter.initial, parameter.initial,
+                                        (math.nan, math.nan), False, notes[j]))
+            continue
+        a = int(np.flatnonzero(index == j)[0])
+        half = quantile * sd[a] * scale_active[a]
+        note = ''
+        fitted = float(values[j])
+        identified = True
+        if fitted != 0.0 and half > RELATIVE_CI_REJECT * abs(fitted):
+            identified = False
+            note = ('not identified by these logs (95 % interval wider than +-50 %): left '
+                    'unchanged')
+            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key)}')
+        elif fitted != 0.0 and half > RELATIVE_CI_WARN * abs(fitted):
+            note = 'poorly identified (95 % interval wider than +-25 %)'
+            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key)}')
+        at_bound = abs(ua[a] - low[j]) < 1e-9 * max(1.0, abs(low[j])) or \
+            abs(ua[a] - high[j]) < 1e-9 * max(1.0, abs(high[j]))
+        if at_bound:
+            note = (note + '; ' if note else '') + 'at the bound of its valid range'
+            warnings.append(f'{parameter.key}: fitted value {fitted:.6g} is at the bound of '
+                            'its valid range')
+        if not identified:
+            values[j] = parameter.initial
+        rows.append(ParameterResult(parameter.key, parameter.initial, fitted,
+                                    (fitted - half, fitted + half), identified, note))
+    active_keys = [parameters[j].key for j in index]
+    for a in range(index.size):
+        for b in range(a + 1, index.size):
+            if abs(correlation[a, b]) > CORRELATION_WARN:
+                warnings.append(f'{active_keys[a]} and {active_keys[b]} are strongly '
+                                f'correlated (rho = {correlation[a, b]:+.3f}): these logs '
+                                'determine a combination of them, not each')
+    robot_fit, scales = apply(robot, parameters, values)
+    before = problem.per_dataset(u0)
+    return CalibrationResult(
+        options.method, unit, tuple(rows), _rms(before), _rms(per),
+        _rms_wheels(before), _rms_wheels(per), int(sum(p.shape[0] for p in per)),
+        correlation, tuple(warnings), problem.evaluations, robot_fit, scales)
+
+
+def _rms(parts) -> float:
+    allr = np.concatenate([p.ravel() for p in parts])
+    return float(np.sqrt(np.mean(allr ** 2))) if allr.size else math.nan
+
+
+def _rms_wheels(parts) -> tuple:
+    stacked = np.concatenate(parts, axis=0)
+    return tuple(float(np.sqrt(np.mean(stacked[:, side] ** 2))) for side in (0, 1))
+
+
+def _no_effect_reason(key: str, datasets) -> str:
+    if key.startswith('motor.') and all(d.torque_source == 'effort' for d in datasets):
+        return ('no effect: the logs give wheel torque directly (JointState effort), not '
+                'motor current, so the motor parameters do not enter (fit a per-wheel '
+                'torque_scale_left/right instead)')
+    if key in ('body.yaw_inertia',):
+        return 'no effect: the logs have no yaw acceleration (straight driving only)'
+    return 'no effect on the residuals of these logs'
+
+
+def _weak_reason(key: str) -> str:
+    hints = {
+        'body.yaw_inertia': ': little yaw acceleration in these logs (drive turns and spins)',
+        'drive_wheels.scrub_torque_scale': ': little turning in these logs',
+        'drive_wheels.friction_coefficient': ': little turning in these logs (it enters '
+                                             'through the scrub torques M1, M2)',
+        'casters.relaxation_angle': ': few caster swivels (curvature changes) in these logs',
+    }
+    return hints.get(key, '')
+
+
+__all__ = ['calibrate', 'CalibrationResult', 'Dataset', 'FitOptions', 'FitParameter',
+           'fit_parameters', 'forward_residual', 'inverse_forces', 'inverse_residual',
+           'measured_torque', 'METHODS', 'motion', 'ParameterResult', 'prepare',
+           'shooting_windows', 'TORQUE_SCALE_KEYS']

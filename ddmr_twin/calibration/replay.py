@@ -1,0 +1,237 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Replay: the node's hardware-mode estimates recomputed from a logged drive.
+
+The same blocks the node runs on every wheel reading (``twin_node._publish_once``) run
+here on the logged JointState rows, in order: exact-arc wheel odometry, the filtered
+derivatives of v3 and theta_1 dot, the online inverse model (:class:`InverseDynamicsTracker`,
+caster angles integrated along the motion), the measured drive forces (torque / r1) and
+their residual against the model. With other robot parameters (a calibrated file) the
+same log gives other forces: that is how a calibration is checked.
+
+:func:`replay_messages` turns the result into the node's messages (plain dicts, the types
+and fields of ``ddmr_twin.ros.interface.TOPICS``) for a bag writer; nothing here imports
+rclpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from ddmr_twin.calibration.bag import DriveLog
+from ddmr_twin.config import RobotParameters
+from ddmr_twin.control import FilteredDerivative, WheelOdometry
+from ddmr_twin.model import InverseDynamicsTracker, MotorModel
+from ddmr_twin.model import kernels as k
+import numpy as np
+
+DEFAULT_ACCEL_FILTER_CUTOFF = 5.0     # [Hz], the node's inverse_model.accel_filter_cutoff
+STANDSTILL_SPEED = 0.02               # [m/s] wheel speeds below it are left out of the summary
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Per logged row: what the node would have published (index 0 left, 1 right)."""
+
+    log: DriveLog
+    robot: RobotParameters
+    time: np.ndarray                # (n,) [s]
+    pose: np.ndarray                # (n, 5) odometry x, y, yaw, v3, theta_1 dot
+    caster_angles: np.ndarray       # (n, 2) theta_5, theta_6 of the inverse model [rad]
+    channels: np.ndarray            # (n, N_CHANNELS) the inverse model's sample
+    measured_force: np.ndarray      # (n, 2) torque / r1 [N] (NaN without effort)
+    electrical_power: np.ndarray    # (n,) [W] (from currents, or modelled from torque)
+    mechanical_power: np.ndarray    # (n,) [W]
+    energy: np.ndarray              # (n, 2) mechanical, electrical [J]
+
+    @property
+    def model_force(self) -> np.ndarray:
+        return self.channels[:, [k.C_F1, k.C_F2]]
+
+    @property
+    def residual(self) -> np.ndarray:
+        """Measured minus model drive force [N], as the node's residual diagnostics."""
+        return self.measured_force - self.model_force
+
+    def summary(self) -> dict:
+        """
+        RMS and mean residual per wheel, peak forces, smallest traction margin.
+
+        The residual statistics use the samples where both wheels roll faster than
+        ``STANDSTILL_SPEED`` (at rest, sgn(v) of the rolling resistance is meaningless).
+        """
+        residual = self.residual
+        finite = np.isfinite(residual).all(axis=1)
+        r1 = self.robot.drive_wheels.radius
+        wheel = np.abs(self.log.velocity) * r1 if self.log.has_velocity \
+            else np.full_like(residual, np.inf)
+        moving = finite & (wheel > STANDSTILL_SPEED).all(axis=1)
+        r = residual[moving]
+        margins = self.channels[:, [k.C_MARGIN_LEFT, k.C_MARGIN_RIGHT]]
+        return {
+            'robot': self.robot.name, 'source': self.log.source, 'samples': int(self.time.size),
+            'duration': float(self.time[-1] - self.time[0]) if self.time.size else 0.0,
+            'residual_rms': [float(np.sqrt(np.mean(r[:, s] ** 2))) if r.size else math.nan
+                             for s in (0, 1)],
+            'residual_mean': [float(np.mean(r[:, s])) if r.size else math.nan for s in (0, 1)],
+            'peak_model_force': [float(np.max(np.abs(self.model_force[:, s])))
+                                 for s in (0, 1)],
+            'peak_measured_force': [float(np.nanmax(np.abs(self.measured_force[:, s])))
+                                    if np.isfinite(self.measured_force[:, s]).any()
+                                    else math.nan for s in (0, 1)],
+            'min_traction_margin': float(np.min(margins)),
+            'final_pose': [float(v) for v in self.pose[-1, :3]],
+        }
+
+
+def replay(log: DriveLog, robot: RobotParameters,
+           accel_filter_cutoff: float = DEFAULT_ACCEL_FILTER_CUTOFF,
+           initial_heading: float = 0.0) -> ReplayResult:
+    """Run the node's estimation chain over every row of ``log``."""
+    wheels = robot.drive_wheels
+    odometry = WheelOdometry(wheels.radius, wheels.track_width)
+    accel_filter = FilteredDerivative(accel_filter_cutoff)
+    yaw_accel_filter = FilteredDerivative(accel_filter_cutoff)
+    casters = tuple(log.caster_angles[0]) if log.caster_angles is not None else (0.0, 0.0)
+    tracker = InverseDynamicsTracker(robot, initial_heading, casters)
+    motor = MotorModel(robot.motor)
+    n = log.time.size
+    velocity = log.velocity.copy()
+    if not log.has_velocity:        # a driver without speeds: differences of the angles
+        velocity = np.gradient(log.position, log.time, axis=0)
+    pose = np.empty((n, 5))
+    caster_angles = np.empty((n, 2))
+    channels = np.empty((n, k.N_CHANNELS))
+    last_time = None
+    for i in range(n):
+        dt = 0.0 if last_time is None else float(log.time[i] - last_time)
+        last_time = log.time[i]
+        p = odometry.update(float(log.position[i, 0]), float(log.position[i, 1]),
+                            float(velocity[i, 0]), float(velocity[i, 1]))
+        accel = accel_filter.update(p.linear, dt)
+        yaw_accel = yaw_accel_filter.update(p.angular, dt)
+        channels[i] = tracker.update(dt, p.linear, p.angular, accel, yaw_accel).values
+        pose[i] = (p.x, p.y, p.yaw, p.linear, p.angular)
+        caster_angles[i] = tracker.caster_angles
+    effort = log.effort
+    measured = effort / wheels.radius
+    mechanical = effort[:, 0] * velocity[:, 0] + effort[:, 1] * velocity[:, 1]
+    if log.current is not None:
+        current = log.current
+    else:
+        current = np.column_stack([motor.current_from_wheel_torque(
+            np.nan_to_num(effort[:, s]), s, velocity[:, s]) for s in (0, 1)])
+    electrical = sum(motor.power_from_current(current[:, s], velocity[:, s]) for s in (0, 1))
+    energy = np.zeros((n, 2))
+    if n > 1:
+        dts = np.diff(log.time)
+        for j, power in enumerate((np.nan_to_num(mechanical), np.nan_to_num(electrical))):
+            energy[1:, j] = np.cumsum(0.5 * dts * (power[1:] + power[:-1]))
+    return ReplayResult(log, robot, log.time.copy(), pose, caster_angles, channels, measured,
+                        np.asarray(electrical, dtype=float), mechanical, energy)
+
+
+def _stamp(ns: int) -> dict:
+    return {'sec': int(ns // 1_000_000_000), 'nanosec': int(ns % 1_000_000_000)}
+
+
+def _set(message: dict, path: str, value) -> None:
+    *parents, leaf = path.split('.')
+    node = message
+    for parent in parents:
+        node = node.setdefault(parent, {})
+    node[leaf] = value
+
+
+def resolve_topic(name: str, namespace: str = '', node: str = 'ddmr_twin') -> str:
+    """Return the absolute name of a node topic (``~/x``: ``/<ns>/<node>/x``)."""
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    if name.startswith('/'):
+        return name
+    if name.startswith('~/'):
+        return f'{ns}/{node}/{name[2:]}'
+    return f'{ns}/{name}'
+
+
+def replay_messages(result: ReplayResult, namespace: str = '', node: str = 'ddmr_twin',
+                    base_frame: str = 'base_link', odom_frame: str = 'odom'):
+    """
+    Yield (topic, type name, dict message, stamp ns) for every row, like the node publishes.
+
+    Topics are those of ``ddmr_twin.ros.interface.TOPICS`` the node publishes in hardware
+    mode (no ground truth, no /diagnostics, no /tf), resolved under ``namespace``.
+    """
+    from ddmr_twin.ros.interface import TOPICS
+
+    topics = [t for t in TOPICS if t.direction == 'pub' and not t.sim_only
+              and t.name not in ('/diagnostics', '/tf')]
+    from ddmr_twin.model.channels import channel_index
+    setters = {t.name: [(f.path, channel_index(f.channel), f.sign) for f in t.fields
+                        if f.channel] for t in topics}
+    log = result.log
+    for i in range(result.time.size):
+        stamp_ns = log.start_ns + int(round(result.time[i] * 1e9))
+        stamp = _stamp(stamp_ns)
+        values = result.channels[i]
+        x, y, yaw, linear, angular = (float(v) for v in result.pose[i])
+        for topic in topics:
+            message: dict = {'header': {'stamp': stamp, 'frame_id': base_frame}}
+            for path, index, sign in setters[topic.name]:
+                _set(message, path, sign * float(values[index]))
+            name = topic.name
+            if topic.type == 'nav_msgs/msg/Odometry':
+                message['header']['frame_id'] = odom_frame
+                message['child_frame_id'] = base_frame
+                message['pose'] = {'pose': {
+                    'position': {'x': x, 'y': y, 'z': 0.0},
+                    'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw),
+                                    'w': math.cos(0.5 * yaw)}},
+                    'covariance': [0.0] * 36}
+                message['twist'] = {'twist': {'linear': {'x': linear, 'y': 0.0, 'z': 0.0},
+                                              'angular': {'x': 0.0, 'y': 0.0, 'z': angular}},
+                                    'covariance': [0.0] * 36}
+            elif topic.type == 'sensor_msgs/msg/JointState':
+                message['name'] = ['wheel_left_joint', 'wheel_right_joint',
+                                   'caster_left_swivel_joint', 'caster_right_swivel_joint']
+                message['position'] = [float(log.position[i, 0]), float(log.position[i, 1]),
+                                       *(float(c) for c in result.caster_angles[i])]
+                message['velocity'] = [float(log.velocity[i, 0]), float(log.velocity[i, 1]),
+                                       math.nan, math.nan]
+                message['effort'] = [float(log.effort[i, 0]), float(log.effort[i, 1]),
+                                     math.nan, math.nan]
+            elif name == '~/traction_margin':
+                message['vector']['z'] = min(message['vector']['x'], message['vector']['y'])
+            elif name == '~/drive_force_measured':
+                message['vector'] = {'x': float(result.measured_force[i, 0]),
+                                     'y': float(result.measured_force[i, 1]), 'z': 0.0}
+            elif name == '~/power':
+                message['vector']['y'] = float(result.electrical_power[i])
+                message['vector']['z'] = float(result.mechanical_power[i])
+            elif name == '~/energy':
+                message['vector'] = {'x': float(result.energy[i, 0]),
+                                     'y': float(result.energy[i, 1]), 'z': 0.0}
+            for key in ('vector', 'wrench'):
+                if key in message and key == 'vector':
+                    message['vector'] = {a: message['vector'].get(a, 0.0) for a in 'xyz'}
+            if 'wrench' in message:
+                for part in ('force', 'torque'):
+                    message['wrench'][part] = {a: message['wrench'].get(part, {}).get(a, 0.0)
+                                               for a in 'xyz'}
+            yield resolve_topic(name, namespace, node), topic.type, message, stamp_ns
+
+
+__all__ = ['replay', 'replay_messages', 'ReplayResult', 'resolve_topic']

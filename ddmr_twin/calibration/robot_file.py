@@ -1,0 +1,126 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Write calibrated values into a robot YAML file's text, keeping everything else.
+
+The robot files are ROS 2 ``--params-file`` documents in block style with a comment on
+almost every line. Re-dumping the parsed YAML would lose the comments and the layout, so
+the values are replaced in the text: each line ``key: value  # comment`` is located by its
+key path (indentation gives the parents, e.g. ``/** > ros__parameters > robot > body >
+yaw_inertia``), and only the value token changes. A key the file does not spell out (a
+default) is inserted under its group with the group's indentation. Floats are written in
+positional notation with a decimal point, so YAML and rclpy read them as doubles.
+"""
+
+from __future__ import annotations
+
+import re
+
+from ddmr_twin.errors import CalibrationError
+import numpy as np
+
+_LINE = re.compile(r'^(?P<indent>[ ]*)(?P<key>[^\s#:][^:#]*?|"[^"]*"|\'[^\']*\'):'
+                   r'(?P<space>[ ]*)(?P<value>[^#]*?)(?P<tail>[ ]*(#.*)?)$')
+
+
+def yaml_float(value: float) -> str:
+    """Format a float so that YAML 1.1 and rclpy read a double (no bare integers)."""
+    text = f'{float(value):.7g}'
+    if 'e' in text or 'E' in text:
+        text = np.format_float_positional(float(text), trim='-')
+    if '.' not in text and 'inf' not in text and 'nan' not in text:
+        text += '.0'
+    return text
+
+
+def _parse(lines: list) -> list:
+    """(line index, indent, key path tuple, has inline value) of every mapping line."""
+    stack: list = []        # (indent, key)
+    out = []
+    for i, line in enumerate(lines):
+        stripped = line.strip()
+        if not stripped or stripped.startswith('#') or stripped.startswith('-'):
+            continue
+        match = _LINE.match(line.rstrip('\n'))
+        if match is None:
+            continue
+        indent = len(match.group('indent'))
+        key = match.group('key').strip().strip('"\'')
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        path = tuple(k for _, k in stack) + (key,)
+        out.append((i, indent, path, bool(match.group('value').strip())))
+        stack.append((indent, key))
+    return out
+
+
+def _find(entries: list, dotted: str):
+    """Return the entry whose path ends with ``robot.<dotted>``."""
+    suffix = ('robot', *dotted.split('.'))
+    hits = [e for e in entries if e[2][-len(suffix):] == suffix]
+    return hits[0] if hits else None
+
+
+def replace_values(text: str, values: dict) -> str:
+    """
+    Return ``text`` with ``robot.<key>`` set to each value of ``values`` (dotted keys).
+
+    Raises CalibrationError when a key's group is not in block style in the file.
+    """
+    lines = text.splitlines(keepends=True)
+    for dotted, value in values.items():
+        entries = _parse(lines)
+        entry = _find(entries, dotted)
+        formatted = yaml_float(value)
+        if entry is not None:
+            index = entry[0]
+            line = lines[index]
+            ending = '\n' if line.endswith('\n') else ''
+            match = _LINE.match(line.rstrip('\n'))
+            if not entry[3]:
+                raise CalibrationError(f'robot.{dotted}: has no inline value in the file')
+            old = match.group('value')
+            tail = match.group('tail')
+            # keep the comment column where the old value was padded to it
+            pad = max(1, len(old) + len(tail) - len(tail.lstrip(' ')) - len(formatted)) \
+                if tail.strip() else 0
+            lines[index] = (f'{match.group("indent")}{match.group("key")}:'
+                            f'{match.group("space") or " "}{formatted}'
+                            f'{" " * pad if tail.strip() else ""}{tail.lstrip(" ")}{ending}')
+            continue
+        group, _, name = dotted.rpartition('.')
+        parent = _find(entries, group) if group else None
+        if parent is None or parent[3]:
+            raise CalibrationError(
+                f'robot.{dotted}: cannot place it in the file (its group robot.{group} is '
+                'missing or not written in block style)')
+        children = [e for e in entries if e[2][:-1] == parent[2]]
+        indent = children[0][1] if children else parent[1] + 2
+        last = children[-1][0] if children else parent[0]
+        # after the last line of the group (its last child and that child's own children)
+        after = last
+        for e in entries:
+            if e[0] > last and e[2][:len(parent[2])] == parent[2] and len(e[2]) > len(parent[2]):
+                after = e[0]
+        lines.insert(after + 1, f'{" " * indent}{name}: {formatted}   # calibrated\n')
+    return ''.join(lines)
+
+
+def header_comment(lines: list) -> str:
+    """Comment lines (``# ...``) to put at the top of a calibrated file."""
+    return ''.join(f'# {line}\n' if line else '#\n' for line in lines)
+
+
+__all__ = ['header_comment', 'replace_values', 'yaml_float']

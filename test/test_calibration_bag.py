@@ -1,0 +1,186 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Reading drive logs from real MCAP bags (ddmr_twin.calibration.bag) and the YAML editor."""
+
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+from ddmr_twin.calibration.bag import iter_messages, read_drive_log
+from ddmr_twin.calibration.robot_file import replace_values, yaml_float
+from ddmr_twin.config import load_robot
+from ddmr_twin.errors import CalibrationError, LogError
+from ddmr_twin.recording import BagWriter
+import numpy as np
+from numpy.testing import assert_allclose, assert_array_equal
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+START = 1_700_000_000_000_000_000
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+
+def joint_state(stamp_ns, names, position, velocity, effort):
+    return {'header': {'stamp': {'sec': stamp_ns // 10**9, 'nanosec': stamp_ns % 10**9},
+                       'frame_id': ''},
+            'name': list(names), 'position': list(position), 'velocity': list(velocity),
+            'effort': list(effort)}
+
+
+def rows(n=200, period=0.02):
+    t = np.arange(n) * period
+    position = np.column_stack([np.sin(t), 2.0 * t])
+    velocity = np.column_stack([np.cos(t), np.full(n, 2.0)])
+    effort = np.column_stack([10.0 + t, -5.0 - t])
+    return t, position, velocity, effort
+
+
+def write_bag(directory, name, n=200, names=('wheel_right_joint', 'extra', 'wheel_left_joint'),
+              topic='/joint_states', current_offset=None, flush_period=1.0, velocity=True):
+    t, position, speed, effort = rows(n)
+    writer = BagWriter(directory, name, flush_period=flush_period)
+    for i in range(n):
+        stamp = START + int(round(t[i] * 1e9))
+        order = {'wheel_left_joint': 0, 'wheel_right_joint': 1}
+        values = [(position[i, order[j]], speed[i, order[j]], effort[i, order[j]])
+                  if j in order else (99.0, 99.0, 99.0) for j in names]
+        writer.write(topic, JOINT_STATE, joint_state(
+            stamp, names, [v[0] for v in values], [v[1] for v in values] if velocity else [],
+            [v[2] for v in values]), stamp + 3_000_000)      # logged 3 ms after the stamp
+        writer.write('/unrelated', 'geometry_msgs/msg/Vector3Stamped',
+                     {'header': {'stamp': {'sec': 0, 'nanosec': 0}, 'frame_id': ''},
+                      'vector': {'x': 1.0, 'y': 2.0, 'z': 3.0}}, stamp)
+        if current_offset is not None:
+            # currents stamped on their own clock, between the JointState rows
+            cs = stamp + current_offset
+            ct = (cs - START) * 1e-9
+            writer.write('/ddmr_twin/motor_current', 'geometry_msgs/msg/Vector3Stamped',
+                         {'header': {'stamp': {'sec': cs // 10**9, 'nanosec': cs % 10**9},
+                                     'frame_id': ''},
+                          'vector': {'x': 2.0 * ct, 'y': -3.0 * ct, 'z': 0.0}}, cs + 10**6)
+    writer.close()
+    return Path(directory) / name, (t, position, speed, effort)
+
+
+def test_joint_states_read_back_exactly_in_any_joint_order(tmp_path):
+    bag, (t, position, velocity, effort) = write_bag(tmp_path, 'drive', current_offset=7_000_000)
+    log = read_drive_log(bag)
+    assert log.topic == '/joint_states' and log.start_ns == START
+    # the time axis is the header stamp (not the 3 ms later log time); the float64 rows
+    # come back bit for bit
+    assert_allclose(log.time, t, atol=1e-12)
+    assert_array_equal(log.position, position)
+    assert_array_equal(log.velocity, velocity)
+    assert_array_equal(log.effort, effort)
+    # currents are linear in their own stamps (offset 7 ms): interpolated onto the JointState
+    # stamps they are exact; before the first current sample they are NaN
+    inside = np.isfinite(log.current[:, 0])
+    assert inside.sum() == t.size - 1 and not inside[0]
+    assert_allclose(log.current[inside, 0], 2.0 * t[inside], atol=1e-9)
+    assert_allclose(log.current[inside, 1], -3.0 * t[inside], atol=1e-9)
+    assert log.warnings == ()
+
+
+def test_node_topic_found_and_velocity_may_be_missing(tmp_path):
+    bag, (t, position, _, _) = write_bag(tmp_path, 'robot1', topic='/robot1/joint_states',
+                                         velocity=False, n=50)
+    log = read_drive_log(bag)
+    assert log.topic == '/robot1/joint_states'
+    assert not log.has_velocity and np.isnan(log.velocity).all()
+    assert_array_equal(log.position, position)
+
+
+def test_truncated_file_is_read_up_to_the_damage(tmp_path):
+    # flush after every message: one small chunk each, so a cut keeps most of them
+    bag, (t, position, _, _) = write_bag(tmp_path, 'cut', n=300, flush_period=1e-9)
+    mcap = next(bag.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) * 2 // 5])     # into the data section
+    log = read_drive_log(bag)
+    assert any('truncated' in w for w in log.warnings)
+    n = log.time.size
+    assert 100 < n < 300
+    assert_array_equal(log.position, position[:n])      # a prefix, undamaged
+
+
+def test_bad_bags_give_clear_errors(tmp_path):
+    empty = BagWriter(tmp_path, 'empty')
+    empty.close()
+    with pytest.raises(LogError, match='no messages'):
+        read_drive_log(tmp_path / 'empty')
+    bag, _ = write_bag(tmp_path, 'other', n=20, names=('a', 'b'))
+    with pytest.raises(LogError, match='joint names found: a, b'):
+        read_drive_log(bag)
+    with pytest.raises(LogError, match='no topic'):
+        read_drive_log(bag, topic='/nosuch')
+    with pytest.raises(LogError, match='no such bag'):
+        read_drive_log(tmp_path / 'missing')
+    # the joints of another robot: --joints
+    log = read_drive_log(bag, joints=('b', 'a'))
+    assert log.time.size == 20
+
+
+def test_iter_messages_decodes_every_topic(tmp_path):
+    bag, _ = write_bag(tmp_path, 'all', n=10)
+    topics = [m.topic for m in iter_messages(bag)]
+    assert topics.count('/joint_states') == 10 and topics.count('/unrelated') == 10
+
+
+@pytest.mark.parametrize('value, text', [(0.1212345678, '0.1212346'), (15.0, '15.0'),
+                                         (1e-05, '0.00001'), (2.5e7, '25000000.0')])
+def test_yaml_floats_read_back_as_floats(value, text):
+    assert yaml_float(value) == text
+    assert isinstance(yaml.safe_load(f'x: {text}')['x'], float)
+
+
+def test_robot_file_values_replaced_in_place_comments_kept(tmp_path):
+    source = (ROOT / 'config' / 'nico_bot.yaml').read_text()
+    # a default the file does not spell out is inserted under its group
+    source = source.replace('        scrub_torque_scale: 0.45  # measured contact patch gives '
+                            '45 % of M1, M2, Sec. 4.3.1.1\n', '')
+    text = replace_values(source, {'body.yaw_inertia': 15.25,
+                                   'drive_wheels.scrub_torque_scale': 0.6,
+                                   'motor.no_load_current_left': 3.0})
+    changed = [(a, b) for a, b in zip(source.splitlines(), text.splitlines()) if a != b]
+    assert changed[0] == ('        yaw_inertia: 13.1         # I_G [kg m^2], Table 4.7 (an '
+                          'estimate, Sec. 4.3.1.2)',
+                          '        yaw_inertia: 15.25        # I_G [kg m^2], Table 4.7 (an '
+                          'estimate, Sec. 4.3.1.2)')
+    assert len(text.splitlines()) == len(source.splitlines()) + 1
+    assert sum(line.count('#') for line in text.splitlines()) == \
+        sum(line.count('#') for line in source.splitlines()) + 1
+    path = tmp_path / 'robot.yaml'
+    path.write_text(text)
+    robot = load_robot(path)
+    nominal = load_robot('nico_bot')
+    assert robot.body.yaw_inertia == 15.25 and robot.drive_wheels.scrub_torque_scale == 0.6
+    assert robot.motor.no_load_current_left == 3.0
+    assert robot.replace(**{'body.yaw_inertia': 13.1, 'drive_wheels.scrub_torque_scale': 0.45,
+                            'motor.no_load_current_left': 2.55}) == nominal
+    with pytest.raises(CalibrationError, match='cannot place'):
+        replace_values('robot: {body: {mass: 1.0}}\n', {'body.mass': 2.0})
+
+
+def test_calibration_never_imports_rclpy():
+    code = ('import sys; import ddmr_twin.calibration.cli, ddmr_twin.calibration.fit, '
+            'ddmr_twin.calibration.replay, ddmr_twin.calibration.bag, '
+            'ddmr_twin.calibration.synthetic; '
+            'print([m for m in ("rclpy", "can", "matplotlib") if m in sys.modules])')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         cwd=ROOT, timeout=120)
+    assert out.stdout.strip() == '[]', out.stderr
+    assert math.isfinite(1.0)
