@@ -121,8 +121,10 @@ def _check_range(value: float, unit: str, above, at_least, below, at_most, why) 
             f'{_with_unit(value, unit)}: must be <= {_with_unit(at_most, unit)}{reason}')
 
 
-def _named(function: Callable, name: str) -> Callable:
+def _named(function: Callable, name: str, **bounds) -> Callable:
     function.__name__ = name        # argparse says "invalid <name> value" on a ValueError
+    function.numeric = True         # for the tests that feed bad numbers to every option
+    function.bounds = {k: v for k, v in bounds.items() if v is not None}
     return function
 
 
@@ -134,7 +136,8 @@ def real(unit: str = '', *, above: float | None = None, at_least: float | None =
         value = _number(text, unit)
         _check_range(value, unit, above, at_least, below, at_most, why)
         return value + 0.0          # -0.0 -> 0.0
-    return _named(parse, 'number')
+    return _named(parse, 'number', above=above, at_least=at_least, below=below,
+                  at_most=at_most)
 
 
 def integer(*, at_least: int | None = None, at_most: int | None = None,
@@ -147,7 +150,7 @@ def integer(*, at_least: int | None = None, at_most: int | None = None,
             raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
         _check_range(value, '', None, at_least, None, at_most, why)
         return value
-    return _named(parse, 'integer')
+    return _named(parse, 'integer', at_least=at_least, at_most=at_most)
 
 
 positive_int = integer(at_least=1)
@@ -164,7 +167,7 @@ def pair(unit: str = '', *, at_least: float | None = None, at_most: float | None
         for value in values:
             _check_range(value, unit, None, at_least, None, at_most, why)
         return tuple(v + 0.0 for v in values)
-    return _named(parse, 'pair')
+    return _named(parse, 'pair', at_least=at_least, at_most=at_most)
 
 
 def number_list(unit: str = '', *, above: float | None = None, at_least: float | None = None,
@@ -181,7 +184,7 @@ def number_list(unit: str = '', *, above: float | None = None, at_least: float |
         for value in values:
             _check_range(value, unit, above, at_least, None, at_most, why)
         return [v + 0.0 for v in values]
-    return _named(parse, 'list')
+    return _named(parse, 'list', above=above, at_least=at_least, at_most=at_most)
 
 
 def input_file(text: str) -> Path:
@@ -234,7 +237,8 @@ def output_file(suffixes: Iterable[str] | None = None) -> Callable[[str], Path]:
         except OSError as err:
             raise argparse.ArgumentTypeError(f'{text}: cannot write: {err.strerror}') from None
         return path
-    return _named(parse, 'file')
+    parse.__name__ = 'file'
+    return parse
 
 
 def output_directory(text: str) -> Path:
@@ -342,9 +346,16 @@ def run_guarded(function: Callable[[list], int | None], argv: Sequence[str], *,
         return status
 
     try:
-        return int(function(list(argv)) or 0)
+        status = int(function(list(argv)) or 0)
+        sys.stdout.flush()          # a closed pipe shows here, not at interpreter exit
+        return status
     except SystemExit as exit_:
         code = exit_.code
+        try:
+            sys.stdout.flush()      # --help into a closed pipe
+        except BrokenPipeError:
+            _silence_stdout()
+            return 141
         if code is None or isinstance(code, int):
             return int(code or 0)
         sys.stderr.write(f'error: {_one_line(code)}\n')

@@ -615,6 +615,8 @@ def _int_list(option: str, allowed):
         except DdmrError as err:
             raise argparse.ArgumentTypeError(str(err).partition(': ')[2]) from None
     parse.__name__ = 'list'
+    parse.numeric = True
+    parse.bounds = {'at_least': min(allowed), 'at_most': max(allowed)}
     return parse
 
 

@@ -419,7 +419,7 @@ class CanEmulator:
 
 # the command line -------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    from ddmr_twin.arguments import ArgumentParser, real
+    from ddmr_twin.arguments import ArgumentParser, integer, real
 
     parser = ArgumentParser(
         prog='python -m ddmr_twin can-emulator',
@@ -455,10 +455,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--watchdog-timeout', type=real('s', at_least=0.0, at_most=60.0),
                         default=0.5,
                         help='[s] without set-points an armed axis faults (0: off)')
-    parser.add_argument('--duration', type=real('s', at_least=0.0),
+    parser.add_argument('--duration', type=real('s', at_least=0.0, at_most=1e7,
+                                                why='0 runs until stopped'),
                         default=0.0,
                         help='stop after this [s] (0: until SIGINT/SIGTERM or quit)')
-    parser.add_argument('--seed', type=int, default=0, help='noise and drop seed')
+    parser.add_argument('--seed', type=integer(at_least=0, at_most=2 ** 32 - 1), default=0,
+                        help='noise and drop seed')
     return parser
 
 
