@@ -180,6 +180,7 @@ class TwinNode(LifecycleNode):
         self._active = False
         self.autostarted = False
         self._clock_publisher = None
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._declare_parameters()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         refuse_invalid_transitions(self)
@@ -231,7 +232,9 @@ class TwinNode(LifecycleNode):
                 'sim.publish_clock').value:
             return SetParametersResult(successful=False, reason='use_sim_time: the node '
                                        'publishes /clock (sim.publish_clock) and follows it')
-        changes.pop('use_sim_time', None)   # rclpy's TimeSource takes it (both ways)
+        if isinstance(changes.get('use_sim_time'), bool):   # rclpy's TimeSource takes it
+            self._sim_time = changes['use_sim_time']
+        changes.pop('use_sim_time', None)
         for name in changes:
             if name not in PARAMETER_INDEX and not name.startswith('robot.'):
                 return SetParametersResult(successful=False, reason=f'{name}: unknown parameter')
@@ -301,7 +304,15 @@ class TwinNode(LifecycleNode):
         drive = self.drive
         if drive is not None and getattr(drive, 'is_clock_source', False):
             return drive.now_ns()
-        return self.get_clock().now().nanoseconds
+        return self._ros_now_ns()
+
+    def _ros_now_ns(self) -> int:
+        if self._sim_time:
+            return self.get_clock().now().nanoseconds
+        # without use_sim_time ROS time is the system time (rcl_system_time_now), read here
+        # without rclpy's Clock.now(), which costs 30 times more (the physics thread reads it
+        # 500 times a second)
+        return time.time_ns()
 
     def on_configure(self, state) -> TransitionCallbackReturn:
         try:
@@ -337,7 +348,7 @@ class TwinNode(LifecycleNode):
                                       'terrain.slope_secondary': secondary})
         clock_options = {}
         if settings.mode == 'sim':      # the model follows the node's clock, or is the clock
-            clock_options = {'clock': lambda: self.get_clock().now().nanoseconds,
+            clock_options = {'clock': self._ros_now_ns,
                              'real_time_factor': settings.real_time_factor
                              if settings.publish_clock else 0.0}
         self.drive = create_drive(
