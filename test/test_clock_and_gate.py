@@ -216,3 +216,13 @@ def test_a_clock_jump_forward_is_a_step_of_zero_length():
     gate.submit(0.3, 0.0, now_ns=50 * S)
     assert gate.update(50 * S).linear == 0.0
     assert gate.update(50 * S + 10 ** 7).linear == pytest.approx(0.2 * 0.01)
+
+
+def test_twist_type_warning_waits_for_the_publishers_name():
+    watch = TwistTypeWatch('/cmd_vel', use_stamped_vel=True)
+    unnamed = [Info('_NODE_NAME_UNKNOWN_', '_NODE_NAMESPACE_UNKNOWN_', 'geometry_msgs/msg/Twist')]
+    assert watch.check(unnamed) == []                   # discovery: the name comes later
+    assert '/teleop' in watch.check([Info('teleop', '/', 'geometry_msgs/msg/Twist')])[0]
+    late = TwistTypeWatch('/cmd_vel', use_stamped_vel=True)
+    warnings = [late.check(unnamed) for _ in range(4)]
+    assert warnings[:3] == [[], [], []] and 'node name unknown' in warnings[3][0]

@@ -21,6 +21,8 @@ A ``geometry_msgs/msg/Twist`` publisher (teleop_twist_keyboard's default) on a
 arrive, and nothing says why. :class:`TwistTypeWatch` looks at the publishers of the topic
 in the ROS graph (``Node.get_publishers_info_by_topic``) and returns one warning per
 foreign type, naming both types, the publishing nodes and the parameter that changes ours.
+Discovery may show a publisher before its node's name (``_NODE_NAME_UNKNOWN_``): the warning
+then waits up to ``NAME_WAIT`` checks for the name.
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ from typing import Iterable
 
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
+UNKNOWN = '_NODE_NAME_UNKNOWN_'
+NAME_WAIT = 3
 
 
 class TwistTypeWatch:
@@ -39,6 +43,7 @@ class TwistTypeWatch:
         self.use_stamped_vel = use_stamped_vel
         self.expected = TWIST_STAMPED if use_stamped_vel else TWIST
         self.reported: set = set()
+        self._waited: dict = {}     # type -> checks that saw only unnamed publishers
 
     def check(self, publishers: Iterable) -> list:
         """Return the new warnings for ``publishers`` (objects with topic_type, node_name)."""
@@ -46,10 +51,18 @@ class TwistTypeWatch:
         for info in publishers:
             if info.topic_type != self.expected and info.topic_type not in self.reported:
                 namespace = getattr(info, 'node_namespace', '') or ''
-                name = f"{namespace.rstrip('/')}/{info.node_name}"
+                name = f"{namespace.rstrip('/')}/{info.node_name}" \
+                    if info.node_name != UNKNOWN else ''
                 foreign.setdefault(info.topic_type, []).append(name)
         warnings = []
         for kind in sorted(foreign):
+            names = [name for name in foreign[kind] if name]
+            if not names:
+                self._waited[kind] = self._waited.get(kind, 0) + 1
+                if self._waited[kind] <= NAME_WAIT:
+                    continue            # the node's name may still be on its way
+                names = ['a publisher (node name unknown)']
+            foreign[kind] = names
             self.reported.add(kind)
             other = not self.use_stamped_vel
             hint = (f'set use_stamped_vel: {str(other).lower()} to take {kind}'
