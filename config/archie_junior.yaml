@@ -62,12 +62,12 @@
       x:
         max_velocity: 0.5          # [m/s]; .nan disables a limit
         max_acceleration: 0.1      # [m/s^2]
-        max_deceleration: 0.2      # [m/s^2]
+        max_deceleration: -0.2     # [m/s^2] (<= 0, diff_drive_controller)
     angular:
       z:
         max_velocity: 0.5          # [rad/s]
         max_acceleration: 1.0     # [rad/s^2]
-        max_deceleration: 2.0     # [rad/s^2]
+        max_deceleration: -2.0     # [rad/s^2] (<= 0, diff_drive_controller)
     wheel_controller:
       bandwidth: 10.0             # [rad/s] PI wheel velocity loop (sim)
       damping: 1.0

@@ -49,6 +49,7 @@ DELEGATED = {
                'recompute the node estimates from a bag'),
     'calibrate': ('ddmr_twin.calibration.cli', 'calibrate_main',
                   'fit robot parameters to logged drives'),
+    'urdf': ('ddmr_twin.ros.robot_description', 'urdf_command', 'URDF of a robot file'),
 }
 
 

@@ -144,12 +144,15 @@ class CasterParameters:
     relaxation_angle: float = math.radians(14.5)  # theta_F11,12max [rad] of (4.2); 0 = off
     scrub_torque_scale: float = 1.0     # calibration of tau3, tau4 (3.44)/(3.48)
     enabled: bool = True                # False: caster forces F9..F16 are zero (Sec. 4.2.1)
+    wheel_radius: float = 0.0           # caster wheel radius [m] (URDF, joint_states only;
+    #                                     0: 0.4 r1, an ASSUMPTION: the thesis gives none)
 
     #: valid ranges of the numeric fields: name -> (low, high[, low_open[, high_open]])
     RANGES: ClassVar[dict] = {
         'wheel_base': (0.0, 100.0, True),
         'track_width': (0.0, 50.0, True),
         'trail': (0.0, 10.0, True),
+        'wheel_radius': (0.0, 10.0),
         'rolling_resistance': (0.0, 1.0, False, True),
         'tire_pressure': (0.0, 1.0e8, True),
         'friction_coefficient': (0.0, 3.0, True),

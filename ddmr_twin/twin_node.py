@@ -48,61 +48,41 @@ import threading
 import time
 from typing import Callable
 
-from builtin_interfaces.msg import Time as TimeMsg
 from ddmr_twin.config import load_robot, robot_from_mapping
-from ddmr_twin.control import CommandGate, DiagnosticsWindow, FilteredDerivative, \
-    WheelOdometry
+from ddmr_twin.control import CommandGate, DiagnosticsWindow, WheelOdometry
 from ddmr_twin.control.clock import clock_report, RateMeter
-from ddmr_twin.control.diagnostics import command_report, DiagnosticLevel, loop_report, \
-    StatusReport
+from ddmr_twin.control.diagnostics import command_report, DiagnosticLevel, \
+    LoopTimingMonitor, StatusReport
 from ddmr_twin.control.filters import percentile
+from ddmr_twin.control.tracking import DriveForceTracker
 from ddmr_twin.drive import create_drive
 from ddmr_twin.errors import ConfigError, DdmrError, ModelError
 from ddmr_twin.model import InverseDynamicsTracker, MotorModel
 from ddmr_twin.model.channels import channel_index
+from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, \
     report_tf_unavailable, run_node, tf_unavailable_message
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
-from ddmr_twin.ros.parameters import NodeSettings, PARAMETER_INDEX, PARAMETERS, \
-    settings_from_values
+from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
+    PARAMETERS, settings_from_values, unknown_parameters
+from ddmr_twin.ros.robot_description import caster_wheel_radius
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TransformStamped, Twist, TwistStamped, Vector3Stamped, \
-    WrenchStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 NODE_NAME = 'ddmr_twin'
-JOINT_NAMES = ['wheel_left_joint', 'wheel_right_joint', 'caster_left_swivel_joint',
-               'caster_right_swivel_joint']
-MESSAGE_TYPES = {
-    'geometry_msgs/msg/WrenchStamped': WrenchStamped,
-    'geometry_msgs/msg/Vector3Stamped': Vector3Stamped,
-    'nav_msgs/msg/Odometry': Odometry,
-    'sensor_msgs/msg/JointState': JointState,
-    'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
-}
+MESSAGE_TYPES = {**msgs.MESSAGE_TYPES, 'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
 # published by this file (not through the channel table); /tf goes through tf2_ros
-_SPECIAL = ('cmd_vel', '/tf', '/clock')
-
-
-def _stamp(nanoseconds: int) -> TimeMsg:
-    return TimeMsg(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def _yaw_quaternion(orientation, yaw: float) -> None:
-    orientation.x = 0.0
-    orientation.y = 0.0
-    orientation.z = math.sin(0.5 * yaw)
-    orientation.w = math.cos(0.5 * yaw)
+_SPECIAL = ('cmd_vel', '/tf', '/clock', '~/cmd_vel_out')
+_stamp = msgs.stamp_from_ns
 
 
 def _descriptor(spec) -> ParameterDescriptor:
@@ -197,6 +177,11 @@ class TwinNode(LifecycleNode):
                 self._declare(name, overrides[name].value, ParameterDescriptor(
                     description='robot parameter (see config/*.yaml)', read_only=True,
                     dynamic_typing=True))
+        # a diff_drive_controller file may carry what this node does not do: say so, once
+        self.unknown_parameters = unknown_parameters(
+            n for n in overrides if n not in self._parameters)
+        for name in self.unknown_parameters:
+            self.get_logger().warning(f'parameter {name} is not used by this node (ignored)')
 
     def _declare(self, name: str, default, descriptor: ParameterDescriptor) -> None:
         try:
@@ -258,20 +243,28 @@ class TwinNode(LifecycleNode):
         """Take the run-time changeable parameters into use."""
         self.settings = settings
         with self._command_lock:
-            self.gate.set_limits(settings.linear, settings.angular, settings.cmd_vel_timeout)
+            self.gate.set_limits(settings.linear, settings.angular, settings.command_timeout)
             self.gate.absurd_linear = settings.reject_linear
             self.gate.absurd_angular = settings.reject_angular
-        self.accel_filter.cutoff = settings.accel_filter_cutoff
-        self.yaw_accel_filter.cutoff = settings.accel_filter_cutoff
+        self._apply_odometry_geometry(settings)
         if hasattr(self.drive, 'set_controller'):
             self.drive.set_controller(settings.controller_bandwidth, settings.controller_damping)
         terrain = self._resolve_terrain(settings)
         if terrain != (self.robot.terrain.slope_primary, self.robot.terrain.slope_secondary):
             self.robot = self.robot.replace(**{'terrain.slope_primary': terrain[0],
                                                'terrain.slope_secondary': terrain[1]})
-            self.tracker.set_robot(self.robot)
+            self.force_tracker.set_robot(self.robot)
             if hasattr(self.drive, 'set_terrain'):
                 self.drive.set_terrain(*terrain)
+
+    def _apply_odometry_geometry(self, settings: NodeSettings) -> None:
+        """diff_drive_controller's multipliers, for odometry and the wheel set-points."""
+        wheels = self.robot.drive_wheels
+        odometry = settings.odometry
+        self.wheel_separation = wheels.track_width * odometry.separation_multiplier
+        self.wheel_radii = (wheels.radius * odometry.left_radius_multiplier,
+                            wheels.radius * odometry.right_radius_multiplier)
+        self.odometry.set_geometry(self.wheel_separation, *self.wheel_radii)
 
     # life cycle ------------------------------------------------------------------------
     def startup(self) -> bool:
@@ -342,6 +335,8 @@ class TwinNode(LifecycleNode):
             robot = robot_from_mapping(mapping, source='parameter robot')
         else:
             robot = load_robot(settings.robot_preset)
+        check_robot_geometry(settings, robot.drive_wheels.track_width,
+                             robot.drive_wheels.radius)
         self.robot_base = robot
         primary, secondary = self._resolve_terrain(settings)
         self.robot = robot.replace(**{'terrain.slope_primary': primary,
@@ -362,14 +357,23 @@ class TwinNode(LifecycleNode):
         self.wheel_radius = wheels.radius
         self.half_track = wheels.half_track
         self.motor = MotorModel(self.robot.motor)
-        self.gate = CommandGate(settings.linear, settings.angular, settings.cmd_vel_timeout,
+        self.gate = CommandGate(settings.linear, settings.angular, settings.command_timeout,
                                 settings.reject_linear, settings.reject_angular)
-        self.odometry = WheelOdometry(wheels.radius, wheels.track_width)
-        self.accel_filter = FilteredDerivative(settings.accel_filter_cutoff)
-        self.yaw_accel_filter = FilteredDerivative(settings.accel_filter_cutoff)
-        self.tracker = InverseDynamicsTracker(self.robot, settings.initial_heading)
+        self.odometry = WheelOdometry(wheels.radius, wheels.track_width,
+                                      rolling_window=settings.odometry.rolling_window)
+        self._apply_odometry_geometry(settings)
+        self.force_tracker = DriveForceTracker(self.robot, settings.initial_heading)
         InverseDynamicsTracker(self.robot).update(1e-3, 0.1, 0.0, 0.0, 0.0)  # compile now
+        self.caster_wheels = msgs.CasterWheelIntegrator(
+            self.robot.casters.wheel_base, self.robot.casters.half_track,
+            caster_wheel_radius(self.robot))
+        self._command = (0.0, 0.0)          # the limited command (open-loop odometry)
         self.window = DiagnosticsWindow()
+        thresholds = settings.thresholds
+        self.loop_monitor = LoopTimingMonitor(thresholds.loop_late_fraction,
+                                              thresholds.loop_lateness_limit,
+                                              thresholds.loop_clear_windows)
+        self._ticks_before = 0
         self._rejected_reported = 0
         self._saturations_reported = 0
         self._overruns_reported = 0
@@ -380,7 +384,17 @@ class TwinNode(LifecycleNode):
         self._model_fault = None
         self._clock_meter = RateMeter()
         self._clock_before = None
-        self.hardware_id = settings.hardware_id or self.robot.name
+        names = settings.names
+        self.frame_prefix = msgs.frame_prefix(self.get_namespace(),
+                                              names.tf_frame_prefix_enable,
+                                              names.tf_frame_prefix)
+        self.frames = msgs.FrameNames.from_settings(settings, self.frame_prefix)
+        self.joint_names = msgs.JointNames(names.wheel_joints, names.caster_swivel_joints,
+                                           names.caster_wheel_joints)
+        self.hardware_id = settings.hardware_id or f'{self.frame_prefix}{self.robot.name}'
+        self.status_prefix = self.get_fully_qualified_name().lstrip('/')
+        for warning in settings.warnings:
+            self.get_logger().warning(warning)
         self.settings = settings
         self._create_interfaces()
 
@@ -395,32 +409,24 @@ class TwinNode(LifecycleNode):
             self._topic_publishers[topic.name] = self.create_publisher(
                 MESSAGE_TYPES[topic.type], topic.name, 10,
                 event_callbacks=PublisherEventCallbacks())
-        self._messages = {name: MESSAGE_TYPES[next(t.type for t in TOPICS if t.name == name)]()
-                          for name in self._topic_publishers if name != '/diagnostics'}
-        self._channel_setters = []
-        for topic in TOPICS:
-            if topic.name not in self._messages:
-                continue
-            message = self._messages[topic.name]
-            message.header.frame_id = settings.base_frame_id
-            for field in topic.fields:
-                if field.channel:
-                    *parents, attribute = field.path.split('.')
-                    target = message
-                    for parent in parents:
-                        target = getattr(target, parent)
-                    self._channel_setters.append((target, attribute,
-                                                  channel_index(field.channel), field.sign))
-        for name in ('odom', '~/ground_truth'):
-            if name in self._messages:
-                odom = self._messages[name]
-                odom.header.frame_id = settings.odom_frame_id
-                odom.child_frame_id = settings.base_frame_id
-                for i, value in enumerate(settings.pose_covariance_diagonal):
-                    odom.pose.covariance[7 * i] = value
-                for i, value in enumerate(settings.twist_covariance_diagonal):
-                    odom.twist.covariance[7 * i] = value
-        self._messages['joint_states'].name = list(JOINT_NAMES)
+        frames = self.frames
+        self._cmd_vel_out = None
+        if settings.odometry.publish_limited_velocity:
+            self._topic_publishers['~/cmd_vel_out'] = self._cmd_vel_out = \
+                self.create_publisher(TwistStamped, '~/cmd_vel_out', 10,
+                                      event_callbacks=PublisherEventCallbacks())
+        self._forces = msgs.ForceMessages(
+            [n for n in self._topic_publishers if n not in ('odom', '~/ground_truth',
+                                                            'joint_states', '/diagnostics',
+                                                            '~/cmd_vel_out')], frames)
+        self._messages = {'odom': msgs.odometry_template(
+            frames.odom, frames.base, settings.pose_covariance_diagonal,
+            settings.twist_covariance_diagonal)}
+        if '~/ground_truth' in self._topic_publishers:
+            # the truth: in the shared world frame, exact (zero covariance)
+            self._messages['~/ground_truth'] = msgs.odometry_template(frames.world, frames.base)
+        self._messages['joint_states'] = msgs.joint_state_template(self.joint_names)
+        self._messages.update(self._forces.messages)
         message_type = TwistStamped if settings.use_stamped_vel else Twist
         self._subscription = self.create_subscription(message_type, 'cmd_vel',
                                                       self._on_cmd_vel, 10,
@@ -439,8 +445,7 @@ class TwinNode(LifecycleNode):
                 from tf2_ros import TransformBroadcaster
                 self.tf_broadcaster = TransformBroadcaster(self)
             except ImportError as err:
-                self.tf_warning = tf_unavailable_message(err, settings.odom_frame_id,
-                                                         settings.base_frame_id)
+                self.tf_warning = tf_unavailable_message(err, frames.odom, frames.base)
                 report_tf_unavailable(self.get_logger(), err, self.tf_warning)
 
     def on_activate(self, state) -> TransitionCallbackReturn:
@@ -580,13 +585,18 @@ class TwinNode(LifecycleNode):
             self.publish('/clock', Clock(clock=_stamp(now_ns)))
         with self._command_lock:    # one writer at a time: set-points stay in order
             command = self.gate.update(now_ns, self._steady_ns())
-            left = (command.linear - self.half_track * command.angular) / self.wheel_radius
-            right = (command.linear + self.half_track * command.angular) / self.wheel_radius
+            half = 0.5 * self.wheel_separation
+            left = (command.linear - half * command.angular) / self.wheel_radii[0]
+            right = (command.linear + half * command.angular) / self.wheel_radii[1]
+            self._command = (command.linear, command.angular)
             try:
                 drive.set_wheel_velocities(left, right, command.source_stamp_ns)
             except DdmrError as err:
                 self.get_logger().error(f'drive set-point failed: {err}',
                                         throttle_duration_sec=1.0)
+            if self._cmd_vel_out is not None:
+                self.publish('~/cmd_vel_out', msgs.twist_stamped(
+                    _stamp(now_ns), self.frames.base, command.linear, command.angular))
 
     def _on_reset_odometry(self, request, response):
         with self._state_lock:
@@ -612,40 +622,33 @@ class TwinNode(LifecycleNode):
                 self.gate.reset()
         dt = 0.0 if self._last_read_ns is None else (states.stamp_ns - self._last_read_ns) * 1e-9
         self._last_read_ns = states.stamp_ns
-        pose = self.odometry.update(*states.position, *states.velocity)
-        accel = self.accel_filter.update(pose.linear, dt)
-        yaw_accel = self.yaw_accel_filter.update(pose.angular, dt)
+        pose = self._update_odometry(states, dt)
         try:
-            samples = self.tracker.update(dt, pose.linear, pose.angular, accel, yaw_accel)
+            tracked = self.force_tracker.update(states)
             self._model_fault = None
         except ModelError as err:
             self._model_fault = str(err)
             return
-        values = samples.values
+        values = tracked.values
         stamp = _stamp(states.stamp_ns)
-        for target, attribute, index, sign in self._channel_setters:
-            setattr(target, attribute, sign * float(values[index]))
+        self._forces.fill_from_channels(values, stamp)
         messages = self._messages
-        self._fill_odometry(messages['odom'], stamp, pose.x, pose.y, pose.yaw, pose.linear,
-                            pose.angular)
+        msgs.fill_odometry(messages['odom'], stamp, pose.x, pose.y, pose.yaw, pose.linear,
+                           pose.angular)
         truth = states.ground_truth
         if truth is not None and '~/ground_truth' in messages:
-            # the model starts at the plane origin heading theta_1i: express its pose in the
-            # start frame, like odom (REP-105)
-            yaw0 = self.settings.initial_heading
-            c, s = math.cos(yaw0), math.sin(yaw0)
-            self._fill_odometry(messages['~/ground_truth'], stamp, c * truth.x + s * truth.y,
-                                -s * truth.x + c * truth.y, truth.yaw - yaw0,
-                                truth.forward_speed, truth.yaw_rate)
-        casters = truth.caster_angles if truth is not None else self.tracker.caster_angles
-        joints = messages['joint_states']
-        joints.header.stamp = stamp
-        joints.position = [*states.position, *casters]
-        joints.velocity = [*states.velocity, math.nan, math.nan]
-        joints.effort = [*states.effort, math.nan, math.nan]
+            # the model's plane frame is the world frame: odometry resets do not touch it
+            msgs.fill_odometry(messages['~/ground_truth'], stamp, truth.x, truth.y, truth.yaw,
+                               truth.forward_speed, truth.yaw_rate)
+        casters = truth.caster_angles if truth is not None else \
+            self.force_tracker.caster_angles
+        spins = self.caster_wheels.update(dt, tracked.speed, tracked.yaw_rate, casters)
+        msgs.fill_joint_state(messages['joint_states'], stamp, states.position,
+                              states.velocity, states.effort, casters, spins,
+                              self.caster_wheels.speeds)
         margin = messages['~/traction_margin']
         margin.vector.z = min(margin.vector.x, margin.vector.y)
-        measured = (states.effort[0] / self.wheel_radius, states.effort[1] / self.wheel_radius)
+        measured = tracked.measured_force
         force = messages['~/drive_force_measured']
         force.vector.x, force.vector.y = measured
         mechanical = states.effort[0] * states.velocity[0] + states.effort[1] * states.velocity[1]
@@ -662,35 +665,28 @@ class TwinNode(LifecycleNode):
         energy = messages['~/energy']
         energy.vector.x, energy.vector.y = self._energy
         for name, message in messages.items():
-            if name not in ('odom', '~/ground_truth', 'joint_states'):
-                message.header.stamp = stamp
             self.publish(name, message)
         if self.tf_broadcaster is not None:
             self._publish_tf(stamp, pose)
         model_force = (float(values[channel_index('F1')]), float(values[channel_index('F2')]))
         above = tuple(abs(t) > self.motor.wheel_nominal_torque for t in states.effort)
         self.window.add((margin.vector.x, margin.vector.y), model_force, states.effort,
-                        (measured[0] - model_force[0], measured[1] - model_force[1]),
-                        above, float(values[channel_index('F17')]),
+                        tracked.residual, above, float(values[channel_index('F17')]),
                         float(values[channel_index('F18')]))
         self._last_states = states
 
-    def _fill_odometry(self, odom: Odometry, stamp, x, y, yaw, linear, angular) -> None:
-        odom.header.stamp = stamp
-        odom.pose.pose.position.x = float(x)
-        odom.pose.pose.position.y = float(y)
-        _yaw_quaternion(odom.pose.pose.orientation, float(yaw))
-        odom.twist.twist.linear.x = float(linear)
-        odom.twist.twist.angular.z = float(angular)
+    def _update_odometry(self, states, dt: float):
+        """diff_drive_controller's odometry modes: open loop, positions or speeds."""
+        options = self.settings.odometry
+        if options.open_loop:
+            return self.odometry.update_open_loop(*self._command, dt)
+        if options.position_feedback:
+            return self.odometry.update(*states.position, *states.velocity)
+        return self.odometry.update_from_velocity(*states.velocity, dt)
 
     def _publish_tf(self, stamp, pose) -> None:
-        transform = TransformStamped()
-        transform.header.stamp = stamp
-        transform.header.frame_id = self.settings.odom_frame_id
-        transform.child_frame_id = self.settings.base_frame_id
-        transform.transform.translation.x = pose.x
-        transform.transform.translation.y = pose.y
-        _yaw_quaternion(transform.transform.rotation, pose.yaw)
+        transform = msgs.odometry_transform(stamp, self.frames.odom, self.frames.base, pose.x,
+                                            pose.y, pose.yaw)
         self.tf_broadcaster.sendTransform(transform)
         for tap in self._publish_taps:
             tap('/tf', transform)
@@ -724,10 +720,12 @@ class TwinNode(LifecycleNode):
         def quantile(values, fraction):
             return percentile(values, timing.resolution, fraction)
 
-        loop = loop_report(timing.overruns - self._overruns_reported, timing.overruns,
-                           quantile(window_counts, 0.5), quantile(window_counts, 0.99),
-                           quantile(timing.latency_counts, 0.5),
-                           quantile(timing.latency_counts, 0.99), settings.physics_rate)
+        loop = self.loop_monitor.report(
+            timing.overruns - self._overruns_reported, timing.ticks - self._ticks_before,
+            timing.overruns, quantile(window_counts, 0.5), quantile(window_counts, 0.99),
+            quantile(timing.latency_counts, 0.5), quantile(timing.latency_counts, 0.99),
+            settings.physics_rate)
+        self._ticks_before = timing.ticks
         loop = StatusReport(loop.name, loop.level, loop.message, loop.values + (
             ('lateness_p50_total', f'{quantile(counts, 0.5):.6g}'),
             ('lateness_p99_total', f'{quantile(counts, 0.99):.6g}'),
@@ -760,7 +758,7 @@ class TwinNode(LifecycleNode):
         array.header.stamp = _stamp(self.now_ns())
         for report in self.diagnostic_reports():
             array.status.append(DiagnosticStatus(
-                level=bytes([int(report.level)]), name=f'{self.get_name()}: {report.name}',
+                level=bytes([int(report.level)]), name=f'{self.status_prefix}: {report.name}',
                 message=report.message, hardware_id=self.hardware_id,
                 values=[KeyValue(key=k, value=v) for k, v in report.values]))
         self.publish('/diagnostics', array)

@@ -39,7 +39,7 @@ TOPICS = {
     '/diagnostics': DiagnosticArray,
 }
 FAST = {'robot_preset': 'nico_bot', 'linear__x__max_acceleration': 2.0,
-        'linear__x__max_deceleration': 2.0, 'angular__z__max_acceleration': 4.0}
+        'linear__x__max_deceleration': -2.0, 'angular__z__max_acceleration': 4.0}
 
 
 @pytest.fixture
@@ -139,7 +139,7 @@ def test_cmd_vel_timeout_brakes_within_the_deceleration_limit():
     deceleration = 0.5
     h = Harness(overrides(robot_preset='archie_junior', physics_rate=1000.0,
                           linear__x__max_acceleration=1.0,
-                          linear__x__max_deceleration=deceleration, cmd_vel_timeout=0.3),
+                          linear__x__max_deceleration=-deceleration, cmd_vel_timeout=0.3),
                 topics=TOPICS)
     try:
         assert h.started, h.node.configure_error

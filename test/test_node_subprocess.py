@@ -49,8 +49,10 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
     # keeps announcing a destroyed in-process participant for a while).
     from geometry_msgs.msg import TwistStamped
     namespace = '/robot_under_test'
+    # publish_limited_velocity: ~/cmd_vel_out is in the table, published only on request
     process = start_node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'),
-                                 '-r', f'__ns:={namespace}')
+                                 '-r', f'__ns:={namespace}', '-p',
+                                 'publish_limited_velocity:=true')
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('test_user', context=context)

@@ -60,6 +60,8 @@ class DiagnosticThresholds:
     chassis_splay_limit: float = math.nan   # |F18| limit [N]
     residual_warn: float = math.nan     # |measured - model drive force| WARN [N]
     loop_lateness_limit: float = 0.002  # a physics tick later than this is an overrun [s]
+    loop_late_fraction: float = 0.01    # WARN above this fraction of late ticks [-]
+    loop_clear_windows: int = 3         # OK again after this many good windows
 
 
 def _fmt(value: float) -> str:
@@ -75,19 +77,30 @@ class DiagnosticsWindow:
     max_drive_force: list = field(default_factory=lambda: [0.0, 0.0])
     max_torque: list = field(default_factory=lambda: [0.0, 0.0])
     max_residual: list = field(default_factory=lambda: [0.0, 0.0])
+    residual_samples: int = 0
+    residual_square_sum: float = 0.0
     above_nominal: list = field(default_factory=lambda: [0, 0])
     max_shear: float = 0.0
     max_splay: float = 0.0
 
     def add(self, traction_margin: tuple, drive_force: tuple, wheel_torque: tuple,
             residual: tuple, above_nominal: tuple, shear: float, splay: float) -> None:
-        """One publish-rate sample (model forces, measured torques, their residual)."""
+        """
+        One publish-rate sample (model forces, measured torques, their residual).
+
+        ``residual`` is None at standstill: static friction holds any torque up to
+        breakaway, so measured minus model says nothing about the model there.
+        """
         self.samples += 1
+        if residual is not None:
+            self.residual_samples += 1
+            self.residual_square_sum += 0.5 * (residual[0] ** 2 + residual[1] ** 2)
         for side in (0, 1):
             self.min_margin[side] = min(self.min_margin[side], traction_margin[side])
             self.max_drive_force[side] = max(self.max_drive_force[side], abs(drive_force[side]))
             self.max_torque[side] = max(self.max_torque[side], abs(wheel_torque[side]))
-            self.max_residual[side] = max(self.max_residual[side], abs(residual[side]))
+            if residual is not None:
+                self.max_residual[side] = max(self.max_residual[side], abs(residual[side]))
             self.above_nominal[side] += int(bool(above_nominal[side]))
         self.max_shear = max(self.max_shear, abs(shear))
         self.max_splay = max(self.max_splay, abs(splay))
@@ -144,8 +157,12 @@ class DiagnosticsWindow:
         return StatusReport('chassis', DiagnosticLevel.OK, 'within limits', values)
 
     def model(self, thresholds: DiagnosticThresholds) -> StatusReport:
+        rms = math.sqrt(self.residual_square_sum / self.residual_samples) \
+            if self.residual_samples else 0.0
         values = (('peak_residual_left', _fmt(self.max_residual[0])),
                   ('peak_residual_right', _fmt(self.max_residual[1])),
+                  ('rms_residual', _fmt(rms)),
+                  ('samples_moving', str(self.residual_samples)),
                   ('warn_above', _fmt(thresholds.residual_warn)))
         peak = max(self.max_residual)
         if peak > thresholds.residual_warn:
@@ -174,6 +191,65 @@ def command_report(stats: CommandStatistics, rejected_before: int, timed_out: bo
         return StatusReport('command input', DiagnosticLevel.OK,
                             'no fresh cmd_vel: braking / stopped', values)
     return StatusReport('command input', DiagnosticLevel.OK, 'receiving cmd_vel', values)
+
+
+class LoopTimingMonitor:
+    """
+    Loop timing status with hysteresis, one :meth:`report` per diagnostics window.
+
+    WARN when more than ``late_fraction`` of the window's physics wake-ups started later
+    than ``lateness_limit``, or the window's lateness p99 exceeds the limit; OK again only
+    after ``clear_windows`` consecutive windows with at most half that fraction and p99
+    within the limit. One late tick in a window of a thousand is scheduling noise on a
+    desktop kernel, not a problem of the twin.
+    """
+
+    def __init__(self, late_fraction: float, lateness_limit: float,
+                 clear_windows: int = 3) -> None:
+        self.late_fraction = float(late_fraction)
+        self.lateness_limit = float(lateness_limit)
+        self.clear_windows = int(clear_windows)
+        self.warning = False
+        self._good_windows = 0
+
+    def evaluate(self, late_ticks: int, ticks: int, lateness_p99: float) -> bool:
+        """Advance by one window; return True while the status is WARN."""
+        fraction = late_ticks / ticks if ticks > 0 else 0.0
+        if fraction > self.late_fraction or lateness_p99 > self.lateness_limit:
+            self.warning = True
+            self._good_windows = 0
+        elif self.warning:
+            if fraction <= 0.5 * self.late_fraction and lateness_p99 <= self.lateness_limit:
+                self._good_windows += 1
+                if self._good_windows >= self.clear_windows:
+                    self.warning = False
+                    self._good_windows = 0
+            else:
+                self._good_windows = 0
+        return self.warning
+
+    def report(self, late_ticks: int, ticks: int, overruns_total: int, lateness_p50: float,
+               lateness_p99: float, latency_p50: float, latency_p99: float,
+               physics_rate: float) -> StatusReport:
+        warning = self.evaluate(late_ticks, ticks, lateness_p99)
+        fraction = late_ticks / ticks if ticks > 0 else 0.0
+        values = (('physics_rate', _fmt(physics_rate)),
+                  ('overruns', str(late_ticks)),
+                  ('window_ticks', str(ticks)),
+                  ('late_fraction', _fmt(fraction)),
+                  ('late_fraction_warn', _fmt(self.late_fraction)),
+                  ('overruns_total', str(overruns_total)),
+                  ('lateness_p50', _fmt(lateness_p50)),
+                  ('lateness_p99', _fmt(lateness_p99)),
+                  ('lateness_limit', _fmt(self.lateness_limit)),
+                  ('cmd_to_setpoint_p50', _fmt(latency_p50)),
+                  ('cmd_to_setpoint_p99', _fmt(latency_p99)))
+        if warning:
+            return StatusReport('loop timing', DiagnosticLevel.WARN,
+                                f'{late_ticks} of {ticks} wake-ups late ({100 * fraction:.1f} '
+                                f'%), p99 {1e3 * lateness_p99:.2f} ms', values)
+        return StatusReport('loop timing', DiagnosticLevel.OK,
+                            f'on time ({late_ticks} of {ticks} late)', values)
 
 
 def loop_report(overruns_window: int, overruns_total: int, lateness_p50: float,

@@ -54,6 +54,9 @@ class WheelStates:
     saturated_steps: int = 0    # control steps with the torque request above peak, total
     fault: str | None = None    # a drive fault (the drive is in its safe state) or None
     ground_truth: GroundTruth | None = None     # sim only
+    # integral of the wheel torques since open() [N m s]: the node takes the mean torque of
+    # the interval between two readings from it (None: the drive only has samples)
+    effort_impulse: tuple | None = None
 
 
 @dataclass(frozen=True)

@@ -125,6 +125,7 @@ class SimDrive(DriveInterface):
         self._applied_stamp = 0
         self._torque = (0.0, 0.0)
         self._applied = np.zeros(2)
+        self._impulse = [0.0, 0.0]     # integral of the applied wheel torques [N m s]
         # the clock: the node's (follow it) or the model's own (real_time_factor > 0)
         self._pacer = ModelPacer(int(round(1e9 / self.physics_rate)), clock or time.time_ns,
                                  real_time_factor, max_burst=max(50, int(
@@ -221,6 +222,7 @@ class SimDrive(DriveInterface):
             torque = self._torque
             saturated = self._saturated_steps
             fault = self._fault
+            impulse = tuple(self._impulse)
             stamp_ns = self._stamp_locked()
         current = tuple(float(self.motor.current_from_wheel_torque(torque[side], side,
                                                                    speeds[side]))
@@ -229,7 +231,7 @@ class SimDrive(DriveInterface):
                             (state.caster_angle_left, state.caster_angle_right),
                             state.drive_energy, samples)
         return WheelStates(stamp_ns, (state.wheel_angle_left, state.wheel_angle_right),
-                           speeds, torque, current, saturated, fault, truth)
+                           speeds, torque, current, saturated, fault, truth, impulse)
 
     def _stamp_locked(self) -> int:
         pacer = self._pacer
@@ -296,6 +298,8 @@ class SimDrive(DriveInterface):
                 for controller in controllers:
                     controller.reset()
             self._torque = (float(applied[0]), float(applied[1]))
+            self._impulse[0] += self._torque[0] * self.dt
+            self._impulse[1] += self._torque[1] * self.dt
             model.record_step(*self._torque)
             self._pacer.advanced()
 

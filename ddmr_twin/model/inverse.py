@@ -125,6 +125,60 @@ class InverseDynamicsTracker:
         self.robot = robot
         self._p = pack(robot)
 
+    def _integrate(self, dt: float, v0: float, w0: float, v1: float, w1: float) -> None:
+        """One RK4 step of pose and casters over ``dt`` with (v3, w) linear in time."""
+        vm, wm = 0.5 * (v0 + v1), 0.5 * (w0 + w1)
+        z, tmp = self._z, self._tmp
+        k1, k2, k3, k4 = self._zdot
+        k._kinematic_rates(z, v0, w0, self._p, k1)
+        tmp[:] = z + 0.5 * dt * k1
+        k._kinematic_rates(tmp, vm, wm, self._p, k2)
+        tmp[:] = z + 0.5 * dt * k2
+        k._kinematic_rates(tmp, vm, wm, self._p, k3)
+        tmp[:] = z + dt * k3
+        k._kinematic_rates(tmp, v1, w1, self._p, k4)
+        z += dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def update_interval(self, dt: float, speed: float, yaw_rate: float,
+                        distance: float | None = None,
+                        heading_change: float | None = None) -> Samples:
+        """
+        Return the sample at the middle of the interval ending now (mean accelerations).
+
+        ``speed``, ``yaw_rate`` are v3, theta_1 dot at the end of the ``dt`` [s] since the
+        last call. The accelerations are the interval's means, ``(v3 - v3_last) / dt``: what
+        the interval's mean drive force (the wheel torque impulse over ``dt``, divided by
+        ``dt``) is balanced against, so the comparison has no differentiation lag. The
+        casters and the pose are integrated to the midpoint, sampled, then on to the end.
+
+        With the encoders' ``distance`` [m] and ``heading_change`` [rad] over the interval,
+        the casters follow those exactly: their rates (3.16)/(3.17) are linear in (v3, w),
+        so a caster angle depends on the path, not on its timing, and the increments are
+        more exact than an interpolation of the end speeds. The caster forces are very
+        sensitive to the caster angles (the relaxation (4.2) is steep below theta_F).
+        """
+        values = (dt, speed, yaw_rate)
+        if not all(math.isfinite(v) for v in values) or dt <= 0.0:
+            raise ModelError(f'inverse tracker: non-finite or non-positive input {values}')
+        v0, w0 = self._last
+        v1, w1 = float(speed), float(yaw_rate)
+        if distance is None or heading_change is None:
+            vm, wm = 0.5 * (v0 + v1), 0.5 * (w0 + w1)
+            self._integrate(0.5 * dt, v0, w0, vm, wm)
+            second = (vm, wm, v1, w1)
+        else:
+            if not (math.isfinite(distance) and math.isfinite(heading_change)):
+                raise ModelError('inverse tracker: non-finite encoder increments')
+            vm, wm = distance / dt, heading_change / dt
+            self._integrate(0.5 * dt, vm, wm, vm, wm)
+            second = (vm, wm, vm, wm)
+        z = self._z
+        k.inverse_sample(z[2], vm, wm, z[3], z[4], (v1 - v0) / dt, (w1 - w0) / dt,
+                         self._p, self._eps, self._out)
+        self._integrate(0.5 * dt, *second)
+        self._last = (v1, w1)
+        return Samples(self._out)
+
     def update(self, dt: float, speed: float, yaw_rate: float, accel: float,
                yaw_accel: float) -> Samples:
         """Advance by ``dt`` to the measured (v3, w, v3dot, wdot) and return the sample."""
@@ -132,18 +186,7 @@ class InverseDynamicsTracker:
         if not all(math.isfinite(v) for v in values) or dt < 0.0:
             raise ModelError(f'inverse tracker: non-finite or negative input {values}')
         if dt > 0.0:
-            v0, w0 = self._last
-            vm, wm = 0.5 * (v0 + speed), 0.5 * (w0 + yaw_rate)
-            z, tmp = self._z, self._tmp
-            k1, k2, k3, k4 = self._zdot
-            k._kinematic_rates(z, v0, w0, self._p, k1)
-            tmp[:] = z + 0.5 * dt * k1
-            k._kinematic_rates(tmp, vm, wm, self._p, k2)
-            tmp[:] = z + 0.5 * dt * k2
-            k._kinematic_rates(tmp, vm, wm, self._p, k3)
-            tmp[:] = z + dt * k3
-            k._kinematic_rates(tmp, speed, yaw_rate, self._p, k4)
-            z += dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self._integrate(dt, *self._last, float(speed), float(yaw_rate))
         self._last = (float(speed), float(yaw_rate))
         z = self._z
         k.inverse_sample(z[2], float(speed), float(yaw_rate), z[3], z[4], float(accel),

@@ -16,9 +16,11 @@
 The node's topics and services as one table; the README's node tables are generated from it.
 
 Force topics are filled from the model's channels by this table (field path, channel, sign),
-so the code and the README table cannot drift apart. Axes are those of ``base_link``
-(REP-103: x forward, y left, z up); the thesis measures lateral forces to the right and the
-caster king pin force backward, hence the signs.
+so the code and the README table cannot drift apart. Wrenches are stamped with the frame
+of their point of application (a drive wheel's contact point, a caster's king pin: links of
+the generated URDF, axes parallel to ``base_link``, REP-103: x forward, y left, z up); the
+thesis measures lateral forces to the right and the caster king pin force backward, hence
+the signs. Vector3Stamped topics are pairs of scalars, not vectors: their frame id is empty.
 
 ``python -m ddmr_twin.ros.interface`` prints the Markdown of README.md's node tables.
 """
@@ -68,7 +70,8 @@ def _wheel(side: str, index: int) -> Topic:
     n = index + 1
     return Topic(
         f'~/wheel_{side}/wrench', 'geometry_msgs/msg/WrenchStamped', 'pub',
-        f'ground reaction on drive wheel W{n} at its contact point, base_link axes', (
+        f'ground reaction on drive wheel W{n}, frame `{side}` contact point '
+        f'(frames.wheel_{side}_contact, default wheel_{side}_contact)', (
             channel_field('wrench.force.x', f'drive_force_{side}', note='model, +forward'),
             channel_field('wrench.force.y', f'wheel_lateral_force_{side}', -1.0, '+left'),
             channel_field('wrench.force.z', f'normal_load_drive_{side}'),
@@ -80,7 +83,8 @@ def _caster(side: str, index: int) -> Topic:
     n = index + 1
     return Topic(
         f'~/caster_{side}/wrench', 'geometry_msgs/msg/WrenchStamped', 'pub',
-        f'king pin reaction of caster C{n} on the chassis, base_link axes', (
+        f'king pin reaction of caster C{n} on the chassis, frame '
+        f'frames.caster_{side}_king_pin (default caster_{side}_king_pin)', (
             channel_field('wrench.force.x', f'caster_longitudinal_force_{side}', -1.0,
                           '+forward'),
             channel_field('wrench.force.y', f'caster_lateral_force_{side}', -1.0, '+left'),
@@ -89,7 +93,7 @@ def _caster(side: str, index: int) -> Topic:
         ))
 
 
-VECTOR = 'geometry_msgs/msg/Vector3Stamped'
+VECTOR = 'geometry_msgs/msg/Vector3Stamped'     # scalar pairs: empty frame id
 ODOMETRY = 'nav_msgs/msg/Odometry'
 
 TOPICS = (
@@ -105,21 +109,30 @@ TOPICS = (
         Field('twist.twist.linear.x', 'forward speed from the encoders', 'm/s', 'v3'),
         Field('twist.twist.angular.z', 'yaw rate from the encoders', 'rad/s', 'theta1dot'),
     )),
-    Topic('~/ground_truth', ODOMETRY, 'pub', 'true pose of the forward model relative to its '
-          'start pose (sim only)', (
-              Field('pose.pose.position.x', 'true x in the start frame', 'm'),
-              Field('pose.pose.position.y', 'true y in the start frame', 'm'),
+    Topic('~/ground_truth', ODOMETRY, 'pub', 'true pose of the forward model in '
+          'sim.world_frame_id (default world: the model plane, x across the primary slope, '
+          'y up it), zero covariance, not reset with odometry (sim only)', (
+              Field('pose.pose.position.x', 'true x in the world frame', 'm'),
+              Field('pose.pose.position.y', 'true y in the world frame', 'm'),
+              Field('pose.pose.orientation', 'true heading', 'quaternion', 'theta1'),
               Field('twist.twist.linear.x', 'true forward speed', 'm/s', 'v3'),
               Field('twist.twist.angular.z', 'true yaw rate', 'rad/s', 'theta1dot'),
           ), sim_only=True),
     Topic('joint_states', 'sensor_msgs/msg/JointState', 'pub',
-          'wheel_left_joint, wheel_right_joint, caster_left_swivel_joint, '
-          'caster_right_swivel_joint', (
+          'left_wheel_names, right_wheel_names, caster_swivel_joint_names, '
+          'caster_wheel_joint_names (the joints of the generated URDF)', (
               Field('position[0..1]', 'wheel angles (encoders)', 'rad', 'theta3, theta4'),
               Field('velocity[0..1]', 'wheel speeds', 'rad/s', 'theta3dot, theta4dot'),
               Field('effort[0..1]', 'wheel torques (measured / applied)', 'N m', 'F1 r1, F2 r1'),
-              Field('position[2..3]', 'caster swivel angles (velocity, effort: NaN)', 'rad',
-                    'theta5, theta6'),
+              Field('position[2..3]', 'caster swivel angles (sim: true; hardware: inverse '
+                    'model), velocity and effort NaN', 'rad', 'theta5, theta6'),
+              Field('position[4..5]', 'caster wheel spin angles from the king pin speed '
+                    '(effort NaN)', 'rad'),
+          )),
+    Topic('~/cmd_vel_out', 'geometry_msgs/msg/TwistStamped', 'pub', 'the limited command, '
+          'at the control rate, when publish_limited_velocity is true', (
+              Field('twist.linear.x', 'limited forward speed', 'm/s', 'v3'),
+              Field('twist.angular.z', 'limited yaw rate', 'rad/s', 'theta1dot'),
           )),
     _wheel('left', 0), _wheel('right', 1), _caster('left', 0), _caster('right', 1),
     Topic('~/rolling_resistance', VECTOR, 'pub', 'rolling resistance of the drive wheels', (
@@ -136,7 +149,7 @@ TOPICS = (
         Field('vector.z', 'the smaller of the two', '1', 'min'),
     )),
     Topic('~/drive_force_measured', VECTOR, 'pub', 'drive forces from the measured wheel '
-          'torques (sim: the applied torques)', (
+          'torques (sim: the applied torques), means over the publish interval', (
               Field('vector.x', 'left wheel torque / r1', 'N', 'F1 (measured)'),
               Field('vector.y', 'right wheel torque / r1', 'N', 'F2 (measured)'),
           )),
@@ -152,8 +165,8 @@ TOPICS = (
         Field('vector.y', 'electrical energy', 'J', 'integral of power.y'),
     )),
     Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub',
-          'statuses <node>: traction, motors, chassis, model residual, command input, '
-          'loop timing, drive'),
+          'statuses <namespace/node>: traction, motors, chassis, model residual, command '
+          'input, loop timing, drive; hardware_id <tf prefix><robot name>'),
     Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
           'importable and enable_odom_tf is true'),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'simulation time, with sim.publish_clock '
@@ -171,15 +184,82 @@ DIAGNOSTICS = (
      'torque, or a drive fault'),
     ('chassis', 'WARN: |F17| or |F18| above diagnostics.chassis_shear_limit / _splay_limit'),
     ('model residual', 'WARN: |measured - inverse-model drive force| above '
-     'diagnostics.residual_warn'),
+     'diagnostics.residual_warn; both are means over each publish interval (no '
+     'differentiation lag); not evaluated at standstill (static friction)'),
     ('command input', 'WARN: NaN/Inf or absurd cmd_vel rejected since the last report; '
      'counts of accepted, clamped, stale, timeouts'),
-    ('loop timing', 'WARN: physics ticks later than diagnostics.loop_lateness_limit; '
-     'lateness and cmd_vel-to-set-point latency p50/p99 [s]'),
+    ('loop timing', 'WARN: more than diagnostics.loop_late_fraction of the physics wake-ups '
+     'of a window later than diagnostics.loop_lateness_limit, or the lateness p99 of the '
+     'window above it; OK again after diagnostics.loop_clear_windows good windows; lateness and '
+     'cmd_vel-to-set-point latency p50/p99 [s]'),
     ('drive', 'ERROR: drive fault (safe state: zero set-points)'),
     ('clock', 'WARN: ROS time stood still over the window (use_sim_time without /clock); '
      'source (system, /clock, sim), ROS time, real-time factor achieved and target'),
 )
+
+
+_SAME = 'same name, sign and meaning'
+_LIMIT = 'same; NaN disables'
+_SYMMETRIC = ('accepted; this limiter is symmetric: NaN or the magnitude of the forward limit '
+              'is used, a different value gives a WARN')
+_DEPRECATED_FLAG = ('accepted; false disables those limits with the same deprecation WARN as '
+                    'diff_drive_controller')
+
+# Every parameter of diff_drive_controller (ros2_controllers, jazzy branch,
+# diff_drive_controller/src/diff_drive_controller_parameter.yaml): Jazzy default, what the
+# node does with it. test_ros_frames.py checks that each is a declared node parameter.
+DIFF_DRIVE_CONTROLLER = (
+    ('left_wheel_names', '[]', 'joint_states name of the left drive wheel (one name: one '
+     'wheel per side); default wheel_left_joint'),
+    ('right_wheel_names', '[]', 'likewise, right; default wheel_right_joint'),
+    ('wheel_separation', '0.0', 'checked against robot.drive_wheels.track_width: start-up '
+     'error (exit 2) when they differ by more than 1 %; 0: not checked'),
+    ('wheel_radius', '0.0', 'checked against robot.drive_wheels.radius likewise'),
+    ('wheel_separation_multiplier', '1.0', 'applied to odometry and the wheel set-points, '
+     'at run time too'),
+    ('left_wheel_radius_multiplier', '1.0', 'likewise, left wheel radius'),
+    ('right_wheel_radius_multiplier', '1.0', 'likewise, right wheel radius'),
+    ('tf_frame_prefix_enable', 'true', 'same: prefixes odom, base and the force frames'),
+    ('tf_frame_prefix', '""', 'same: empty means the node namespace (/robot1 -> robot1/)'),
+    ('odom_frame_id', 'odom', _SAME),
+    ('base_frame_id', 'base_link', _SAME),
+    ('pose_covariance_diagonal', '[0.0 x 6]', 'same; default [0.001 x 5, 0.01]'),
+    ('twist_covariance_diagonal', '[0.0 x 6]', 'same; default [0.001 x 5, 0.01]'),
+    ('open_loop', 'false', 'same: odometry integrates the limited command'),
+    ('position_feedback', 'true', 'same: false integrates the wheel speeds x dt'),
+    ('enable_odom_tf', 'true', 'same (needs tf2_ros; a WARN without it)'),
+    ('cmd_vel_timeout', '0.5', 'same; 0 disables the timeout, with a WARN'),
+    ('publish_limited_velocity', 'false', 'same: ~/cmd_vel_out (TwistStamped)'),
+    ('velocity_rolling_window_size', '10', 'same meaning (mean of the odom twist); default 1: '
+     'the drive measures the wheel speeds, it does not difference positions'),
+    ('publish_rate', '50.0', 'same: odom, TF, joint_states and force topics'),
+    *((f'{axis}.{name}', '.nan', text) for axis in ('linear.x', 'angular.z')
+      for name, text in (
+          ('has_velocity_limits', _DEPRECATED_FLAG),
+          ('has_acceleration_limits', _DEPRECATED_FLAG),
+          ('has_jerk_limits', _DEPRECATED_FLAG),
+          ('max_velocity', _LIMIT), ('min_velocity', _LIMIT + '; NaN: -max_velocity'),
+          ('max_acceleration', _LIMIT),
+          ('max_deceleration', _LIMIT + '; <= 0; a positive value is taken as its magnitude, '
+           'with a WARN'),
+          ('min_acceleration', 'deprecated: used as max_deceleration when that is NaN, with '
+           'a WARN'),
+          ('max_acceleration_reverse', _SYMMETRIC),
+          ('max_deceleration_reverse', _SYMMETRIC),
+          ('max_jerk', _LIMIT),
+          ('min_jerk', _SYMMETRIC))),
+)
+
+
+def diff_drive_controller_table_markdown() -> str:
+    """Return README.md's table of diff_drive_controller's parameters."""
+    lines = ['| diff_drive_controller parameter | Jazzy default | this node |', '|---|---|---|']
+    for name, default, text in DIFF_DRIVE_CONTROLLER:
+        if name.endswith(('has_velocity_limits', 'has_acceleration_limits',
+                          'has_jerk_limits')):
+            default = 'true'
+        lines.append(f'| `{name}` | `{default}` | {text} |')
+    return '\n'.join(lines)
 
 
 def topic_table_markdown() -> str:
@@ -206,8 +286,8 @@ def parameter_table_markdown() -> str:
     for spec in PARAMETERS:
         default = 'from robot' if spec.default is None else f'`{spec.default!r}`'
         if spec.nan_disables:
-            span = '>= 0 or NaN (off)' if not spec.name.endswith('min_velocity') \
-                else '<= 0 or NaN'
+            span = {1: '>= 0 or NaN (off)', -1: '<= 0 or NaN (off)',
+                    0: 'any sign or NaN (off)'}[spec.sign]
         elif spec.low is not None:
             span = f'[{spec.low:g}, {spec.high:g}]'
         else:
@@ -232,6 +312,7 @@ def diagnostics_table_markdown() -> str:
 GENERATED = {
     'topics': topic_table_markdown, 'parameters': parameter_table_markdown,
     'services': service_table_markdown, 'diagnostics': diagnostics_table_markdown,
+    'diff_drive_controller': diff_drive_controller_table_markdown,
 }
 
 

@@ -45,6 +45,7 @@ class ParameterSpec:
     high: float | None = None
     read_only: bool = False
     nan_disables: bool = False  # NaN allowed (disables a limit): no FloatingPointRange
+    sign: int = 1               # with nan_disables: 1 >= 0, -1 <= 0, 0 either sign
 
 
 def _limits(axis: str, unit: str, velocity: float, accel: float, decel: float) -> list:
@@ -53,13 +54,32 @@ def _limits(axis: str, unit: str, velocity: float, accel: float, decel: float) -
         ParameterSpec(f'{axis}.max_velocity', velocity, f'{axis} upper velocity limit',
                       unit, nan_disables=True),
         ParameterSpec(f'{axis}.min_velocity', NAN, f'{axis} lower velocity limit (<= 0; NaN: '
-                      '-max_velocity)', unit, nan_disables=True),
+                      '-max_velocity)', unit, nan_disables=True, sign=-1),
         ParameterSpec(f'{axis}.max_acceleration', accel, f'{axis} limit while speeding up',
                       per_s, nan_disables=True),
         ParameterSpec(f'{axis}.max_deceleration', decel, f'{axis} limit while slowing down '
-                      '(also the cmd_vel timeout braking)', per_s, nan_disables=True),
+                      '(also the cmd_vel timeout braking); <= 0 as in diff_drive_controller, '
+                      'a positive value is taken as its magnitude with a WARN', per_s,
+                      nan_disables=True, sign=0),
         ParameterSpec(f'{axis}.max_jerk', NAN, f'{axis} jerk limit', f'{per_s}/s',
                       nan_disables=True),
+        # diff_drive_controller's asymmetric and deprecated limits (Jazzy): accepted
+        ParameterSpec(f'{axis}.max_acceleration_reverse', NAN, f'{axis} speeding up in '
+                      'reverse (<= 0; NaN: -max_acceleration); this limiter is symmetric: a '
+                      'different magnitude gives a WARN', per_s, nan_disables=True, sign=-1),
+        ParameterSpec(f'{axis}.max_deceleration_reverse', NAN, f'{axis} slowing down in '
+                      'reverse (>= 0; NaN: -max_deceleration); symmetric, as above', per_s,
+                      nan_disables=True),
+        ParameterSpec(f'{axis}.min_jerk', NAN, f'{axis} lower jerk limit (<= 0; NaN: '
+                      '-max_jerk); symmetric, as above', f'{per_s}/s', nan_disables=True,
+                      sign=-1),
+        ParameterSpec(f'{axis}.min_acceleration', NAN, 'deprecated in diff_drive_controller: '
+                      'max_deceleration when that is NaN (WARN)', per_s, nan_disables=True,
+                      sign=0),
+        *(ParameterSpec(f'{axis}.has_{kind}_limits', True, 'deprecated in '
+                        f'diff_drive_controller: false disables the {kind} limits (WARN)',
+                        read_only=True)
+          for kind in ('velocity', 'acceleration', 'jerk')),
     ]
 
 
@@ -79,10 +99,10 @@ PARAMETERS = [
     ParameterSpec('use_stamped_vel', True, 'cmd_vel is geometry_msgs/TwistStamped (false: '
                   'Twist)', read_only=True),
     ParameterSpec('cmd_vel_timeout', 0.5, 'after this without a fresh command the robot '
-                  'brakes to zero; stamped commands older than this are dropped', 's',
-                  0.01, 60.0),
-    *_limits('linear.x', 'm/s', 1.0, 0.5, 1.0),
-    *_limits('angular.z', 'rad/s', 1.0, 1.0, 2.0),
+                  'brakes to zero; stamped commands older than this are dropped; 0 disables '
+                  'the timeout (WARN), as in diff_drive_controller', 's', 0.0, 60.0),
+    *_limits('linear.x', 'm/s', 1.0, 0.5, -1.0),
+    *_limits('angular.z', 'rad/s', 1.0, 1.0, -2.0),
     ParameterSpec('cmd_vel_reject.linear', 100.0, '|linear.x| above this is rejected as '
                   'absurd (not clamped)', 'm/s', 0.0, 1.0e6),
     ParameterSpec('cmd_vel_reject.angular', 100.0, '|angular.z| above this is rejected',
@@ -107,8 +127,6 @@ PARAMETERS = [
                   read_only=True),
     ParameterSpec('twist_covariance_diagonal', [0.001, 0.001, 0.001, 0.001, 0.001, 0.01],
                   'diagonal of odom twist covariance', read_only=True),
-    ParameterSpec('inverse_model.accel_filter_cutoff', 5.0, 'low-pass of the encoder '
-                  'accelerations fed to the inverse model', 'Hz', 0.1, 100.0),
     ParameterSpec('diagnostics.traction_margin_warn', 0.2, 'traction WARN below this margin '
                   '(ERROR when a drive force exceeds mu N)', '', 0.0, 1.0),
     ParameterSpec('diagnostics.chassis_shear_limit', NAN, 'chassis WARN above |F17|', 'N',
@@ -120,7 +138,7 @@ PARAMETERS = [
     ParameterSpec('diagnostics.loop_lateness_limit', 0.002, 'a physics tick later than this '
                   'counts as an overrun', 's', 1e-5, 1.0, read_only=True),
     ParameterSpec('diagnostics.hardware_id', '', 'hardware_id of the statuses (empty: the '
-                  'robot name)', read_only=True),
+                  'TF prefix and the robot name, e.g. robot1/archie_junior)', read_only=True),
     # time and lifecycle (use_sim_time is rclpy's own parameter, settable at run time)
     ParameterSpec('autostart', True, 'configure and activate at start-up (false: stay '
                   'Unconfigured for a lifecycle manager)', read_only=True),
@@ -129,7 +147,63 @@ PARAMETERS = [
     ParameterSpec('sim.real_time_factor', 1.0, 'with sim.publish_clock: simulated time per '
                   'real time, as far as the CPU allows (achieved: /diagnostics clock)', '',
                   0.01, 100.0, read_only=True),
+    # ---- frames, joints, diagnostics hysteresis, diff_drive_controller (issue 10) ----
+    ParameterSpec('tf_frame_prefix_enable', True, 'prefix odom/base and force frames with '
+                  'tf_frame_prefix or the node namespace (diff_drive_controller)',
+                  read_only=True),
+    ParameterSpec('tf_frame_prefix', '', 'TF prefix (empty: the node namespace)',
+                  read_only=True),
+    ParameterSpec('sim.world_frame_id', 'world', 'frame of ~/ground_truth: the plane of the '
+                  'model, x across the primary slope, y up it (not prefixed)', read_only=True),
+    ParameterSpec('frames.wheel_left_contact', 'wheel_left_contact', 'frame of '
+                  '~/wheel_left/wrench: contact point of W1 (URDF link)', read_only=True),
+    ParameterSpec('frames.wheel_right_contact', 'wheel_right_contact', 'frame of '
+                  '~/wheel_right/wrench', read_only=True),
+    ParameterSpec('frames.caster_left_king_pin', 'caster_left_king_pin', 'frame of '
+                  '~/caster_left/wrench: king pin of C1 on the chassis', read_only=True),
+    ParameterSpec('frames.caster_right_king_pin', 'caster_right_king_pin', 'frame of '
+                  '~/caster_right/wrench', read_only=True),
+    ParameterSpec('left_wheel_names', ['wheel_left_joint'], 'joint_states name of the left '
+                  'drive wheel (one per side)', read_only=True),
+    ParameterSpec('right_wheel_names', ['wheel_right_joint'], 'joint_states name of the '
+                  'right drive wheel', read_only=True),
+    ParameterSpec('caster_swivel_joint_names', ['caster_left_swivel_joint',
+                                                'caster_right_swivel_joint'],
+                  'joint_states names of the caster swivels (left, right)', read_only=True),
+    ParameterSpec('caster_wheel_joint_names', ['caster_left_wheel_joint',
+                                               'caster_right_wheel_joint'],
+                  'joint_states names of the caster wheel spins (left, right)',
+                  read_only=True),
+    ParameterSpec('wheel_separation', 0.0, 'checked against robot.drive_wheels.track_width '
+                  '(0: not checked); the robot file is the source', 'm', 0.0, 100.0,
+                  read_only=True),
+    ParameterSpec('wheel_radius', 0.0, 'checked against robot.drive_wheels.radius (0: not '
+                  'checked)', 'm', 0.0, 10.0, read_only=True),
+    ParameterSpec('wheel_separation_multiplier', 1.0, 'odometry and set-points use '
+                  'track_width x this', '', 0.1, 10.0),
+    ParameterSpec('left_wheel_radius_multiplier', 1.0, 'odometry and set-points use radius '
+                  'x this for the left wheel', '', 0.1, 10.0),
+    ParameterSpec('right_wheel_radius_multiplier', 1.0, 'likewise for the right wheel', '',
+                  0.1, 10.0),
+    ParameterSpec('open_loop', False, 'odometry integrates the limited command instead of '
+                  'the encoders', read_only=True),
+    ParameterSpec('position_feedback', True, 'odometry from the wheel angles (false: from '
+                  'the wheel speeds x dt)', read_only=True),
+    ParameterSpec('velocity_rolling_window_size', 1, 'odom twist is the mean of this many '
+                  'readings (1: the latest; the drive measures speeds directly, so the '
+                  "default is not diff_drive_controller's 10)", '', 1, 1000, read_only=True),
+    ParameterSpec('publish_limited_velocity', False, 'publish the limited command on '
+                  '~/cmd_vel_out (TwistStamped) at the control rate', read_only=True),
+    ParameterSpec('diagnostics.loop_late_fraction', 0.01, 'loop timing WARN when more than '
+                  "this fraction of the window's physics ticks is late", '', 0.0, 1.0),
+    ParameterSpec('diagnostics.loop_clear_windows', 3, 'loop timing returns to OK after '
+                  'this many windows below half the fraction and with p99 within the limit',
+                  '', 1, 100),
 ]
+
+# Parameters of rclpy itself and of ROS 2 tools that a parameter file may carry: no WARN
+FOREIGN_PREFIXES = ('qos_overrides.', 'robot.')
+FOREIGN_NAMES = ('use_sim_time', 'start_type_description_service')
 
 PARAMETER_INDEX = {spec.name: spec for spec in PARAMETERS}
 
@@ -160,12 +234,57 @@ class NodeSettings:
     enable_odom_tf: bool
     pose_covariance_diagonal: tuple
     twist_covariance_diagonal: tuple
-    accel_filter_cutoff: float
     thresholds: DiagnosticThresholds
     hardware_id: str
+    odometry: 'OdometrySettings'
+    names: 'NameSettings'
+    warnings: tuple = ()        # WARN lines for the log (diff_drive_controller compatibility)
     autostart: bool = True
     publish_clock: bool = False
     real_time_factor: float = 1.0
+
+    @property
+    def command_timeout(self) -> float:
+        """Return the gate's timeout [s]: cmd_vel_timeout, inf when 0 (disabled)."""
+        return self.cmd_vel_timeout if self.cmd_vel_timeout > 0.0 else math.inf
+
+
+@dataclass(frozen=True)
+class OdometrySettings:
+    """diff_drive_controller's odometry options."""
+
+    wheel_separation: float             # checked against the robot (0: not given) [m]
+    wheel_radius: float                 # [m]
+    separation_multiplier: float
+    left_radius_multiplier: float
+    right_radius_multiplier: float
+    open_loop: bool
+    position_feedback: bool
+    rolling_window: int
+    publish_limited_velocity: bool
+
+
+@dataclass(frozen=True)
+class FrameSettings:
+    """Frame names of the force topics (before the TF prefix)."""
+
+    wheel_left_contact: str
+    wheel_right_contact: str
+    caster_left_king_pin: str
+    caster_right_king_pin: str
+
+
+@dataclass(frozen=True)
+class NameSettings:
+    """Frame prefix rules, frame and joint names."""
+
+    tf_frame_prefix_enable: bool
+    tf_frame_prefix: str
+    world_frame_id: str
+    frames: FrameSettings
+    wheel_joints: tuple                 # (left, right)
+    caster_swivel_joints: tuple
+    caster_wheel_joints: tuple
 
 
 def _number(values: Mapping[str, Any], name: str) -> float:
@@ -177,9 +296,14 @@ def _number(values: Mapping[str, Any], name: str) -> float:
     if spec.default is None and math.isnan(value):
         return value            # NaN: taken from the robot
     if spec.nan_disables:
-        if not (math.isnan(value) or 0.0 <= value < math.inf) and not name.endswith(
-                'min_velocity'):
+        if math.isnan(value):
+            return value
+        if spec.sign > 0 and not 0.0 <= value < math.inf:
             raise ConfigError(f'{name} = {value!r}: allowed range is [0, inf) or NaN (off)')
+        if spec.sign < 0 and not -math.inf < value <= 0.0:
+            raise ConfigError(f'{name} = {value!r}: allowed range is (-inf, 0] or NaN (off)')
+        if not math.isfinite(value):
+            raise ConfigError(f'{name} = {value!r}: must be finite or NaN (off)')
         return value
     if not math.isfinite(value) or (spec.low is not None and value < spec.low) or \
             (spec.high is not None and value > spec.high):
@@ -213,10 +337,82 @@ def _diagonal(values: Mapping[str, Any], name: str) -> tuple:
     return diagonal
 
 
-def _axis(values: Mapping[str, Any], axis: str) -> AxisLimits:
-    return AxisLimits(*(_number(values, f'{axis}.{limit}') for limit in (
-        'max_velocity', 'min_velocity', 'max_acceleration', 'max_deceleration', 'max_jerk'))
-    ).validated(axis)
+def _names(values: Mapping[str, Any], name: str, count: int) -> tuple:
+    value = values[name]
+    if isinstance(value, str) or not all(isinstance(v, str) and v for v in value) or \
+            len(value) != count:
+        raise ConfigError(f'{name} = {value!r}: expected {count} non-empty joint name(s)'
+                          + (' (this robot has one drive wheel per side)' if count == 1
+                             else ' (left, right)'))
+    return tuple(value)
+
+
+def _axis(values: Mapping[str, Any], axis: str, warnings: list) -> AxisLimits:
+    """Limits of one axis in this limiter's terms, from diff_drive_controller's names."""
+    get = {limit: _number(values, f'{axis}.{limit}') for limit in (
+        'max_velocity', 'min_velocity', 'max_acceleration', 'max_deceleration', 'max_jerk',
+        'max_acceleration_reverse', 'max_deceleration_reverse', 'min_jerk',
+        'min_acceleration')}
+    deceleration = get['max_deceleration']
+    if math.isnan(deceleration) and not math.isnan(get['min_acceleration']):
+        warnings.append(f'{axis}.min_acceleration is deprecated (diff_drive_controller): '
+                        'used as max_deceleration')
+        deceleration = get['min_acceleration']
+    if deceleration > 0.0:
+        warnings.append(f'{axis}.max_deceleration = {deceleration:g}: diff_drive_controller '
+                        f'(Jazzy) expects <= 0; using {-deceleration:g}')
+    deceleration = abs(deceleration)
+    for reverse, forward, value in (('max_acceleration_reverse', 'max_acceleration',
+                                     get['max_acceleration']),
+                                    ('max_deceleration_reverse', 'max_deceleration',
+                                     deceleration),
+                                    ('min_jerk', 'max_jerk', get['max_jerk'])):
+        given = get[reverse]
+        if not math.isnan(given) and not abs(abs(given) - value) <= 1e-12 * max(1.0, value):
+            warnings.append(f'{axis}.{reverse} = {given:g}: this limiter is symmetric; '
+                            f'using |{axis}.{forward}| = {value:g} in reverse too')
+    velocity = (get['max_velocity'], get['min_velocity'])
+    acceleration = (get['max_acceleration'], deceleration)
+    jerk = get['max_jerk']
+    for kind in ('velocity', 'acceleration', 'jerk'):
+        if not _flag(values, f'{axis}.has_{kind}_limits'):
+            warnings.append(f'{axis}.has_{kind}_limits is deprecated (diff_drive_controller):'
+                            f' set the {kind} limits to .nan instead; disabling them')
+            if kind == 'velocity':
+                velocity = (NAN, NAN)
+            elif kind == 'acceleration':
+                acceleration = (NAN, NAN)
+            else:
+                jerk = NAN
+    return AxisLimits(velocity[0], velocity[1], acceleration[0], acceleration[1],
+                      jerk).validated(axis)
+
+
+def check_robot_geometry(settings: 'NodeSettings', track_width: float,
+                         radius: float) -> None:
+    """
+    Raise ConfigError when diff_drive_controller's wheel_separation / wheel_radius disagree.
+
+    The robot file is the source of both: a parameter file that differs by more than 1 %
+    describes another robot (calibration belongs in the multipliers).
+    """
+    for name, given, actual, source in (
+            ('wheel_separation', settings.odometry.wheel_separation, track_width,
+             'robot.drive_wheels.track_width'),
+            ('wheel_radius', settings.odometry.wheel_radius, radius,
+             'robot.drive_wheels.radius')):
+        multiplier = 'wheel_separation_multiplier' if name == 'wheel_separation' \
+            else 'left/right_wheel_radius_multiplier'
+        if given > 0.0 and abs(given - actual) > 0.01 * actual:
+            raise ConfigError(f'{name} = {given:g} m disagrees with {source} = {actual:g} m of '
+                              'the robot file (more than 1 %): fix one of them, or use '
+                              f'{multiplier} for calibration')
+
+
+def unknown_parameters(names) -> list:
+    """Names of a parameter file that neither this node nor rclpy knows (sorted)."""
+    return sorted(n for n in names if n not in PARAMETER_INDEX and n not in FOREIGN_NAMES
+                  and not n.startswith(FOREIGN_PREFIXES))
 
 
 def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
@@ -228,13 +424,47 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     if mode not in ('sim', 'hardware'):
         raise ConfigError(f"mode = {mode!r}: expected 'sim' or 'hardware'")
     number = lambda name: _number(values, name)  # noqa: E731
+    warnings: list = []
+    linear = _axis(values, 'linear.x', warnings)
+    angular = _axis(values, 'angular.z', warnings)
+    if number('cmd_vel_timeout') == 0.0:
+        warnings.append('cmd_vel_timeout = 0: the command timeout is disabled, the robot '
+                        'keeps the last command until a new one arrives')
+    swivels = _names(values, 'caster_swivel_joint_names', 2)
+    caster_wheels = _names(values, 'caster_wheel_joint_names', 2)
+    names = NameSettings(
+        _flag(values, 'tf_frame_prefix_enable'), _text(values, 'tf_frame_prefix'),
+        _text(values, 'sim.world_frame_id'),
+        FrameSettings(*(_text(values, f'frames.{n}') for n in (
+            'wheel_left_contact', 'wheel_right_contact', 'caster_left_king_pin',
+            'caster_right_king_pin'))),
+        (_names(values, 'left_wheel_names', 1)[0], _names(values, 'right_wheel_names', 1)[0]),
+        swivels, caster_wheels)
+    joints = [*names.wheel_joints, *swivels, *caster_wheels]
+    if len(set(joints)) != len(joints):
+        raise ConfigError(f'joint names {joints}: must be distinct')
+    window = values['velocity_rolling_window_size']
+    if isinstance(window, bool) or not isinstance(window, int) or not 1 <= window <= 1000:
+        raise ConfigError(f'velocity_rolling_window_size = {window!r}: expected an integer in '
+                          '[1, 1000]')
+    clear_windows = values['diagnostics.loop_clear_windows']
+    if isinstance(clear_windows, bool) or not isinstance(clear_windows, int) or \
+            not 1 <= clear_windows <= 100:
+        raise ConfigError(f'diagnostics.loop_clear_windows = {clear_windows!r}: expected an '
+                          'integer in [1, 100]')
+    odometry = OdometrySettings(
+        number('wheel_separation'), number('wheel_radius'),
+        number('wheel_separation_multiplier'), number('left_wheel_radius_multiplier'),
+        number('right_wheel_radius_multiplier'), _flag(values, 'open_loop'),
+        _flag(values, 'position_feedback'), window,
+        _flag(values, 'publish_limited_velocity'))
     return NodeSettings(
         robot_preset=_text(values, 'robot_preset'), mode=mode,
         physics_rate=number('physics_rate'), control_rate=number('control_rate'),
         publish_rate=number('publish_rate'), diagnostics_rate=number('diagnostics_rate'),
         use_stamped_vel=_flag(values, 'use_stamped_vel'),
         cmd_vel_timeout=number('cmd_vel_timeout'),
-        linear=_axis(values, 'linear.x'), angular=_axis(values, 'angular.z'),
+        linear=linear, angular=angular,
         reject_linear=number('cmd_vel_reject.linear'),
         reject_angular=number('cmd_vel_reject.angular'),
         controller_bandwidth=number('wheel_controller.bandwidth'),
@@ -247,14 +477,15 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         enable_odom_tf=_flag(values, 'enable_odom_tf'),
         pose_covariance_diagonal=_diagonal(values, 'pose_covariance_diagonal'),
         twist_covariance_diagonal=_diagonal(values, 'twist_covariance_diagonal'),
-        accel_filter_cutoff=number('inverse_model.accel_filter_cutoff'),
         thresholds=DiagnosticThresholds(
             number('diagnostics.traction_margin_warn'),
             number('diagnostics.chassis_shear_limit'),
             number('diagnostics.chassis_splay_limit'),
             number('diagnostics.residual_warn'),
-            number('diagnostics.loop_lateness_limit')),
+            number('diagnostics.loop_lateness_limit'),
+            number('diagnostics.loop_late_fraction'), clear_windows),
         hardware_id=_text(values, 'diagnostics.hardware_id'),
+        odometry=odometry, names=names, warnings=tuple(warnings),
         autostart=_flag(values, 'autostart'),
         publish_clock=_flag(values, 'sim.publish_clock'),
         real_time_factor=number('sim.real_time_factor'))

@@ -1,0 +1,105 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The measured drive forces against the inverse model, one interval between readings at a time.
+
+Each drive reading closes an interval of length dt. Over it the drive force impulse is
+known exactly (the drive integrates its wheel torques; a drive that only samples them gets
+the trapezoid of two samples), and so is the momentum change: the mean acceleration is
+(v3 - v3_last) / dt, the encoder increments give the exact path. The inverse model
+(3.36)/(3.37) is evaluated at the interval's middle with those means
+(:meth:`ddmr_twin.model.InverseDynamicsTracker.update_interval`), so measured and model
+describe the same interval: no differentiation lag and no aliasing of the PI loops' torque
+ripple. At standstill (a drive wheel's rim slower than ``robot.model.standstill_speed`` at
+either end) static friction holds any torque up to breakaway, and the residual is not
+evaluated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ddmr_twin.config import RobotParameters
+from ddmr_twin.drive.base import WheelStates
+from ddmr_twin.model import InverseDynamicsTracker
+from ddmr_twin.model.channels import channel_index
+
+_F1, _F2 = channel_index('F1'), channel_index('F2')
+
+
+@dataclass(frozen=True)
+class TrackedInterval:
+    """The model and the measurement over one interval."""
+
+    dt: float                   # [s] (0 for the first reading)
+    values: object              # channel values of the model sample (numpy array)
+    measured_force: tuple       # mean drive forces F1, F2 from the wheel torques [N]
+    residual: tuple | None      # measured - model [N]; None at standstill
+    speed: float                # v3 at the end of the interval [m/s]
+    yaw_rate: float             # theta_1 dot at the end [rad/s]
+
+
+class DriveForceTracker:
+    """Feeds wheel readings to the inverse model and compares the drive forces."""
+
+    def __init__(self, robot: RobotParameters, initial_heading: float = 0.0) -> None:
+        self.tracker = InverseDynamicsTracker(robot, initial_heading)
+        self.set_robot(robot)
+        self._last: WheelStates | None = None
+
+    def set_robot(self, robot: RobotParameters) -> None:
+        self.tracker.set_robot(robot)
+        wheels = robot.drive_wheels
+        self.radius = wheels.radius             # r1 [m]
+        self.half_track = wheels.half_track     # L2 [m]
+        self.standstill_speed = robot.model.standstill_speed
+
+    @property
+    def caster_angles(self) -> tuple:
+        return self.tracker.caster_angles
+
+    def _twist(self, speeds) -> tuple:
+        r = self.radius
+        return (r * (speeds[0] + speeds[1]) / 2.0,
+                r * (speeds[1] - speeds[0]) / (2.0 * self.half_track))
+
+    def _moving(self, speeds) -> bool:
+        return min(abs(speeds[0]), abs(speeds[1])) * self.radius >= self.standstill_speed
+
+    def update(self, states: WheelStates) -> TrackedInterval:
+        """Close the interval since the last reading; raise ModelError on bad input."""
+        last, self._last = self._last, states
+        speed, yaw_rate = self._twist(states.velocity)
+        r = self.radius
+        dt = 0.0 if last is None else (states.stamp_ns - last.stamp_ns) * 1e-9
+        if dt <= 0.0:
+            samples = self.tracker.update(0.0, speed, yaw_rate, 0.0, 0.0)
+            force = (states.effort[0] / r, states.effort[1] / r)
+            return TrackedInterval(0.0, samples.values, force, None, speed, yaw_rate)
+        d_left = r * (states.position[0] - last.position[0])
+        d_right = r * (states.position[1] - last.position[1])
+        samples = self.tracker.update_interval(
+            dt, speed, yaw_rate, 0.5 * (d_left + d_right),
+            (d_right - d_left) / (2.0 * self.half_track))
+        if states.effort_impulse is not None and last.effort_impulse is not None:
+            force = tuple((states.effort_impulse[i] - last.effort_impulse[i]) / (dt * r)
+                          for i in (0, 1))
+        else:
+            force = tuple(0.5 * (states.effort[i] + last.effort[i]) / r for i in (0, 1))
+        values = samples.values
+        residual = None
+        if self._moving(states.velocity) and self._moving(last.velocity):
+            residual = (force[0] - float(values[_F1]), force[1] - float(values[_F2]))
+        return TrackedInterval(dt, values, force, residual, speed, yaw_rate)
