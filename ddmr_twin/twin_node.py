@@ -33,8 +33,10 @@ Data flow (everything after the drive is the same in sim and hardware mode)::
 
     cmd_vel -> CommandGate (validate, timeout, limits) -> wheel set-points -> drive
     drive -> wheel states -> WheelOdometry -> odom, TF
-                          -> InverseDynamicsTracker (v3, theta1dot, filtered rates) -> forces
-                          -> measured - model drive force -> /diagnostics residual
+                          -> DriveForceTracker (inverse model over each read interval) -> forces
+                          -> mean measured - model drive force -> /diagnostics residual
+
+Message assembly (frames, Odometry, JointState, wrenches) is in :mod:`ddmr_twin.ros.messages`.
 
 Every message goes out through :meth:`TwinNode.publish`, which a recorder (MCAP, a later
 issue) can tap with :meth:`TwinNode.add_publish_tap`.
