@@ -13,6 +13,7 @@
 
   <!-- ROS 2 client library and interfaces used by ddmr_twin.twin_node -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

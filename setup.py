@@ -46,8 +46,8 @@ setup(
     maintainer_email='maintainers@users.noreply.example',
     description='Digital twin of a differential-drive mobile robot with casters on slopes.',
     license='Apache-2.0',
-    # colcon's pytest step looks for pytest in tests_require (Jazzy) or extras_require['test'].
-    tests_require=['pytest'],
+    # colcon's pytest step finds pytest in extras_require['test'] (tests_require is deprecated
+    # in setuptools and warns)
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [

@@ -46,7 +46,7 @@
         speed_dependent_friction: true
         load_passes: 2
         allow_com_outside_support: false
-    # ---- twin node parameters (ddmr_twin.twin_node; table in docs/NODE.md) ----
+    # ---- twin node parameters (table: README.md, "The twin node"; or `node --help`) ----
     mode: sim                     # sim | hardware (CAN, a later issue)
     physics_rate: 1000.0          # [Hz] forward model + PI wheel loops (Sec. 5.1: 1 ms)
     control_rate: 100.0           # [Hz] command limiter -> wheel set-points

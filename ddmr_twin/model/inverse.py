@@ -17,7 +17,7 @@ Inverse dynamics: prescribed motion in, the drive forces it needs (3.36)/(3.37) 
 
 The caster angles (3.16)/(3.17) and the pose are integrated along the motion (RK4), since
 the caster reactions depend on them. The sign function is exact here (sgn(0) = 0: a wheel
-that does not turn has no rolling resistance), as MODEL-NOTES.md asks.
+that does not turn has no rolling resistance), as docs/MODEL.md's reading decisions say.
 """
 
 from __future__ import annotations

@@ -133,7 +133,7 @@ def _caster_geometry(v3, w, s_c, c_c, lateral_arm, p, eps):
 
     ``lateral_arm`` is -L3 for the left caster (C1) and +L3 for the right (C2), so the king
     pin velocity is (x2, y2) = (-d3 w, v3 + lateral_arm w); its direction theta_7,8 is
-    measured like theta_5,6: counter-clockwise from y2 (MODEL-NOTES.md).
+    measured like theta_5,6: counter-clockwise from y2 (docs/MODEL.md, reading decisions).
     """
     along = v3 + lateral_arm * w          # y2 component of the king pin velocity
     across = p[P_D3] * w                  # towards the left (-x2)

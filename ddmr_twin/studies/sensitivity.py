@@ -15,7 +15,7 @@
 """
 Dimensional sensitivity, Sec. 5.3.1: one dimension swept along one trajectory of Table 5.3.
 
-The trajectory's motion (speed v3 and yaw rate, MODEL-NOTES.md) is prescribed and the
+The trajectory's motion (speed v3 and yaw rate, docs/MODEL.md) is prescribed and the
 inverse model (3.36)/(3.37) gives the drive forces it needs, integrating the caster angles
 theta_5,6 along the way. For each value of the dimension, with the others at the robot's
 defaults, the figures of merit of Chapter 5 are kept: peak drive force max |F1|, |F2|,

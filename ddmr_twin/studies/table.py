@@ -13,13 +13,13 @@
 # limitations under the License.
 
 """
-The sensitivity summary (Sec. 5.3, MODEL-NOTES.md "Figures of merit").
+The sensitivity summary (Sec. 5.3; docs/MODEL.md, reading decisions, "Figures of merit").
 
 The sensitivity of a dimension is the relative change of a figure of merit between the
 dimension's reference value and the reference +- ``step`` (0.2 m in the thesis), the other
 dimensions at their defaults, on each trajectory of Table 5.3. The reference is the robot's
 default, except Archie Junior's wheel base, whose reference is 3.5 m (the top of the Table
-5.4 range, MODEL-NOTES.md: "wheel base: 3.5 -> 3.3 m"). A direction whose value the
+5.4 range, docs/MODEL.md: "wheel base 3.5 -> 3.3 m"). A direction whose value the
 configuration rejects (a trail below zero, say) is left out.
 """
 
