@@ -19,9 +19,10 @@ A :class:`Motion` holds forward speed v3, yaw rate, and their derivatives sample
 ``dt / 2`` (so RK4's midpoints use prescribed values). The S-path follows the reading
 decisions of docs/MODEL.md: speed ramps 0 -> 0.13 m/s at 0.1 m/s^2 and back at the end;
 straight, U-turn left (pi), straight, U-turn right (pi), straight, the straights of equal
-duration; each U-turn ramps the yaw rate 0 -> 0.061 rad/s at 0.01 rad/s^2, holds it and ramps back so the heading changes by
-exactly pi; 160 s in all. Trajectories 6/7 turn on the spot counter-clockwise: the yaw rate
-ramps to 0.061 rad/s at 0.01 rad/s^2 and is held to 106 s.
+duration; each U-turn ramps the yaw rate 0 -> 0.061 rad/s at 0.01 rad/s^2, holds it and
+ramps back so the heading changes by exactly pi; 160 s in all. Trajectories 6/7 turn on the
+spot counter-clockwise: the yaw rate ramps to 0.061 rad/s at 0.01 rad/s^2 and is held to
+106 s.
 """
 
 from __future__ import annotations
