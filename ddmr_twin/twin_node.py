@@ -70,6 +70,7 @@ from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_t
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
     PARAMETERS, settings_from_values, unknown_parameters
 from ddmr_twin.ros.robot_description import caster_wheel_radius
+from ddmr_twin.ros.recorder import NodeRecorder
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -166,6 +167,7 @@ class TwinNode(LifecycleNode):
         self._declare_parameters()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         refuse_invalid_transitions(self)
+        self.recorder = NodeRecorder(self)      # MCAP (log.*): taps publish and cmd_vel
 
     # parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -399,6 +401,7 @@ class TwinNode(LifecycleNode):
             self.get_logger().warning(warning)
         self.settings = settings
         self._create_interfaces()
+        self.recorder.configure(settings, TOPICS)
 
     def _create_interfaces(self) -> None:
         settings = self.settings
@@ -469,6 +472,7 @@ class TwinNode(LifecycleNode):
             self.gate.reset()       # nothing heard before activation is applied
         self._active = True
         speed = settings.real_time_factor if settings.publish_clock else 1.0
+        self.recorder.activate()            # before the first message goes out
         self._threads = [
             PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control, speed),
             PeriodicThread('ddmr_twin_publish', settings.publish_rate, self._on_publish, speed),
@@ -489,6 +493,7 @@ class TwinNode(LifecycleNode):
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         self._active = False        # deaf from now on
         self._stop_threads()
+        self.recorder.deactivate()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
@@ -511,6 +516,7 @@ class TwinNode(LifecycleNode):
     def _release(self) -> None:
         self._active = False
         self._stop_threads()
+        self.recorder.release()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
@@ -555,6 +561,7 @@ class TwinNode(LifecycleNode):
                                       throttle_duration_sec=5.0)
             return
         now_ns = self.now_ns()
+        self.recorder.on_received('cmd_vel', message)
         if isinstance(message, TwistStamped):
             stamp_ns = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
             twist = message.twist
@@ -739,6 +746,7 @@ class TwinNode(LifecycleNode):
         reports.append(StatusReport(
             'drive', DiagnosticLevel.ERROR if drive_fault else DiagnosticLevel.OK,
             drive_fault or f'{settings.mode} drive running', (('mode', settings.mode),)))
+        reports.append(self.recorder.report())
         return reports
 
     def _clock_report(self) -> StatusReport:

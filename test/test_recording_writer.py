@@ -198,3 +198,24 @@ def test_bad_names_and_existing_bags_are_refused(tmp_path):
         BagWriter(tmp_path, 'once')
     with pytest.raises(LogError, match='compression'):
         BagWriter(tmp_path, 'z', compression='gzip')
+
+
+def test_fast_message_path_writes_the_same_bytes_as_mcap_add_message():
+    import io
+    from mcap.writer import CompressionType, Writer
+    from ddmr_twin.recording.bag import _message_appender
+    outputs = []
+    for fast in (False, True):
+        stream = io.BytesIO()
+        writer = Writer(stream, compression=CompressionType.NONE, chunk_size=2000)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(CAN_FRAME, 'ros2msg', b'uint32 id')
+        channels = [writer.register_channel(f'/t{i}', 'cdr', schema) for i in range(3)]
+        add = _message_appender(writer) if fast else writer.add_message
+        assert (add != writer.add_message) == fast        # the fast path is in use
+        for i in range(300):     # several chunks; log times out of order within a chunk
+            add(channels[i % 3], T0 + (i * 7919) % 1000, bytes([i % 256]) * (i % 40),
+                T0 + i)
+        writer.finish()
+        outputs.append(stream.getvalue())
+    assert outputs[0] == outputs[1]

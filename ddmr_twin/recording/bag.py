@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import struct
 import threading
 import time
+from typing import Callable
 
 from ddmr_twin.errors import LogError
 from ddmr_twin.recording.definitions import message_definition, type_description_hash
@@ -173,6 +175,65 @@ def check_name(name: str) -> str:
     return name
 
 
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # opcode, length, channel, sequence, log, publish
+_MCAP_INTERNALS = ('_Writer__statistics', '_Writer__chunk_builder', '_Writer__chunk_size',
+                   '_Writer__finalize_chunk')
+
+
+def _message_appender(writer) -> Callable:
+    """
+    Return ``add(channel_id, log_time, data, publish_time)`` for ``writer``.
+
+    ``mcap.writer.Writer.add_message`` builds a record object and packs it field by field
+    (about 6 us a message, most of the recorder's cost at thousands of CAN frames/s). The
+    appender does the same bookkeeping (statistics, the chunk's message index and times)
+    and packs the record in one struct call, into the writer's own open chunk: the file
+    is byte for byte what ``add_message`` writes (a test compares them). With an mcap
+    version whose internals differ it falls back to ``add_message``.
+    """
+    if not all(hasattr(writer, name) for name in _MCAP_INTERNALS):
+        return writer.add_message
+    from mcap.records import MessageIndex
+    statistics = writer._Writer__statistics
+    chunk = writer._Writer__chunk_builder
+    chunk_size = writer._Writer__chunk_size
+    finalize = writer._Writer__finalize_chunk
+    counts = statistics.channel_message_counts
+    if chunk is None or not hasattr(chunk, 'record_writer') or \
+            not hasattr(chunk.record_writer, '_buffer'):
+        return writer.add_message
+    pack = _MESSAGE_HEAD.pack
+
+    def add(channel_id: int, log_time: int, data: bytes, publish_time: int) -> None:
+        if statistics.message_count == 0:
+            statistics.message_start_time = log_time
+        elif log_time < statistics.message_start_time:
+            statistics.message_start_time = log_time
+        if log_time > statistics.message_end_time:
+            statistics.message_end_time = log_time
+        counts[channel_id] += 1
+        statistics.message_count += 1
+        if chunk.num_messages == 0:
+            chunk.message_start_time = log_time
+        elif log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        index = chunk.message_indices.get(channel_id)
+        if not index:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
+                                                                     records=[])
+        buffer = chunk.record_writer._buffer
+        offset = buffer.tell()
+        index.records.append((log_time, offset))
+        chunk.num_messages += 1
+        buffer.write(pack(5, 22 + len(data), channel_id, 0, log_time, publish_time))
+        buffer.write(data)
+        if offset + 31 + len(data) > chunk_size:
+            finalize()
+    return add
+
+
 class _File:
     """One open MCAP file of the bag."""
 
@@ -188,6 +249,7 @@ class _File:
             self.writer.add_metadata(METADATA_NAME, {str(k): str(v) for k, v in
                                                      metadata.items()})
         self.writer.flush()
+        self.add_message = _message_appender(self.writer)
         self.schemas: dict = {}
         self.channels: dict = {}
         self.start_ns = None
@@ -337,31 +399,52 @@ class BagWriter:
     def write(self, topic: str, type_name: str, message, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Write one message; its log time decides rotation by duration."""
+        self.write_batch(((topic, type_name, message, log_time_ns, publish_time_ns),))
+
+    def write_batch(self, items) -> int:
+        """
+        Write ``(topic, type_name, message, log_time_ns, publish_time_ns)`` tuples in order.
+
+        One lock and one flush check for the lot (the recorder thread drains its queue this
+        way); returns the number written.
+        """
         with self._lock:
             if self.failed is not None:
                 raise self.failed
             if self.closed:
                 raise LogError(f'{self.path}: the bag is closed')
-            info = self._declare(topic, type_name, None)
-            data = self._encode(type_name, message, info['definition'])
-            log_time_ns = int(log_time_ns)
-            publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+            count = 0
+            topics = self._topics
             try:
-                self._rotate_if_due(log_time_ns, len(data))
-                file = self._file
-                channel = self._channel(topic, info)
-                file.writer.add_message(channel, log_time_ns, data, publish)
-                file.pending_bytes += len(data) + _MESSAGE_OVERHEAD
-                file.message_count += 1
-                if file.start_ns is None or log_time_ns < file.start_ns:
-                    file.start_ns = log_time_ns
-                if file.end_ns is None or log_time_ns > file.end_ns:
-                    file.end_ns = log_time_ns
-                info['message_count'] += 1
+                for topic, type_name, message, log_time_ns, publish_time_ns in items:
+                    info = topics.get(topic)
+                    if info is None or info['type'] != type_name:
+                        info = self._declare(topic, type_name, None)
+                    if type(message) is not bytes:
+                        message = self._encode(type_name, message, info['definition'])
+                    log_time_ns = int(log_time_ns)
+                    publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+                    file = self._file
+                    if self.max_size or self.max_duration_ns:
+                        self._rotate_if_due(log_time_ns, len(message))
+                        file = self._file
+                    channel = file.channels.get(topic)
+                    if channel is None:
+                        channel = self._channel(topic, info)
+                    file.add_message(channel, log_time_ns, message, publish)
+                    file.pending_bytes += len(message) + _MESSAGE_OVERHEAD
+                    file.message_count += 1
+                    if file.start_ns is None or log_time_ns < file.start_ns:
+                        file.start_ns = log_time_ns
+                    if file.end_ns is None or log_time_ns > file.end_ns:
+                        file.end_ns = log_time_ns
+                    info['message_count'] += 1
+                    count += 1
                 if time.monotonic() - self._last_flush >= self.flush_period:
                     self._flush()
             except OSError as err:
                 self._fail(err)
+            return count
 
     def _rotate_if_due(self, log_time_ns: int, size: int) -> None:
         file = self._file

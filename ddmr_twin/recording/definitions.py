@@ -50,6 +50,10 @@ uint8 dlc
 uint8[8] data
 """
 
+TF_MESSAGE = 'tf2_msgs/msg/TFMessage'
+# tf2_msgs/msg/TFMessage (what /tf carries), for machines without tf2_msgs
+TF_MESSAGE_MSG = 'geometry_msgs/TransformStamped[] transforms\n'
+
 _SEPARATOR = '=' * 80 + '\n'
 _TYPE_NAME = re.compile(r'^([a-zA-Z0-9_]+)/(?:msg/)?([a-zA-Z0-9_]+)$')
 # the field-type pattern of rosbag2's definition source, applied to the whole file
@@ -57,7 +61,7 @@ _FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
     'int32', 'uint32', 'int64', 'uint64', 'string'))
-_EMBEDDED = {CAN_FRAME: CAN_FRAME_MSG}
+_EMBEDDED = {CAN_FRAME: CAN_FRAME_MSG, TF_MESSAGE: TF_MESSAGE_MSG}
 
 
 def _prefixes() -> list:
@@ -125,10 +129,13 @@ def message_definition(type_name: str) -> str:
 # rosidl's field type ids (type_description_interfaces/msg/FieldType)
 _TYPE_IDS = {'nested': 1, 'uint8': 3, 'uint32': 7, 'bool': 15, 'int32': 6, 'string': 17}
 _ARRAY_OFFSET = 48
+_UNBOUNDED_SEQUENCE_OFFSET = 144
 
 
-def _field(name: str, kind: str, capacity: int = 0, nested: str = '') -> dict:
-    type_id = _TYPE_IDS[kind] + (_ARRAY_OFFSET if capacity else 0)
+def _field(name: str, kind: str, capacity: int = 0, nested: str = '',
+           sequence: bool = False) -> dict:
+    type_id = _TYPE_IDS[kind] + (_ARRAY_OFFSET if capacity else 0) + (
+        _UNBOUNDED_SEQUENCE_OFFSET if sequence else 0)
     return {'name': name, 'type': {'type_id': type_id, 'capacity': capacity,
                                    'string_capacity': 0, 'nested_type_name': nested},
             'default_value': ''}
@@ -144,6 +151,18 @@ def _can_frame_description() -> dict:
             _field('data', 'uint8', capacity=8)]},
         'referenced_type_descriptions': sorted(
             [header['type_description'], *header['referenced_type_descriptions']],
+            key=lambda d: d['type_name']),
+    }
+
+
+def _tf_message_description() -> dict:
+    transform = _type_description('geometry_msgs/msg/TransformStamped')
+    return {
+        'type_description': {'type_name': TF_MESSAGE, 'fields': [
+            _field('transforms', 'nested', nested='geometry_msgs/msg/TransformStamped',
+                   sequence=True)]},
+        'referenced_type_descriptions': sorted(
+            [transform['type_description'], *transform['referenced_type_descriptions']],
             key=lambda d: d['type_name']),
     }
 
@@ -176,6 +195,8 @@ def _type_description(type_name: str) -> dict:
         return _header_description()
     if type_name == CAN_FRAME:
         return _can_frame_description()
+    if type_name == TF_MESSAGE:
+        return _tf_message_description()
     raise LogError(f'{type_name}: no type description in the ament index')
 
 

@@ -175,6 +175,8 @@ TOPICS = (
 
 SERVICES = (
     ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
+    ('~/log/start', 'std_srvs/srv/Trigger', 'start recording a new bag (log.* parameters)'),
+    ('~/log/stop', 'std_srvs/srv/Trigger', 'finish the bag being recorded'),
 )
 
 DIAGNOSTICS = (
@@ -195,6 +197,8 @@ DIAGNOSTICS = (
     ('drive', 'ERROR: drive fault (safe state: zero set-points)'),
     ('clock', 'WARN: ROS time stood still over the window (use_sim_time without /clock); '
      'source (system, /clock, sim), ROS time, real-time factor achieved and target'),
+    ('recording', 'ERROR: a bag could not be started or written (disk full, folder not '
+     'writable: recording stopped) or messages were dropped because the writer fell behind'),
 )
 
 

@@ -199,6 +199,25 @@ PARAMETERS = [
     ParameterSpec('diagnostics.loop_clear_windows', 3, 'loop timing returns to OK after '
                   'this many windows below half the fraction and with p99 within the limit',
                   '', 1, 100),
+    # MCAP recording (ddmr_twin.ros.recorder); ~/log/start and ~/log/stop at run time
+    ParameterSpec('log.enabled', False, 'record a bag from every activation to its '
+                  'deactivation', read_only=True),
+    ParameterSpec('log.directory', 'bags', 'folder of the bags (created if missing); each '
+                  'recording is a bag directory <robot>_<date-time> inside it', read_only=True),
+    ParameterSpec('log.topics', ['*'], 'topics recorded: names as in the topic table '
+                  "('odom', '~/chassis', 'cmd_vel', '~/can/rx', '~/can/tx') or resolved "
+                  "('/ddmr_twin/chassis'), shell patterns allowed; '*': everything the node "
+                  'publishes, the cmd_vel it receives and (hardware) the raw CAN frames',
+                  read_only=True),
+    ParameterSpec('log.compression', 'zstd', "chunk compression: 'zstd', 'lz4' or 'none'",
+                  read_only=True),
+    ParameterSpec('log.max_size_mb', 0.0, 'start the next file of the bag at this size (0: '
+                  'off)', 'MiB', 0.0, 1.0e6, read_only=True),
+    ParameterSpec('log.max_duration', 0.0, 'start the next file after this much recording '
+                  '(0: off)', 's', 0.0, 1.0e7, read_only=True),
+    ParameterSpec('log.flush_period', 1.0, 'the open chunk is written and the file flushed '
+                  'this often: at most this much is lost on a crash', 's', 0.05, 60.0,
+                  read_only=True),
 ]
 
 # Parameters of rclpy itself and of ROS 2 tools that a parameter file may carry: no WARN
@@ -206,6 +225,22 @@ FOREIGN_PREFIXES = ('qos_overrides.', 'robot.')
 FOREIGN_NAMES = ('use_sim_time', 'start_type_description_service')
 
 PARAMETER_INDEX = {spec.name: spec for spec in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class LogSettings:
+    """The validated ``log.*`` parameters (MCAP recording)."""
+
+    enabled: bool
+    directory: str
+    topics: tuple
+    compression: str
+    max_size_mb: float
+    max_duration: float
+    flush_period: float
+
+
+DEFAULT_LOG_SETTINGS = LogSettings(False, 'bags', ('*',), 'zstd', 0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -242,6 +277,7 @@ class NodeSettings:
     autostart: bool = True
     publish_clock: bool = False
     real_time_factor: float = 1.0
+    log: LogSettings = DEFAULT_LOG_SETTINGS
 
     @property
     def command_timeout(self) -> float:
@@ -415,6 +451,25 @@ def unknown_parameters(names) -> list:
                   and not n.startswith(FOREIGN_PREFIXES))
 
 
+def _log_settings(values: Mapping[str, Any]) -> LogSettings:
+    compression = _text(values, 'log.compression')
+    if compression not in ('zstd', 'lz4', 'none'):
+        raise ConfigError(f"log.compression = {compression!r}: expected 'zstd', 'lz4' or "
+                          "'none'")
+    directory = _text(values, 'log.directory')
+    if not directory.strip():
+        raise ConfigError("log.directory = '': expected a folder name")
+    topics = values['log.topics']
+    if isinstance(topics, str) or not all(isinstance(t, str) and t.strip() for t in topics):
+        raise ConfigError(f'log.topics = {topics!r}: expected a list of topic names')
+    return LogSettings(
+        enabled=_flag(values, 'log.enabled'), directory=directory,
+        topics=tuple(t.strip() for t in topics), compression=compression,
+        max_size_mb=_number(values, 'log.max_size_mb'),
+        max_duration=_number(values, 'log.max_duration'),
+        flush_period=_number(values, 'log.flush_period'))
+
+
 def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     """Validate parameter values (name -> value); raise ConfigError naming the parameter."""
     missing = [spec.name for spec in PARAMETERS if spec.name not in values]
@@ -488,4 +543,5 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         odometry=odometry, names=names, warnings=tuple(warnings),
         autostart=_flag(values, 'autostart'),
         publish_clock=_flag(values, 'sim.publish_clock'),
-        real_time_factor=number('sim.real_time_factor'))
+        real_time_factor=number('sim.real_time_factor'),
+        log=_log_settings(values))
