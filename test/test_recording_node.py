@@ -107,21 +107,24 @@ def test_bag_holds_what_subscribers_received_and_services_control_it(tmp_path):
     assert all(scan_file(f).closed for f in files)
     assert scan_file(next(second.glob('*.mcap'))).closed
     bag = _read(first)
+
+    def fields(topic, message):
+        if topic == 'odom':
+            return (message.pose.pose.position.x, message.twist.twist.angular.z,
+                    list(message.pose.covariance))
+        if topic == 'joint_states':
+            return list(message.position), list(message.name)
+        return message.vector.x, message.vector.y
+
     for topic, name in (('odom', '/odom'), ('joint_states', '/joint_states'),
                         ('/ddmr_twin/chassis', '/ddmr_twin/chassis')):
-        recorded = {_stamp_ns(m): m for _, m in bag[name]}
+        # every message a subscriber got is in the bag, unchanged and in order (a subsequence:
+        # stamps alone are not unique when the physics thread stalls between two publishes)
+        recorded = iter([(_stamp_ns(m), fields(topic, m)) for _, m in bag[name]])
         assert len(received[topic]) > 60
-        for message in received[topic]:         # every message a subscriber got, unchanged
-            twin = recorded[_stamp_ns(message)]
-            if topic == 'odom':
-                assert twin.pose.pose.position.x == message.pose.pose.position.x
-                assert twin.twist.twist.angular.z == message.twist.twist.angular.z
-                assert list(twin.pose.covariance) == list(message.pose.covariance)
-            elif topic == 'joint_states':
-                assert list(twin.position) == list(message.position)
-                assert list(twin.name) == list(message.name)
-            else:
-                assert (twin.vector.x, twin.vector.y) == (message.vector.x, message.vector.y)
+        for message in received[topic]:
+            wanted = (_stamp_ns(message), fields(topic, message))
+            assert any(entry == wanted for entry in recorded), (topic, wanted)
     commands = bag['/cmd_vel']
     assert [_stamp_ns(m) for _, m in commands] == sent
     assert all(m.twist.linear.x == 0.4 for _, m in commands)
@@ -224,7 +227,8 @@ def test_full_disk_and_read_only_folder_stop_recording_not_the_robot(tmp_path):
     def on_diagnostics(message):
         for status in message.status:
             if status.name.endswith('recording') and status.level == b'\x02':
-                errors.setdefault(status.hardware_id, status.message)
+                # hardware_id: <namespace frame prefix><robot name>
+                errors.setdefault(status.hardware_id.rsplit('/', 1)[-1], status.message)
     try:
         for name in nodes:
             client.create_subscription(Odometry, f'/{name}/odom',
