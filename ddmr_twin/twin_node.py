@@ -69,8 +69,8 @@ from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
     PARAMETERS, settings_from_values, unknown_parameters
-from ddmr_twin.ros.robot_description import caster_wheel_radius
 from ddmr_twin.ros.recorder import NodeRecorder
+from ddmr_twin.ros.robot_description import caster_wheel_radius
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
