@@ -191,8 +191,8 @@ def trajectory_command(argv: Sequence[str]) -> int:
           f'(compression {fom.max_splay_force:.1f}, splay {fom.min_splay_force:.1f})')
     print(f'  minimum traction margin     {fom.min_traction_margin:10.3f}     '
           '(1 - |F| / (mu N); < 0: the drive wheels would slip)')
-    print(f'  end pose  x {result.x[-1]:.3f} m  y {result.y[-1]:.3f} m  '
-          f'heading {math.degrees(result.yaw[-1]):.1f} deg')
+    print(f'  end pose  x {_f(result.x[-1], 3)} m  y {_f(result.y[-1], 3)} m  '
+          f'heading {_f(math.degrees(result.yaw[-1]), 1)} deg')
     return 0
 
 

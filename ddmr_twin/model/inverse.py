@@ -28,6 +28,7 @@ from typing import Sequence
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.errors import ModelError
 from ddmr_twin.model import kernels as k
+from ddmr_twin.model.forward import check_record_memory
 from ddmr_twin.model.parameters import pack, pack_many
 from ddmr_twin.model.results import FiguresOfMerit, InverseResult, Samples
 from ddmr_twin.model.trajectories import Motion
@@ -57,6 +58,7 @@ def inverse_dynamics(robot: RobotParameters, motion: Motion, initial_heading: fl
         raise ModelError(f'record_every = {record_every!r}: must be >= 1')
     n = motion.n_steps
     n_rec = n // record_every + (1 if n % record_every else 0) + 1
+    check_record_memory(n_rec, 5 + k.N_CHANNELS, 'inverse_dynamics')
     kin = np.empty((n_rec, 5))
     samples = np.empty((n_rec, k.N_CHANNELS))
     summary = np.empty(k.N_SUMMARY)

@@ -81,7 +81,7 @@ def _wrote(args, paths) -> None:
 
 
 def _pct(x: float) -> str:
-    return 'nan' if not math.isfinite(x) else f'{100.0 * x:+.1f}'
+    return 'nan' if not math.isfinite(x) else f'{round(100.0 * x, 1) + 0.0:+.1f}'
 
 
 # --- sensitivity ---------------------------------------------------------------------------

@@ -319,7 +319,7 @@ def _jsonable(value):
     if isinstance(value, np.ndarray):
         return _jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
-        value = float(value)
+        value = float(value) + 0.0      # never -0.0
         return value if math.isfinite(value) else None
     if isinstance(value, np.integer):
         return int(value)
@@ -346,7 +346,7 @@ def write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence]) -> Pa
 
 def _fmt_csv(value):
     if isinstance(value, (float, np.floating)):
-        return repr(float(value))
+        return repr(float(value) + 0.0)     # never -0.0
     return value
 
 
@@ -354,7 +354,7 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence], title: str = '
     """Format a plain-text table: numbers right-aligned with 5 significant digits."""
     def cell(v):
         if isinstance(v, (float, np.floating)):
-            v = float(v)
+            v = float(v) + 0.0          # never -0
             if not math.isfinite(v):
                 return str(v)
             return f'{v:.5g}' if abs(v) < 1e6 else f'{v:.4e}'
