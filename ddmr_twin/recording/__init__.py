@@ -24,6 +24,7 @@ from ddmr_twin.recording.bag import BagWriter, qos_profile
 from ddmr_twin.recording.can_frame import encode_can_frame, frame_to_cdr
 from ddmr_twin.recording.definitions import CAN_FRAME, message_definition, \
     type_description_hash
+from ddmr_twin.recording.queue import QueuedWriter
 
 __all__ = ['BagWriter', 'CAN_FRAME', 'encode_can_frame', 'frame_to_cdr', 'message_definition',
-           'qos_profile', 'type_description_hash']
+           'QueuedWriter', 'qos_profile', 'type_description_hash']

@@ -27,21 +27,16 @@ is ERROR and control and publishing go on untouched.
 
 from __future__ import annotations
 
-import collections
 import datetime
 import fnmatch
 import os
-import threading
 import time
 
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.errors import LogError
 from ddmr_twin.recording.bag import qos_from_rclpy, qos_profile
-from ddmr_twin.recording.can_frame import frame_to_cdr
 from ddmr_twin.recording.definitions import CAN_FRAME, TF_MESSAGE
 
-MAX_QUEUE = 20_000          # messages waiting for the writer (~7 s at 2,750 messages/s)
-WAKE_PERIOD = 0.02          # [s] the writer thread drains the queue this often
 CAN_TOPICS = {'rx': '~/can/rx', 'tx': '~/can/tx'}
 
 
@@ -59,12 +54,10 @@ class NodeRecorder:
         self.node = node
         self.settings = None
         self._selected: dict = {}       # table topic name -> (resolved name, type)
-        self._queue: collections.deque = collections.deque()
-        self._writer = None
-        self._thread: threading.Thread | None = None
-        self._recording = False
+        self._active = None             # the QueuedWriter while recording
+        self._writer = None             # the bag being (or last) recorded
         self._error = ''
-        self._dropped = 0
+        self._dropped = 0               # over all bags
         self._dropped_reported = 0
         self._services: list = []
         self._drive = None
@@ -137,7 +130,8 @@ class NodeRecorder:
     def start(self) -> tuple:
         """Open a new bag and start writing; (success, message)."""
         from ddmr_twin.recording import BagWriter
-        if self._recording:
+        from ddmr_twin.recording.queue import QueuedWriter
+        if self._active is not None:
             return False, f'already recording to {self.bag_path}'
         if self.settings is None or self.node.settings is None:
             return False, 'the node is not configured'
@@ -162,30 +156,24 @@ class NodeRecorder:
         self._writer = writer
         self.bag_path = writer.path
         self._error = ''
-        self._queue.clear()
-        self._thread = threading.Thread(target=self._write_loop, args=(writer,),
-                                        name='ddmr_twin_recorder', daemon=True)
-        self._recording = True
-        self._thread.start()
+        self._active = QueuedWriter(writer, on_error=self._fail,
+                                    before_drain=self._refresh_clock)
         self.node.get_logger().info(f'recording {len(self._selected)} topics to {writer.path}')
         return True, f'recording to {writer.path}'
 
     def stop(self) -> tuple:
-        """Drain the queue, finish the bag; (success, message)."""
-        if not self._recording and self._thread is None:
-            return False, 'not recording'
-        self._recording = False
-        thread, self._thread = self._thread, None
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout=10.0)
-        writer, self._writer = self._writer, None
-        if writer is not None:
-            try:
-                writer.close()
-            except LogError as err:
-                self._fail(err)
-                return False, self._error
-        message = f'recorded {writer.message_count if writer else 0} messages to {self.bag_path}'
+        """Write what is queued, finish the bag; (success, message)."""
+        active, self._active = self._active, None
+        if active is None:
+            return False, 'not recording' + (f' ({self._error})' if self._error else '')
+        try:
+            active.stop()
+        except LogError as err:
+            self._fail(err)
+            return False, self._error
+        finally:
+            self._dropped += active.dropped
+        message = f'recorded {active.writer.message_count} messages to {self.bag_path}'
         self.node.get_logger().info(message)
         return True, message
 
@@ -196,7 +184,7 @@ class NodeRecorder:
 
     def deactivate(self) -> None:
         """On deactivation: finish the bag."""
-        if self._recording or self._thread is not None:
+        if self._active is not None:
             self.stop()
 
     def release(self) -> None:
@@ -217,12 +205,6 @@ class NodeRecorder:
         return response
 
     # taps (called from the node's threads and the bus thread: cheap, never blocking) -----
-    def _enqueue(self, item: tuple) -> None:
-        if len(self._queue) >= MAX_QUEUE:
-            self._dropped += 1
-        else:
-            self._queue.append(item)
-
     def _now_ns(self) -> int:
         # the node's clock (the simulation's or /clock when that is the source); when it is
         # the system time (checked by the writer thread), time.time_ns() is the same clock
@@ -237,7 +219,8 @@ class NodeRecorder:
                                   or self._clock.ros_time_is_active)
 
     def _on_published(self, topic: str, message) -> None:
-        if not self._recording:
+        active = self._active
+        if active is None:
             return
         selected = self._selected.get(topic)
         if selected is None:
@@ -246,81 +229,52 @@ class NodeRecorder:
             payload = {'transforms': [message]}
         else:                       # the node reuses its message objects: serialise now
             payload = self._serialize(message)
-        self._enqueue((selected[0], selected[1], payload, self._now_ns(), None))
+        active.put((selected[0], selected[1], payload, self._now_ns(), None))
 
     def on_received(self, topic: str, message) -> None:
         """Receive tap: a message the node took in (``cmd_vel``)."""
-        if not self._recording:
+        active = self._active
+        if active is None:
             return
         selected = self._selected.get(topic)
         if selected is not None:
-            self._enqueue((selected[0], selected[1], self._serialize(message),
-                           self._now_ns(), None))
+            active.put((selected[0], selected[1], self._serialize(message), self._now_ns(),
+                        None))
 
     def _on_frame(self, direction: str, frame) -> None:
         # log time: the bus timestamp (the receive time; encoded by the writer thread)
-        if not self._recording:
+        active = self._active
+        if active is None:
             return
         selected = self._selected.get(CAN_TOPICS.get(direction, ''))
         if selected is not None:
-            self._enqueue((selected[0], CAN_FRAME, frame, None if frame.timestamp else
-                           time.time_ns(), None))
-
-    # writer thread -----------------------------------------------------------------------
-    def _write_loop(self, writer) -> None:
-        queue = self._queue
-        try:
-            while True:
-                running = self._recording
-                self._refresh_clock()
-                batch = []
-                while queue:
-                    topic, type_name, payload, log_ns, publish_ns = queue.popleft()
-                    if type_name == CAN_FRAME and type(payload) is not bytes:
-                        frame = payload
-                        if log_ns is None:
-                            log_ns = int(frame.timestamp * 1e9)
-                        publish_ns = log_ns
-                        channel = frame.channel
-                        payload = frame_to_cdr(frame, str(channel) if channel else 'can')
-                    batch.append((topic, type_name, payload, log_ns, publish_ns))
-                    if len(batch) >= 500:
-                        writer.write_batch(batch)
-                        batch = []
-                if batch:
-                    writer.write_batch(batch)
-                if not running:
-                    break
-                writer.flush_if_due()
-                time.sleep(WAKE_PERIOD)
-        except LogError as err:
-            self._fail(err)
-            try:
-                writer.close()
-            except LogError:
-                pass
+            active.put_frame(selected[0], frame)
 
     def _fail(self, err: Exception) -> None:
-        self._recording = False
-        self._queue.clear()
+        active, self._active = self._active, None
+        if active is not None:
+            self._dropped += active.dropped
         self._error = f'recording stopped: {err}'
         self.node.get_logger().error(self._error)
 
     # diagnostics -------------------------------------------------------------------------
     def report(self) -> StatusReport:
         """Return the ``recording`` status of /diagnostics (ERROR: failed or dropping)."""
-        dropped = self._dropped - self._dropped_reported
-        self._dropped_reported = self._dropped
+        active = self._active
+        total = self._dropped + (active.dropped if active is not None else 0)
+        dropped = total - self._dropped_reported
+        self._dropped_reported = total
         writer = self._writer
-        values = (('bag', str(self.bag_path or '')), ('queued', str(len(self._queue))),
-                  ('dropped_total', str(self._dropped)),
+        values = (('bag', str(self.bag_path or '')),
+                  ('queued', str(len(active) if active is not None else 0)),
+                  ('dropped_total', str(total)),
                   ('messages', str(writer.message_count if writer else 0)))
         if self._error:
             return StatusReport('recording', DiagnosticLevel.ERROR, self._error, values)
         if dropped:
             return StatusReport('recording', DiagnosticLevel.ERROR,
                                 f'writer falling behind: {dropped} messages dropped', values)
-        if self._recording:
+        if active is not None:
             return StatusReport('recording', DiagnosticLevel.OK,
                                 f'recording to {self.bag_path}', values)
         return StatusReport('recording', DiagnosticLevel.OK, 'not recording', values)
