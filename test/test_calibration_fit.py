@@ -35,7 +35,6 @@ from ddmr_twin.calibration import synthetic as syn
 from ddmr_twin.calibration.bag import read_drive_log
 from ddmr_twin.calibration.replay import replay
 from ddmr_twin.config import load_robot
-from ddmr_twin.model import MotorModel
 import numpy as np
 import pytest
 
@@ -194,17 +193,19 @@ def test_torque_scale_and_no_load_currents(tmp_path):
     currents = {'motor.no_load_current_left': 3.2, 'motor.no_load_current_right': 2.0}
     truth = nominal.replace(**currents)
     d = drive(truth, seed=3)
-    motor = MotorModel(truth.motor)
-    current = np.column_stack([motor.current_from_wheel_torque(d.true_effort[:, s], s,
-                                                               d.true_velocity[:, s])
-                               for s in (0, 1)])
+    # the true motors draw these currents for the applied torques (as the CAN emulator's)
+    current = fit.current_from_wheel_torque(truth.motor, d.true_effort, d.true_velocity)
     current += 0.05 * np.random.default_rng(7).standard_normal(current.shape)   # 50 mA
     import dataclasses
-    log = dataclasses.replace(d.log, current=current)
-    dataset = fit.prepare(log, nominal)
-    assert dataset.torque_source == 'current'
-    result = fit.calibrate([dataset], nominal, list(currents))
-    check_recovered(result.parameters, currents)
+    for log in (dataclasses.replace(d.log, current=current),
+                # the node's hardware mode logs only the effort it computes from current
+                # with its (nominal) motor section; the currents are recovered from it
+                dataclasses.replace(d.log, effort=fit.wheel_torque_from_current(
+                    nominal.motor, current, d.log.velocity))):
+        dataset = fit.prepare(log, nominal, fit.FitOptions(torque_source='current'))
+        assert dataset.torque_source == 'current'
+        result = fit.calibrate([dataset], nominal, list(currents))
+        check_recovered(result.parameters, currents)
 
 
 def test_unidentifiable_and_correlated_parameters_are_reported(tmp_path, run_cli):
@@ -271,3 +272,31 @@ def test_bad_bags_exit_2(tmp_path, run_cli):
             assert result.stderr.startswith('error: ') and words in result.stderr, \
                 result.stderr
             assert 'Traceback' not in result.stderr
+
+
+def test_workers_split_the_bags_and_give_the_same_fit(tmp_path, run_cli):
+    truth = load_robot(NOMINAL).replace(**TRUTH)
+    bags = [syn.write_joint_state_bag(tmp_path, f'b{seed}', drive(truth, seed, 12).log)
+            for seed in (5, 6)]
+    results = []
+    for workers in (1, 2):
+        result = run_cli('calibrate', *bags, '--robot', NOMINAL, '--fit', f'{K1L},{K1R}',
+                         '--out', tmp_path / f'w{workers}.yaml', '--workers', workers,
+                         '--json')
+        assert result.returncode == 0, result.stderr
+        import json
+        results.append(json.loads(result.stdout))
+    # the same arithmetic in other processes: the same numbers
+    assert [p['fitted'] for p in results[0]['parameters']] == \
+        [p['fitted'] for p in results[1]['parameters']]
+    assert results[0]['samples'] == results[1]['samples']
+    check = {p['key']: p for p in results[1]['parameters']}
+    assert abs(check[K1L]['fitted'] - 0.12) < 0.012 and abs(check[K1R]['fitted'] - 0.15) < 0.015
+    # the forward method splits even one bag: its shooting windows
+    nominal = load_robot(NOMINAL)
+    options = fit.FitOptions(method='forward')
+    dataset = fit.prepare(read_drive_log(bags[0]), nominal, options)
+    one, two = (fit.calibrate([dataset], nominal, [K1L, K1R], options, workers=w)
+                for w in (1, 2))
+    assert [p.fitted for p in one.parameters] == [p.fitted for p in two.parameters]
+    assert one.rms_after == two.rms_after

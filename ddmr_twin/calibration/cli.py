@@ -27,7 +27,7 @@ from __future__ import annotations
 import datetime
 import json
 import math
-import multiprocessing
+import os
 from pathlib import Path
 import sys
 import time
@@ -184,17 +184,6 @@ def replay_main(argv: Sequence[str]) -> int:
 
 # --- calibrate ------------------------------------------------------------------------
 
-def _read_and_prepare(job: tuple):
-    """Worker: read one bag and prepare it (picklable in and out)."""
-    from ddmr_twin.calibration.bag import read_drive_log
-    from ddmr_twin.calibration.fit import prepare
-    path, joints, topic, robot, options, slope, heading = job
-    log = read_drive_log(path, joints, topic)
-    dataset = prepare(log, robot, options, slope, None, heading)
-    dataset.warnings.extend(log.warnings)
-    return dataset
-
-
 def _per_bag(values, count: int, option: str, parser) -> list:
     if values is None:
         return [None] * count
@@ -206,32 +195,23 @@ def _per_bag(values, count: int, option: str, parser) -> list:
     return list(values)
 
 
-def _context():
-    """Worker processes: a fork server (or spawn) start, never a fork of this process."""
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context('forkserver' if 'forkserver' in methods else 'spawn')
-
-
-def load_datasets(paths, joints, topic, robot, options, slopes, headings, workers: int,
-                  progress: _Progress) -> list:
-    """Read and prepare every bag, across ``workers`` processes when there are several."""
-    jobs = [(str(p), joints, topic, robot, options, s, h)
+def load_datasets(paths, joints, topic, robot, options, slopes, headings, pool,
+                  progress: _Progress, recorded_with=None) -> list:
+    """Read and prepare every bag: here, or in the workers of ``pool`` (which keep them)."""
+    from ddmr_twin.calibration.bag import read_drive_log
+    from ddmr_twin.calibration.fit import prepare
+    jobs = [(str(p), joints, topic, robot, options, s, h, recorded_with)
             for p, s, h in zip(paths, slopes, headings)]
-    if workers <= 1 or len(jobs) <= 1:
-        out = []
-        for i, job in enumerate(jobs):
-            progress.show(f'reading bag {i + 1}/{len(jobs)}: {job[0]}', force=True)
-            out.append(_read_and_prepare(job))
-        return out
-    from concurrent.futures import ProcessPoolExecutor
-    out = [None] * len(jobs)
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                             mp_context=_context()) as pool:
-        futures = {pool.submit(_read_and_prepare, job): i for i, job in enumerate(jobs)}
-        from concurrent.futures import as_completed
-        for n, future in enumerate(as_completed(futures)):
-            out[futures[future]] = future.result()
-            progress.show(f'read {n + 1}/{len(jobs)} bags', force=True)
+    if pool is not None:
+        progress.show(f'reading {len(jobs)} bags in {pool.workers} processes', force=True)
+        return pool.load(jobs)
+    out = []
+    for i, (path, joints, topic, robot, options, slope, heading, recorder) in enumerate(jobs):
+        progress.show(f'reading bag {i + 1}/{len(jobs)}: {path}', force=True)
+        log = read_drive_log(path, joints, topic)
+        dataset = prepare(log, robot, options, slope, None, heading, recorder)
+        dataset.warnings.extend(log.warnings)
+        out.append(dataset)
     return out
 
 
@@ -265,8 +245,12 @@ def calibrate_main(argv: Sequence[str]) -> int:
                         help='calibrated robot file to write')
     parser.add_argument('--report', type=output_file(('.png', '.pdf', '.svg')), default=None,
                         help='plot of measured vs model drive forces and the residuals')
-    parser.add_argument('--workers', type=integer(at_least=1, at_most=256), default=1,
-                        help='processes reading the bags (default 1)')
+    parser.add_argument('--workers', type=integer(at_least=1, at_most=256),
+                        default=min(2, os.cpu_count() or 1),
+                        help='processes that read the bags and share each model evaluation '
+                             "(bags, or the forward method's windows, split among them); "
+                             'default min(2, CPUs); one bag with the inverse method runs in '
+                             'this process')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     parser.add_argument('--slope-deg', type=number_list('deg', at_least=-45.0, at_most=45.0),
                         default=None, metavar='DEG[,DEG...]',
@@ -279,6 +263,10 @@ def calibrate_main(argv: Sequence[str]) -> int:
     parser.add_argument('--torque-from', choices=('auto', 'effort', 'current'),
                         default='auto', help='measured torque: JointState effort or rebuilt '
                                              'from motor current (auto: current if logged)')
+    parser.add_argument('--recorded-with', default=None, metavar='NAME|FILE',
+                        help='robot file the recording node ran with: its motor section '
+                             'turned current into the logged effort (default: --robot); '
+                             'used to recover currents from effort with --torque-from current')
     parser.add_argument('--smoothing', type=real('s', above=0.0, at_most=10.0), default=0.3,
                         help='Savitzky-Golay window [s] (default 0.3)')
     parser.add_argument('--window', type=real('s', above=0.0, at_most=60.0), default=2.0,
@@ -287,6 +275,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
     _add_input_options(parser)
     args = parser.parse_args(argv)
     robot, robot_path = _robot_source(args.robot)
+    recorded_with = _robot_source(args.recorded_with)[0] if args.recorded_with else None
     keys = [k for k in args.fit.split(',') if k.strip()]
     try:
         fit_parameters(robot, keys)             # unknown keys fail before any bag is read
@@ -300,14 +289,21 @@ def calibrate_main(argv: Sequence[str]) -> int:
                          torque_source=args.torque_from, window=args.window)
     progress = _Progress(not args.quiet and not args.json)
     start = time.monotonic()
+    pool = None
+    if args.workers > 1 and (len(args.bags) > 1 or args.method == 'forward'):
+        from ddmr_twin.calibration.workers import WorkerPool
+        pool = WorkerPool(args.workers)
     try:
         datasets = load_datasets(args.bags, args.joints, args.topic, robot, options, slopes,
-                                 headings, args.workers, progress)
+                                 headings, pool, progress, recorded_with)
         read_time = time.monotonic() - start
         result = calibrate(datasets, robot, keys, options,
-                           progress=lambda n: progress.show(f'fitting: {n} model evaluations'))
+                           progress=lambda n: progress.show(f'fitting: {n} model evaluations'),
+                           pool=pool)
     finally:
         progress.done()
+        if pool is not None:
+            pool.close()
     elapsed = time.monotonic() - start
     text = robot_path.read_text(encoding='utf-8')
     values = result.fitted_values()

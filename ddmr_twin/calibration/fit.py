@@ -60,7 +60,6 @@ from ddmr_twin.calibration.bag import DriveLog
 from ddmr_twin.config import parameter_range, RobotParameters
 from ddmr_twin.errors import CalibrationError, ConfigError
 from ddmr_twin.model import kernels as k
-from ddmr_twin.model.motor import MotorModel
 from ddmr_twin.model.parameters import pack
 import numpy as np
 
@@ -90,6 +89,7 @@ class FitOptions:
     block: float = 5.0                # [s] blocks of the cluster-robust covariance
     forward_dt: float = 0.005         # [s] forward method: largest integration step
     max_evaluations: int = 200
+    tolerance: float = 1e-5           # least_squares ftol, xtol, gtol (intervals are ~1e-3)
 
 
 @dataclass
@@ -158,8 +158,16 @@ def _odd(n: int) -> int:
 
 def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOptions(),
             slope_primary: float | None = None, slope_secondary: float | None = None,
-            initial_heading: float = 0.0) -> Dataset:
-    """Resample, smooth and mask one log (see the module docstring)."""
+            initial_heading: float = 0.0,
+            recorded_with: RobotParameters | None = None) -> Dataset:
+    """
+    Resample, smooth and mask one log (see the module docstring).
+
+    ``recorded_with`` is the robot whose motor section turned current into the logged
+    effort (the node's hardware mode: ``G eta k_t (I - I0 sgn omega)``); with
+    ``torque_source = 'current'`` and no current topic in the bag, the currents are
+    recovered from the effort with it (default: ``robot``).
+    """
     if log.time.size < 10:
         raise CalibrationError(f'{log.source}: only {log.time.size} samples; need >= 10')
     dt = log.sample_period()
@@ -216,9 +224,16 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
     source = options.torque_source
     if source == 'auto':
         source = 'current' if current is not None and np.isfinite(current).any() else 'effort'
+    warnings = []
     if source == 'current' and current is None:
-        raise CalibrationError(f'{log.source}: --torque-from current, but the bag has no '
-                               'motor currents')
+        if not log.has_effort:
+            raise CalibrationError(f'{log.source}: --torque-from current, but the bag has '
+                                   'neither motor currents nor efforts')
+        motor = (recorded_with or robot).motor
+        current = current_from_wheel_torque(motor, effort, raw)
+        warnings.append('no motor currents in the bag: recovered from the JointState effort '
+                        f'with the motor section of {(recorded_with or robot).name} (the '
+                        "node's hardware mode logs G eta k_t (I - I0 sgn omega))")
     measured = current if source == 'current' else effort
     finite = np.isfinite(measured).all(axis=1)
     if not finite.any():
@@ -227,7 +242,7 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
                                'measured with model drive forces')
     dataset = Dataset(log.source, dt, time, speed, accel, raw, effort, current, valid, moving,
                       caster_start, slope_primary, slope_secondary, initial_heading, noise,
-                      window, 1.0, source)
+                      window, 1.0, source, warnings=warnings)
     dataset.noise_reduction = _smoothing_gain(window, options.smoothing_order)
     dataset.mask = valid & moving & settled & finite
     if robot.casters.enabled:
@@ -348,14 +363,37 @@ def inverse_forces(dataset: Dataset, robot: RobotParameters) -> tuple:
     return samples[:, [k.C_F1, k.C_F2]], kin, samples
 
 
+def _sgn_wheel(speed: np.ndarray) -> np.ndarray:
+    from ddmr_twin.drive.can.units import STANDSTILL_SPEED
+    negative = np.where(speed < -STANDSTILL_SPEED, -1.0, 0.0)
+    return np.where(speed > STANDSTILL_SPEED, 1.0, negative)
+
+
+def wheel_torque_from_current(motor, current: np.ndarray, wheel_speed: np.ndarray):
+    """
+    Wheel torques (n, 2) [N m] from motor currents (n, 2) [A], as the hardware drive does.
+
+    ``tau_w = G eta k_t (I - I0 sgn(omega_w))`` per wheel (Sec. 4.3.1.1: the no-load current
+    subtracted; :func:`ddmr_twin.drive.can.units.wheel_torque_from_current`, vectorised).
+    """
+    gain = motor.gear_ratio * motor.drivetrain_efficiency * motor.torque_constant
+    no_load = np.array([motor.no_load_current_left, motor.no_load_current_right])
+    return gain * (current - no_load * _sgn_wheel(wheel_speed))
+
+
+def current_from_wheel_torque(motor, torque: np.ndarray, wheel_speed: np.ndarray):
+    """Invert :func:`wheel_torque_from_current`: the currents behind logged torques [A]."""
+    gain = motor.gear_ratio * motor.drivetrain_efficiency * motor.torque_constant
+    no_load = np.array([motor.no_load_current_left, motor.no_load_current_right])
+    return torque / gain + no_load * _sgn_wheel(wheel_speed)
+
+
 def measured_torque(dataset: Dataset, robot: RobotParameters, scales: tuple,
                     smooth: bool = True) -> np.ndarray:
     """Measured wheel torques (n, 2) [N m]: effort, or rebuilt from current (Sec. 4.3.1.1)."""
     if dataset.torque_source == 'current':
-        motor = MotorModel(robot.motor)
-        torque = np.column_stack([
-            motor.wheel_torque_from_current(dataset.current[:, side], side,
-                                            dataset.wheel_speed[:, side]) for side in (0, 1)])
+        torque = wheel_torque_from_current(robot.motor, dataset.current,
+                                           dataset.wheel_speed_raw)
     else:
         torque = dataset.effort
     torque = torque * np.asarray(scales)
@@ -382,6 +420,7 @@ class ShootingWindows:
     substeps: int               # integration steps per grid step
     states: np.ndarray          # (B, N_STATE) initial states
     mask: np.ndarray            # (B, length) compared samples
+    torque_cache: dict = field(default_factory=dict)
 
 
 def shooting_windows(dataset: Dataset, robot: RobotParameters,
@@ -420,15 +459,25 @@ def forward_speeds(dataset: Dataset, robot: RobotParameters, scales: tuple,
                    windows: ShootingWindows) -> np.ndarray:
     """Return the simulated wheel speeds (B, length, 2) [rad/s] of every window."""
     robot_d = _robot_for(dataset, robot)
-    torque = measured_torque(dataset, robot_d, scales)
     steps = (windows.length - 1) * windows.substeps
     fine = dataset.dt / windows.substeps
-    local = np.arange(2 * steps + 1) * (0.5 * fine)
-    table = np.empty((windows.starts.size, 2 * steps + 1, 2))
-    for b, start in enumerate(windows.starts):
-        t = dataset.time[start] + local
+    key = (tuple(scales), robot_d.motor) if dataset.torque_source == 'current' \
+        else tuple(scales)
+    cached = windows.torque_cache.get(key)
+    if cached is None:
+        # the torques per half step of every window (they change only with the torque
+        # scales or the motor parameters: cached)
+        torque = measured_torque(dataset, robot_d, scales)
+        local = np.arange(2 * steps + 1) * (0.5 * fine)
+        t = (dataset.time[windows.starts][:, None] + local[None, :]).ravel()
+        cached = np.empty((windows.starts.size, 2 * steps + 1, 2))
         for side in (0, 1):
-            table[b, :, side] = np.interp(t, dataset.time, torque[:, side])
+            cached[:, :, side] = np.interp(t, dataset.time, torque[:, side]).reshape(
+                windows.starts.size, -1)
+        if len(windows.torque_cache) > 64:
+            windows.torque_cache.clear()
+        windows.torque_cache[key] = cached
+    table = cached
     p = pack(robot_d)
     ps = np.ascontiguousarray(np.broadcast_to(p, (windows.starts.size, p.size)))
     x = windows.states.copy()
@@ -510,7 +559,8 @@ class CalibrationResult:
 class _Problem:
     """Residuals of every dataset for a vector of normalised parameters."""
 
-    def __init__(self, datasets, robot, parameters, options, progress=None):
+    def __init__(self, datasets, robot, parameters, options, progress=None, pool=None,
+                 windows=None):
         self.datasets = datasets
         self.robot = robot
         self.parameters = parameters
@@ -518,9 +568,12 @@ class _Problem:
         self.scale = np.array([p.scale for p in parameters])
         self.evaluations = 0
         self.progress = progress
-        self.windows = None
-        if options.method == 'forward':
+        self.windows = windows
+        if options.method == 'forward' and windows is None:
             self.windows = [shooting_windows(d, robot, options) for d in datasets]
+        self.pool = pool
+        if pool is not None:
+            pool.setup(datasets, robot, parameters, options, self.windows)
 
     def groups(self) -> np.ndarray:
         """Block label of every residual (blocks of ``options.block`` s per dataset)."""
@@ -539,10 +592,15 @@ class _Problem:
         return np.asarray(u) * self.scale
 
     def per_dataset(self, u) -> list:
-        robot, scales = apply(self.robot, self.parameters, self.values(u))
         self.evaluations += 1
         if self.progress is not None:
             self.progress(self.evaluations)
+        if self.pool is not None:
+            return self.pool.evaluate(u)
+        return self.local(u)
+
+    def local(self, u) -> list:
+        robot, scales = apply(self.robot, self.parameters, self.values(u))
         if self.options.method == 'forward':
             return [forward_residual(d, robot, scales, w)
                     for d, w in zip(self.datasets, self.windows)]
@@ -569,21 +627,38 @@ def _jacobian(problem: _Problem, u: np.ndarray, low: np.ndarray, high: np.ndarra
 
 def calibrate(datasets: Sequence[Dataset], robot: RobotParameters, keys: Sequence[str],
               options: FitOptions = FitOptions(),
-              progress: Callable[[int], None] | None = None) -> CalibrationResult:
+              progress: Callable[[int], None] | None = None,
+              workers: int = 1, pool=None) -> CalibrationResult:
     """
     Fit ``keys`` of ``robot`` to the datasets (see the module docstring).
 
-    Raises CalibrationError when nothing can be fitted (no key has any effect on the data).
+    With ``workers`` > 1 and several datasets (or the forward method, whose windows are
+    independent), each model evaluation is split across that many worker processes
+    (:class:`~ddmr_twin.calibration.workers.WorkerPool`); ``pool`` is a pool to use (the
+    CLI's, which read the bags). Raises CalibrationError when nothing can be fitted (no key has
+    any effect on the data).
     """
-    from scipy.optimize import least_squares
-
     if options.method not in METHODS:
         raise CalibrationError(f'method {options.method!r}: expected one of {", ".join(METHODS)}')
-    parameters = fit_parameters(robot, keys)
+    own_pool = None
+    if pool is None and workers > 1 and (len(datasets) > 1 or options.method == 'forward'):
+        from ddmr_twin.calibration.workers import WorkerPool
+        pool = own_pool = WorkerPool(workers)
+    try:
+        parameters = fit_parameters(robot, keys)
+        problem = _Problem(list(datasets), robot, parameters, options, progress, pool)
+        return _calibrate(problem, datasets, robot, parameters, options)
+    finally:
+        if own_pool is not None:
+            own_pool.close()
+
+
+def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResult:
+    from scipy.optimize import least_squares
+
     warnings: list = []
     for dataset in datasets:
         warnings.extend(f'{dataset.source}: {w}' for w in dataset.warnings)
-    problem = _Problem(list(datasets), robot, parameters, options, progress)
     unit = 'rad/s' if options.method == 'forward' else 'N'
     u0 = np.array([p.initial for p in parameters]) / problem.scale
     low = np.array([p.low for p in parameters]) / problem.scale
@@ -618,15 +693,20 @@ def calibrate(datasets: Sequence[Dataset], robot: RobotParameters, keys: Sequenc
         return problem(full(ua)) / sigma
 
     ua = u0[index]
+    passes = []
     for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
         sigma = sigma0
         solution = least_squares(scaled, ua, bounds=(low[index], high[index]),
                                  loss=options.loss, f_scale=options.loss_scale,
                                  x_scale=1.0, max_nfev=options.max_evaluations,
-                                 method='trf')
+                                 method='trf', ftol=options.tolerance,
+                                 xtol=options.tolerance, gtol=options.tolerance)
+        passes.append(solution.nfev)
         ua = solution.x
         r = problem(full(ua))
         sigma0 = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
+        if abs(sigma0 / sigma - 1.0) < 0.25:
+            break           # the loss was scaled right already: no second pass needed
     u_fit = full(ua)
     r1_, jac = _jacobian(problem, u_fit, low, high, r)
     ja = jac[:, index]
