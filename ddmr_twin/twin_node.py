@@ -65,6 +65,7 @@ from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, \
     report_tf_unavailable, run_node, tf_unavailable_message
+from ddmr_twin.ros.hardware import clear_faults, drive_options
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
@@ -350,12 +351,8 @@ class TwinNode(LifecycleNode):
             clock_options = {'clock': self._ros_now_ns,
                              'real_time_factor': settings.real_time_factor
                              if settings.publish_clock else 0.0}
-        self.drive = create_drive(
-            settings.mode, self.robot, physics_rate=settings.physics_rate,
-            controller_bandwidth=settings.controller_bandwidth,
-            controller_damping=settings.controller_damping,
-            initial_heading=settings.initial_heading,
-            lateness_limit=settings.thresholds.loop_lateness_limit, **clock_options)
+        self.drive = create_drive(settings.mode, self.robot, **drive_options(settings),
+                                  **clock_options)
         self.drive.open()
         wheels = self.robot.drive_wheels
         self.wheel_radius = wheels.radius
@@ -444,6 +441,9 @@ class TwinNode(LifecycleNode):
             self._clock_publisher = self.create_publisher(
                 Clock, '/clock', 10, event_callbacks=PublisherEventCallbacks())
             self._topic_publishers['/clock'] = self._clock_publisher
+        self._clear_service = self.create_service(
+            Trigger, '~/clear_faults', lambda request, response: clear_faults(self.drive,
+                                                                              response))
         self.tf_broadcaster = None
         if settings.enable_odom_tf:
             try:
@@ -530,6 +530,9 @@ class TwinNode(LifecycleNode):
         if self._service is not None:
             self.destroy_service(self._service)
             self._service = None
+        if getattr(self, '_clear_service', None) is not None:
+            self.destroy_service(self._clear_service)
+            self._clear_service = None
         if self.drive is not None:
             self.drive.close()
             self.drive = None
@@ -747,6 +750,7 @@ class TwinNode(LifecycleNode):
             'drive', DiagnosticLevel.ERROR if drive_fault else DiagnosticLevel.OK,
             drive_fault or f'{settings.mode} drive running', (('mode', settings.mode),)))
         reports.append(self.recorder.report())
+        reports.extend(self.drive.diagnostic_reports())     # hardware: the bus, each motor
         return reports
 
     def _clock_report(self) -> StatusReport:

@@ -113,9 +113,14 @@ def test_pi_holds_the_set_point_in_the_sim_drive():
     drive.close()
 
 
-def test_hardware_backend_slot_fails_clearly():
-    with pytest.raises(ConfigError, match='not available yet'):
-        create_drive('hardware', load_robot('nico_bot'))
+def test_backends_by_name_and_their_errors():
+    from ddmr_twin.drive.can.settings import CanSettings
+    from ddmr_twin.errors import HardwareError
+    drive = create_drive('hardware', load_robot('nico_bot'),
+                         can=CanSettings(interface='no_such_interface', channel='c1'))
+    assert type(drive).__name__ == 'CanDrive' and hasattr(drive, 'add_frame_tap')
+    with pytest.raises(HardwareError, match="interface 'no_such_interface', channel 'c1'"):
+        drive.open()
     with pytest.raises(ConfigError, match='mode'):
         create_drive('warp', load_robot('nico_bot'))
 

@@ -247,12 +247,12 @@ def test_reset_odometry_service(harness):
     assert abs(harness.recorder.last('odom').pose.pose.position.x) < 0.5 * 0.2 + 0.02
 
 
-def test_hardware_mode_fails_clearly():
-    h = Harness(overrides(mode='hardware'))
+def test_hardware_mode_without_its_bus_fails_clearly():
+    h = Harness(overrides(mode='hardware', can__interface='no_such_interface'))
     try:
         assert not h.started
-        assert 'hardware' in str(h.node.configure_error)
-        assert 'not available' in str(h.node.configure_error)
+        assert "cannot open the CAN bus: interface 'no_such_interface', channel 'can0'" in \
+            str(h.node.configure_error)
     finally:
         h.close()
 

@@ -119,7 +119,8 @@ BAD_FILES = {
     'cmd_vel_timeout': ('cmd_vel_timeout: -1.0\n', 'cmd_vel_timeout'),
     'linear.x.max_acceleration': ('linear:\n  x:\n    max_acceleration: -2.0\n',
                                   'linear.x.max_acceleration'),
-    'mode': ('mode: hardware\n', 'hardware'),
+    'mode': ('mode: warp\n', "mode = 'warp'"),
+    'can.left.direction': ('can:\n  left:\n    direction: 2\n', 'can.left.direction = 2'),
 }
 
 

@@ -166,7 +166,8 @@ TOPICS = (
     )),
     Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub',
           'statuses <namespace/node>: traction, motors, chassis, model residual, command '
-          'input, loop timing, drive; hardware_id <tf prefix><robot name>'),
+          'input, loop timing, drive (hardware: CAN bus, left motor, right motor); '
+          'hardware_id <tf prefix><robot name>'),
     Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
           'importable and enable_odom_tf is true'),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'simulation time, with sim.publish_clock '
@@ -177,6 +178,8 @@ SERVICES = (
     ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
     ('~/log/start', 'std_srvs/srv/Trigger', 'start recording a new bag (log.* parameters)'),
     ('~/log/stop', 'std_srvs/srv/Trigger', 'finish the bag being recorded'),
+    ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: Clear_Errors '
+     'and re-arm both motor controllers'),
 )
 
 DIAGNOSTICS = (
@@ -199,6 +202,11 @@ DIAGNOSTICS = (
      'source (system, /clock, sim), ROS time, real-time factor achieved and target'),
     ('recording', 'ERROR: a bag could not be started or written (disk full, folder not '
      'writable: recording stopped) or messages were dropped because the writer fell behind'),
+    ('CAN bus', 'hardware mode: frames/s per id, malformed/unexpected/dropped counts, send '
+     'errors, error frames, error-passive/bus-off; WARN: bad frames or send errors since the '
+     'last report; ERROR: reader dead or stalled, bus-off, sends failing'),
+    ('left motor, right motor', 'hardware mode: axis state, decoded errors, bus voltage, Iq, '
+     'polling; WARN: arming or recovering; ERROR: no feedback, controller errors'),
 )
 
 

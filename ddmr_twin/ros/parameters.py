@@ -28,6 +28,7 @@ from typing import Any, Mapping
 
 from ddmr_twin.control.diagnostics import DiagnosticThresholds
 from ddmr_twin.control.limiter import AxisLimits
+from ddmr_twin.drive.can.settings import CAN_PARAMETERS, can_settings_from_values, CanSettings
 from ddmr_twin.errors import ConfigError
 
 NAN = math.nan
@@ -87,7 +88,7 @@ PARAMETERS = [
     ParameterSpec('robot_preset', 'archie_junior', 'robot of config/ (name or YAML path) '
                   'used when the parameter file has no robot section', read_only=True),
     ParameterSpec('mode', 'sim', "drive backend: 'sim' (forward model) or 'hardware' "
-                  '(CAN, not available yet)', read_only=True),
+                  '(motor controllers over CAN, can.*)', read_only=True),
     ParameterSpec('physics_rate', 1000.0, 'forward model and wheel controller rate (sim)',
                   'Hz', 10.0, 10000.0, read_only=True),
     ParameterSpec('control_rate', 100.0, 'command limiter rate (set-points to the drive)',
@@ -218,6 +219,9 @@ PARAMETERS = [
     ParameterSpec('log.flush_period', 1.0, 'the open chunk is written and the file flushed '
                   'this often: at most this much is lost on a crash', 's', 0.05, 60.0,
                   read_only=True),
+    # hardware mode over CAN (ddmr_twin.drive.can.settings holds the table and validation)
+    *(ParameterSpec(name, default, description, unit, read_only=True)
+      for name, default, description, unit in CAN_PARAMETERS),
 ]
 
 # Parameters of rclpy itself and of ROS 2 tools that a parameter file may carry: no WARN
@@ -278,6 +282,7 @@ class NodeSettings:
     publish_clock: bool = False
     real_time_factor: float = 1.0
     log: LogSettings = DEFAULT_LOG_SETTINGS
+    can: CanSettings = CanSettings()
 
     @property
     def command_timeout(self) -> float:
@@ -544,4 +549,5 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         autostart=_flag(values, 'autostart'),
         publish_clock=_flag(values, 'sim.publish_clock'),
         real_time_factor=number('sim.real_time_factor'),
-        log=_log_settings(values))
+        log=_log_settings(values),
+        can=can_settings_from_values({name: values[name] for name, *_ in CAN_PARAMETERS}))

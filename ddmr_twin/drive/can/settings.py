@@ -12,17 +12,69 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The bus and controller settings of hardware mode (the node's ``can.*`` parameters)."""
+"""
+The bus and controller settings of hardware mode (the node's ``can.*`` parameters).
+
+Plain validated dataclasses: importing this module imports neither python-can nor cantools
+(the node's parameter table uses it in sim mode too).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
 
-from ddmr_twin.drive.can.dbc import DbcMapping
 from ddmr_twin.errors import ConfigError
 
 PROTOCOLS = ('odrive', 'dbc')
+
+
+@dataclass(frozen=True)
+class DbcMapping:
+    """Which DBC signals carry what (``Message.Signal``; '' = not used)."""
+
+    file: str = ''
+    left_id_offset: int = 0
+    right_id_offset: int = 1
+    velocity_setpoint: str = 'MotorCommand.VelocitySetpoint'
+    velocity_setpoint_scale: float = 60.0
+    enable: str = 'MotorCommand.Enable'
+    position: str = 'MotorFeedback.EncoderCount'
+    position_unit: str = 'counts'
+    counts_per_revolution: float = 4096.0
+    counter_bits: int = 16
+    velocity: str = 'MotorFeedback.Speed'
+    velocity_scale: float = 60.0
+    current: str = 'MotorFeedback.Current'
+    current_scale: float = 1.0
+    fault: str = 'MotorStatus.Fault'
+    bus_voltage: str = 'MotorStatus.BusVoltage'
+
+    def __post_init__(self) -> None:
+        for name in ('velocity_setpoint_scale', 'counts_per_revolution', 'velocity_scale',
+                     'current_scale'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value != 0):
+                raise ConfigError(f'can.dbc.{name} = {value!r}: expected a finite non-zero '
+                                  'number')
+        if self.position_unit not in ('counts', 'revolutions'):
+            raise ConfigError(f'can.dbc.position_unit = {self.position_unit!r}: expected '
+                              "'counts' or 'revolutions'")
+        for name in ('left_id_offset', 'right_id_offset', 'counter_bits'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f'can.dbc.{name} = {value!r}: expected an integer >= 0')
+        if self.counter_bits > 64:
+            raise ConfigError(f'can.dbc.counter_bits = {self.counter_bits}: at most 64')
+        if self.left_id_offset == self.right_id_offset:
+            raise ConfigError('can.dbc.left_id_offset = can.dbc.right_id_offset: the two '
+                              'controllers need different ids')
+        if not self.velocity_setpoint:
+            raise ConfigError("can.dbc.velocity_setpoint = '': the set-point signal is "
+                              'required')
+        if not (self.position or self.velocity):
+            raise ConfigError('can.dbc.position and can.dbc.velocity are both empty: one of '
+                              'them is required')
 
 
 def _integer(name: str, value, low: int, high: int) -> None:
