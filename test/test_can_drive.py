@@ -159,8 +159,9 @@ def test_drive_arms_follows_set_points_and_reads_the_emulated_encoders(rig):
     assert states.velocity[0] == pytest.approx(4.0, abs=0.3)
     assert states.velocity[1] == pytest.approx(2.0, abs=0.3)
     assert states.fault is None
-    # Iq is not cyclic on a default ODrive: the drive polled it with RTR
-    assert all(m.polls['current'] > 10 for m in r.drive._motors)
+    # Iq is not cyclic on a default ODrive: the drive polled it with RTR at the control
+    # rate (100 Hz: ~100 requests in the 1 s drive; a busy machine skips some periods)
+    assert all(m.polls['current'] > 40 for m in r.drive._motors)
     reports = {report.name: report for report in r.drive.diagnostic_reports()}
     assert reports['left motor'].value('axis_state') == 'CLOSED_LOOP_CONTROL'
     assert 'polling Iq' in reports['left motor'].message
@@ -170,8 +171,10 @@ def test_cyclic_iq_needs_no_polling(rig):
     r = rig(iq_rate=100.0)
     assert wait_for(r.armed, 2.0)
     before = [m.polls['current'] for m in r.drive._motors]
-    r.run(1.0, 1.0, 0.3)
-    assert [m.polls['current'] for m in r.drive._motors] == before
+    r.run(1.0, 1.0, 0.5)
+    # polling at the control rate would be ~50 requests per motor; a late cyclic frame on a
+    # busy machine may still cause one or two
+    assert all(m.polls['current'] - b <= 3 for m, b in zip(r.drive._motors, before))
 
 
 def test_feedback_timeout_zeroes_both_motors_and_recovers_by_itself(rig):

@@ -66,6 +66,7 @@ ACTIVATION_RETRY = 0.5          # [s] resend the arming frames after this
 ACTIVATION_TIMEOUT = 3.0        # [s] not armed after this: fault
 REARM_DELAY = 1.0               # [s] can.auto_rearm waits this after a controller fault
 RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
+POLL_AFTER = 2.5               # control periods without a needed feedback: poll it (RTR)
 BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
 SIDES = ('left', 'right')
 
@@ -82,6 +83,8 @@ class _Motor:
         self.received = {}          # kind -> monotonic time of the last frame
         self.polled = {}            # kind -> monotonic time of the last poll
         self.polls = Counter()      # kind -> RTR requests sent
+        self.counts = Counter()     # kind -> frames received
+        self.counted_at_poll = {}   # kind -> frames received when it was last polled
         self.state = 'UNKNOWN'
         self.running = False
         self.errors = ()
@@ -283,6 +286,7 @@ class CanDrive(DriveInterface):
     def _apply(self, feedback, stamp: float, now: float) -> None:
         motor = self._motors[feedback.side]
         self.counters['feedback'] += 1
+        motor.counts[feedback.__class__.kind] += 1
         if isinstance(feedback, EncoderFeedback):
             motor.position = feedback.position
             motor.velocity = feedback.velocity
@@ -375,15 +379,23 @@ class CanDrive(DriveInterface):
                 for kind in (ENCODER, CURRENT, BUS):
                     if kind not in codec.kinds:
                         continue
-                    limit = BUS_POLL_PERIOD if kind == BUS else 1.5 * self.period
+                    period = BUS_POLL_PERIOD if kind == BUS else self.period
                     seen = motor.received.get(kind, -math.inf)
                     asked = motor.polled.get(kind, -math.inf)
-                    if now - seen > limit and \
-                            now - asked >= (BUS_POLL_PERIOD if kind == BUS else self.period):
+                    # polling (asked within the last second): ask every period unless
+                    # frames came in between by themselves (cyclic after all); else start
+                    # when the kind has not arrived for POLL_AFTER periods
+                    if now - asked < 1.0 + period:
+                        arrived = motor.counts[kind] - motor.counted_at_poll.get(kind, 0)
+                        due = now - asked >= period and arrived <= 1
+                    else:
+                        due = now - seen > POLL_AFTER * period
+                    if due:
                         message = codec.poll(side, kind)
                         if message is not None:
                             motor.polled[kind] = now
                             motor.polls[kind] += 1
+                            motor.counted_at_poll[kind] = motor.counts[kind]
                             polls.append(message)
                 faults.extend(self._arming(side, motor, name, now, polls))
             if self._send_failures >= SEND_FAILURE_LIMIT:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
+from typing import ClassVar
 
 from ddmr_twin.errors import HardwareError
 
@@ -55,6 +56,7 @@ class UnexpectedFrame(HardwareError):
 class EncoderFeedback:
     """Encoder estimate of one motor."""
 
+    kind: ClassVar[str] = ENCODER
     side: int                   # 0 left, 1 right
     position: float             # motor shaft [rev] (controller's positive direction)
     velocity: float             # [rev/s]
@@ -64,6 +66,7 @@ class EncoderFeedback:
 class CurrentFeedback:
     """Torque-producing (q-axis) motor current."""
 
+    kind: ClassVar[str] = CURRENT
     side: int
     current: float              # Iq measured [A]
     setpoint: float = float('nan')  # Iq set-point [A] (NaN: not reported)
@@ -73,6 +76,7 @@ class CurrentFeedback:
 class StatusFeedback:
     """State and errors of one controller (ODrive heartbeat, a DBC status signal)."""
 
+    kind: ClassVar[str] = STATUS
     side: int
     state: str                  # e.g. 'CLOSED_LOOP_CONTROL', 'IDLE', 'ENABLED'
     running: bool               # following velocity set-points
@@ -84,6 +88,7 @@ class StatusFeedback:
 class BusFeedback:
     """DC bus of one controller."""
 
+    kind: ClassVar[str] = BUS
     side: int
     voltage: float              # [V]
     current: float = float('nan')   # [A]
