@@ -30,6 +30,7 @@ from nav_msgs.msg import Odometry
 from node_harness import Harness, overrides, stamp_seconds
 import pytest
 from rcl_interfaces.msg import Log
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -38,6 +39,18 @@ S = 1_000_000_000
 TOPICS = {'odom': Odometry, '/diagnostics': DiagnosticArray, '/clock': Clock,
           '/rosout': Log}
 BASE = {'robot_preset': 'nico_bot', 'diagnostics_rate': 10.0, 'publish_rate': 50.0}
+
+
+def _set_use_sim_time(h, value: bool) -> bool:
+    """``ros2 param set /ddmr_twin use_sim_time <value>``: the parameter service."""
+    client = h.client.create_client(SetParameters, '/ddmr_twin/set_parameters')
+    assert client.wait_for_service(timeout_sec=5.0)
+    request = SetParameters.Request(
+        parameters=[Parameter('use_sim_time', value=value).to_parameter_msg()])
+    future = client.call_async(request)
+    assert h.spin_until(future.done, 5.0)
+    h.client.destroy_client(client)
+    return future.result().results[0].successful
 
 
 def _clock_status(array):
@@ -129,11 +142,11 @@ def test_use_sim_time_the_node_follows_clock_or_stands_still():
         clock.now_ns += 100_000_000
         assert clock.settle(lambda: node.gate.timed_out, 2.0)
         # use_sim_time can be switched at run time, both ways
-        assert node.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
+        assert _set_use_sim_time(h, False)
         recorder.clear()
         assert h.spin_until(lambda: recorder.last('odom') is not None and abs(
             stamp_seconds(recorder.last('odom')) - time.time()) < 1.0, 3.0)
-        assert node.set_parameters([Parameter('use_sim_time', value=True)])[0].successful
+        assert _set_use_sim_time(h, True)
         recorder.clear()
         assert clock.settle(lambda: recorder.last('odom') is not None and abs(
             stamp_seconds(recorder.last('odom')) - clock.now_ns / S) < 0.1, 3.0)
@@ -174,7 +187,8 @@ def test_twin_publishes_clock_faster_than_real_time():
         assert dx / dt == pytest.approx(0.5, rel=0.02)
         assert stamp_seconds(odom[-1]) <= clocks[-1] + 0.1
         # the twin is the clock: use_sim_time cannot be switched off under it
-        assert not node.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
+        assert not _set_use_sim_time(h, False)
+        assert node.get_parameter('use_sim_time').value is True
     finally:
         h.close()
 
