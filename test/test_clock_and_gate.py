@@ -54,6 +54,19 @@ def test_jerk_limited_ramp_matches_the_closed_form():
     assert limiter.step(value, dt) == pytest.approx(value)
 
 
+def test_jerk_limit_survives_one_long_step():
+    # a control thread stalled for 100 ms in a 10 ms ramp: the acceleration estimate of the
+    # next steps is the ramp's, not the long step's increment (see the limiter's module)
+    jerk = 0.5
+    limiter = SpeedLimiter(AxisLimits(max_jerk=jerk))
+    steps = [0.01] * 50 + [0.1] + [0.01] * 90
+    for dt in steps:
+        value = limiter.step(10.0, dt)
+    t = sum(steps)
+    # the closed form j t^2 / 2 plus the discretisation's j t dt / 2 (one 0.1 s step: 5 %)
+    assert value == pytest.approx(0.5 * jerk * t * t, rel=0.05)
+
+
 def _ramp(command_rate: float, duration: float = 2.0, control_rate: float = 100.0) -> list:
     """Gate outputs at control_rate while commands arrive at command_rate (same clock)."""
     gate = CommandGate(AxisLimits(max_jerk=0.5, max_acceleration=1.0), AxisLimits(), 0.5)

@@ -25,7 +25,7 @@ under its control; robot nico_bot (86 kg, quick to settle).
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from node_harness import Harness, overrides, stamp_seconds
 import pytest
@@ -38,6 +38,7 @@ from rosgraph_msgs.msg import Clock
 S = 1_000_000_000
 TOPICS = {'odom': Odometry, '/diagnostics': DiagnosticArray, '/clock': Clock,
           '/rosout': Log}
+JERK = 0.5              # [m/s^3] linear.x.max_jerk of the rate test
 BASE = {'robot_preset': 'nico_bot', 'diagnostics_rate': 10.0, 'publish_rate': 50.0}
 
 
@@ -193,37 +194,48 @@ def test_twin_publishes_clock_faster_than_real_time():
         h.close()
 
 
-def _speed_at(odom, t):
-    """Odom speed interpolated at stamp ``t``."""
-    for before, after in zip(odom, odom[1:]):
+def _value_at(messages, t):
+    """linear.x of the TwistStamped ``messages`` interpolated at stamp ``t``."""
+    for before, after in zip(messages, messages[1:]):
         t0, t1 = stamp_seconds(before), stamp_seconds(after)
         if t0 <= t <= t1:
-            v0, v1 = before.twist.twist.linear.x, after.twist.twist.linear.x
+            v0, v1 = before.twist.linear.x, after.twist.linear.x
             return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
-    raise AssertionError(f'no odom around {t}')
+    raise AssertionError(f'no limited command around {t}')
 
 
-def _jerk_limited_run(rate: float) -> float:
-    h = Harness(overrides(**BASE, linear__x__max_jerk=0.5, linear__x__max_acceleration=2.0),
-                topics={'odom': Odometry})
+def _jerk_limited_run(rate: float) -> tuple:
+    h = Harness(overrides(**BASE, linear__x__max_jerk=JERK, linear__x__max_acceleration=2.0,
+                          publish_limited_velocity=True),
+                topics={'ddmr_twin/cmd_vel_out': TwistStamped, 'odom': Odometry})
     try:
         assert h.started, h.node.configure_error
         assert h.wait_for_subscriber()
-        start = h.client.get_clock().now().nanoseconds / S
+        h.spin_until(lambda: h.recorder.last('ddmr_twin/cmd_vel_out') is not None, 5.0)
+        h.recorder.clear()
         h.drive(1.0, 0.0, 1.7, rate=rate)
-        return _speed_at(h.recorder.messages['odom'], start + 1.5)
+        limited = h.recorder.messages['ddmr_twin/cmd_vel_out']
+        start = next(stamp_seconds(m) for m in limited if m.twist.linear.x > 0.0)
+        odom = h.recorder.last('odom').twist.twist.linear.x
+        return _value_at(limited, start + 1.5), odom
     finally:
         h.close()
 
 
 def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
-    # item 4: each message ran an extra limiter step (0.224 vs 0.275 m/s at 2 s): now the
-    # limiter steps at control_rate only. v = j t^2 / 2 = 0.56 m/s at 1.5 s before the PI
-    # loop's lag; the two runs differ by the first command's phase against the 10 ms
-    # control period and the 20 ms odom sampling: 3 %
-    slow, fast = _jerk_limited_run(10.0), _jerk_limited_run(200.0)
-    assert 0.2 < slow < 0.5 * 0.5 * 1.5 ** 2 + 0.01
-    assert slow == pytest.approx(fast, rel=0.03), (slow, fast)
+    # item 4: each message ran an extra limiter step (0.224 vs 0.275 m/s at 2 s); now the
+    # limiter steps at control_rate only. n steps of dt from rest reach j dt^2 n (n + 1) / 2
+    # (control_toolbox's RateLimiter); the first non-zero output is step 1, so 1.5 s later
+    # (n = 1.5 / dt + 1) the limited command (~/cmd_vel_out) is j (t + dt)(t + 2 dt) / 2 =
+    # 0.574 m/s in both runs; 1.5 % covers the 10 ms steps' jitter (the steps follow the
+    # clock, so late steps are longer, not lost)
+    (slow, slow_odom), (fast, fast_odom) = _jerk_limited_run(10.0), _jerk_limited_run(200.0)
+    t, dt = 1.5, 0.01
+    expected = 0.5 * JERK * (t + dt) * (t + 2 * dt)
+    assert slow == pytest.approx(expected, rel=0.015)
+    assert fast == pytest.approx(expected, rel=0.015)
+    # and the robot follows (the PI loop lags the ramp by about a tenth of a second)
+    assert 0.3 < slow_odom < 1.0 and 0.3 < fast_odom < 1.0
 
 
 def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning():

@@ -27,7 +27,12 @@ limit, then the velocity limit, on the last two outputs v0, v1::
     v = v0 + clamp(v - v0, -max_deceleration dt, max_acceleration dt)   (moving forward)
     v = clamp(v, min_velocity, max_velocity)
 
-with dv = v - v0 and dv0 = v0 - v1. Acceleration means speeding up (|v| grows),
+with dv = v - v0 and dv0 = v0 - v1. One departure for steps of unequal length: dv0 is the
+last step's acceleration times this step's dt, (v0 - v1) dt / dt_last, which is v0 - v1 for
+equal steps. control_toolbox's raw v0 - v1 carries the increment of one long step (a stalled
+thread, a coarse ``/clock``) into every later step: after one 100 ms step in a 10 ms ramp
+the jerk-limited speed would run 70 % ahead of j t^2 / 2. Acceleration means speeding up (|v|
+grows),
 deceleration slowing down (|v| shrinks), so the same limits hold in reverse.
 ``min_velocity`` NaN means ``-max_velocity``.
 
@@ -91,9 +96,11 @@ class SpeedLimiter:
         self.limits = limits
         self.previous = 0.0         # v0, the last output
         self.before_previous = 0.0  # v1, the output before it
+        self.previous_dt = 0.0      # length of the step from v1 to v0 [s] (0: none yet)
 
     def reset(self, value: float = 0.0) -> None:
         self.previous = self.before_previous = float(value)
+        self.previous_dt = 0.0
 
     def limit_velocity(self, value: float) -> float:
         return min(max(value, self.limits.lower_velocity), self.limits.upper_velocity)
@@ -115,6 +122,8 @@ class SpeedLimiter:
         v0, v1 = self.previous, self.before_previous
         dv = value - v0
         dv0 = v0 - v1
+        if self.previous_dt > 0.0:
+            dv0 *= dt / self.previous_dt    # the last step's acceleration over this dt
         change = dv - dv0
         if change * dv <= 0.0:
             return value        # the acceleration shrinks: no jerk limit (control_toolbox #240)
@@ -134,4 +143,5 @@ class SpeedLimiter:
         value = self.limit_acceleration(value, dt)
         value = self.limit_velocity(value)
         self.before_previous, self.previous = self.previous, value
+        self.previous_dt = dt
         return value
