@@ -37,7 +37,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config',
-         share_files('config/*.yaml') + share_files('config/*.json')),
+         share_files('config/*.yaml') + share_files('config/*.json')
+         + share_files('config/*.urdf')),
         ('share/' + package_name + '/launch', share_files('launch/*.py')),
     ],
     install_requires=['setuptools'],

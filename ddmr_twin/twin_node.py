@@ -74,7 +74,8 @@ from ddmr_twin.ros.recorder import NodeRecorder
 from ddmr_twin.ros.robot_description import caster_wheel_radius
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
+    SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -92,7 +93,11 @@ _stamp = msgs.stamp_from_ns
 def _descriptor(spec) -> ParameterDescriptor:
     text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
     descriptor = ParameterDescriptor(description=text, read_only=spec.read_only)
-    if spec.low is not None and not spec.nan_disables and spec.default is not None:
+    if isinstance(spec.default, int) and not isinstance(spec.default, bool) and \
+            spec.low is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(spec.low),
+                                                 to_value=int(spec.high), step=1)]
+    elif spec.low is not None and not spec.nan_disables and spec.default is not None:
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
     return descriptor

@@ -22,14 +22,15 @@ the trapezoid of two samples), and so is the momentum change: the mean accelerat
 (3.36)/(3.37) is evaluated at the interval's middle with those means
 (:meth:`ddmr_twin.model.InverseDynamicsTracker.update_interval`), so measured and model
 describe the same interval: no differentiation lag and no aliasing of the PI loops' torque
-ripple. At standstill (a drive wheel's rim slower than ``robot.model.standstill_speed`` at
-either end) static friction holds any torque up to breakaway, and the residual is not
-evaluated.
+ripple. At standstill (a drive wheel's rim or a caster's king pin slower than twice
+``robot.model.standstill_speed`` at either end) static friction holds any torque up to
+breakaway, and the residual is not evaluated.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.drive.base import WheelStates
@@ -65,6 +66,8 @@ class DriveForceTracker:
         self.radius = wheels.radius             # r1 [m]
         self.half_track = wheels.half_track     # L2 [m]
         self.standstill_speed = robot.model.standstill_speed
+        self.caster_wheel_base = robot.casters.wheel_base      # d3 [m]
+        self.caster_half_track = robot.casters.half_track      # L3 [m]
 
     @property
     def caster_angles(self) -> tuple:
@@ -76,7 +79,21 @@ class DriveForceTracker:
                 r * (speeds[1] - speeds[0]) / (2.0 * self.half_track))
 
     def _moving(self, speeds) -> bool:
-        return min(abs(speeds[0]), abs(speeds[1])) * self.radius >= self.standstill_speed
+        """
+        Tell whether both wheel rims and both caster king pins move clearly (2 eps).
+
+        Below the standstill speed eps the model's stiction regularisation (the sign made
+        linear within +-eps) changes steeply within one interval, so the interval mean is
+        not the model at the mean; twice eps keeps the residual out of that band.
+        """
+        limit = 2.0 * self.standstill_speed
+        if min(abs(speeds[0]), abs(speeds[1])) * self.radius < limit:
+            return False
+        speed, yaw_rate = self._twist(speeds)
+        for lateral in (self.caster_half_track, -self.caster_half_track):
+            if math.hypot(speed - lateral * yaw_rate, self.caster_wheel_base * yaw_rate) < limit:
+                return False
+        return True
 
     def update(self, states: WheelStates) -> TrackedInterval:
         """Close the interval since the last reading; raise ModelError on bad input."""
