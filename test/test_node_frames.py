@@ -162,10 +162,15 @@ def test_two_namespaced_robots_have_their_own_frames_joints_and_diagnostics():
         future = client.call_async(Trigger.Request())
         assert rig.spin_until(future.done, 5.0) and future.result().success
         before = rig.last('/robot1/ddmr_twin/ground_truth').pose.pose.position
-        rig.messages.clear()
-        assert rig.spin_until(lambda: len(rig.messages.get('/robot1/odom', [])) > 3, 5.0)
-        after = rig.last('/robot1/ddmr_twin/ground_truth').pose.pose.position
-        odom = rig.last('/robot1/odom').pose.pose.position
+        reset_ns = rig.client.get_clock().now().nanoseconds
+
+        def after_reset(topic):     # messages already queued before the reset do not count
+            return [m for m in rig.messages.get(topic, [])
+                    if m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec > reset_ns]
+        assert rig.spin_until(lambda: len(after_reset('/robot1/odom')) > 3 and
+                              after_reset('/robot1/ddmr_twin/ground_truth'), 5.0)
+        after = after_reset('/robot1/ddmr_twin/ground_truth')[-1].pose.pose.position
+        odom = after_reset('/robot1/odom')[-1].pose.pose.position
         assert math.hypot(odom.x, odom.y) < 0.05      # braking after the reset: centimetres
         assert math.hypot(after.x, after.y) >= math.hypot(before.x, before.y) - 1e-9
         assert math.hypot(after.x, after.y) > 0.3
