@@ -164,15 +164,13 @@ def test_twin_publishes_clock_faster_than_real_time():
         node, recorder = h.node, h.recorder
         assert node.get_parameter('use_sim_time').value is True
         assert h.wait_for_subscriber()
-        start_wall = time.monotonic()
+        start_wall, start_sim = time.monotonic(), node.now_ns() / S
         end = start_wall + 1.5
         while time.monotonic() < end:
             h.send(0.5, 0.0, stamp_ns=node.now_ns())      # stamped with the sim clock
             h.spin_for(0.02)
-        wall = time.monotonic() - start_wall
-        clocks = [m.clock.sec + 1e-9 * m.clock.nanosec for m in recorder.messages['/clock']]
-        assert clocks == sorted(clocks)
-        achieved = (clocks[-1] - clocks[0]) / wall
+        wall, sim_now = time.monotonic() - start_wall, node.now_ns() / S
+        achieved = (sim_now - start_sim) / wall
         status = _clock_status(recorder.last('/diagnostics'))
         print(f'real-time factor: target {factor}, achieved {achieved:.2f} over {wall:.2f} s, '
               f'/diagnostics {_values(status)["real_time_factor"]}')
@@ -181,12 +179,16 @@ def test_twin_publishes_clock_faster_than_real_time():
         assert 2.0 < achieved <= factor * 1.05
         assert float(_values(status)['real_time_factor']) > 2.0
         assert _values(status)['source'] == 'sim'
+        # /clock as received: increasing, within the sim clock's run
+        clocks = [m.clock.sec + 1e-9 * m.clock.nanosec for m in recorder.messages['/clock']]
+        assert clocks == sorted(clocks) and len(clocks) > 50
+        assert clocks[-1] <= sim_now
         # the physics runs in sim time: odom speed over sim-time stamps is the command
-        odom = [m for m in recorder.messages['odom'] if stamp_seconds(m) >= clocks[-1] - 1.0]
+        odom = [m for m in recorder.messages['odom'] if stamp_seconds(m) >= sim_now - 1.0]
         dx = odom[-1].pose.pose.position.x - odom[0].pose.pose.position.x
         dt = stamp_seconds(odom[-1]) - stamp_seconds(odom[0])
         assert dx / dt == pytest.approx(0.5, rel=0.02)
-        assert stamp_seconds(odom[-1]) <= clocks[-1] + 0.1
+        assert stamp_seconds(odom[-1]) <= sim_now
         # the twin is the clock: use_sim_time cannot be switched off under it
         assert not _set_use_sim_time(h, False)
         assert node.get_parameter('use_sim_time').value is True
