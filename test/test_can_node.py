@@ -210,10 +210,11 @@ def test_dbc_controller_with_the_in_node_emulator():
         truth = h.node.drive.emulator.truth()
         h.spin_for(0.1)
         odom = h.recorder.last('odom')
-        # 0.6 m/s on r1 = 0.167 m and G = 30: 17 motor rev/s, so the 16-bit counter of 16
-        # revolutions wrapped several times; odometry must not notice
+        # the 16-bit counter holds 16 motor revolutions and the emulator's encoder starts
+        # at 12.25: more than 20 revolutions wrapped it at least twice (0.6 m/s is 17 motor
+        # rev/s), and odometry must not notice
         revolutions = abs(truth['wheel_angles'][0]) * 30.0 / (2 * math.pi)
-        assert revolutions > 32
+        assert revolutions > 20
         travelled = math.hypot(truth['x'], truth['y'])
         assert pose_error(odom, truth) < 0.02 * travelled + 0.005
         status = statuses(h)
