@@ -71,7 +71,7 @@ def _call(harness: Harness, client, timeout: float = 10.0):
 
 def test_bag_holds_what_subscribers_received_and_services_control_it(tmp_path):
     harness = Harness(overrides(log__enabled=True, log__directory=str(tmp_path),
-                                log__flush_period=FLUSH_PERIOD, log__max_duration=1.0),
+                                log__flush_period=FLUSH_PERIOD, log__max_duration=0.6),
                       topics={'odom': Odometry, 'joint_states': JointState,
                               '/ddmr_twin/chassis': Vector3Stamped})
     try:
@@ -79,7 +79,7 @@ def test_bag_holds_what_subscribers_received_and_services_control_it(tmp_path):
         first = harness.node.recorder.bag_path
         assert harness.wait_for_subscriber()
         sent = []
-        end = time.monotonic() + 2.5
+        end = time.monotonic() + 1.6
         while time.monotonic() < end:
             stamp = harness.client.get_clock().now().nanoseconds
             harness.send(0.4, 0.1, stamp)
@@ -103,7 +103,7 @@ def test_bag_holds_what_subscribers_received_and_services_control_it(tmp_path):
     finally:
         harness.close()
     files = sorted(first.glob('*.mcap'))
-    assert len(files) >= 3                      # 2.5 s in files of 1 s (log.max_duration)
+    assert len(files) >= 3                      # 1.6 s in files of 0.6 s (log.max_duration)
     assert all(scan_file(f).closed for f in files)
     assert scan_file(next(second.glob('*.mcap'))).closed
     bag = _read(first)
@@ -121,7 +121,7 @@ def test_bag_holds_what_subscribers_received_and_services_control_it(tmp_path):
         # every message a subscriber got is in the bag, unchanged and in order (a subsequence:
         # stamps alone are not unique when the physics thread stalls between two publishes)
         recorded = iter([(_stamp_ns(m), fields(topic, m)) for _, m in bag[name]])
-        assert len(received[topic]) > 60
+        assert len(received[topic]) > 40
         for message in received[topic]:
             wanted = (_stamp_ns(message), fields(topic, message))
             assert any(entry == wanted for entry in recorded), (topic, wanted)

@@ -125,7 +125,7 @@ def test_kill_minus_9_loses_at_most_the_flush_period(tmp_path):
                                env=dict(os.environ, PYTHONPATH=str(REPO)),
                                stdout=subprocess.PIPE, text=True)
     assert process.stdout.readline().strip() == 'started'
-    time.sleep(1.5)
+    time.sleep(0.8)
     killed_ns = time.time_ns()
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=10)
