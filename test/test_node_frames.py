@@ -148,6 +148,9 @@ def test_two_namespaced_robots_have_their_own_frames_joints_and_diagnostics():
             residual = statuses['model residual']
             assert residual.level == b'\x00', residual.message
             assert float({v.key: v.value for v in residual.values}['peak_residual_left']) < 10.0
+            if not moved:   # an idle sim is OK everywhere (loop timing: see below)
+                levels = {n: st.level for n, st in statuses.items() if n != 'loop timing'}
+                assert set(levels.values()) == {b'\x00'}, levels
             # loop timing follows its own figures (hysteresis: one late tick is no WARN)
             loop = {v.key: v.value for v in statuses['loop timing'].values}
             if statuses['loop timing'].level != b'\x00':

@@ -250,20 +250,3 @@ class LoopTimingMonitor:
                                 f'%), p99 {1e3 * lateness_p99:.2f} ms', values)
         return StatusReport('loop timing', DiagnosticLevel.OK,
                             f'on time ({late_ticks} of {ticks} late)', values)
-
-
-def loop_report(overruns_window: int, overruns_total: int, lateness_p50: float,
-                lateness_p99: float, latency_p50: float, latency_p99: float,
-                physics_rate: float) -> StatusReport:
-    """Loop timing: WARN when a physics tick was later than the limit since the last report."""
-    values = (('physics_rate', _fmt(physics_rate)),
-              ('overruns', str(overruns_window)),
-              ('overruns_total', str(overruns_total)),
-              ('lateness_p50', _fmt(lateness_p50)),
-              ('lateness_p99', _fmt(lateness_p99)),
-              ('cmd_to_setpoint_p50', _fmt(latency_p50)),
-              ('cmd_to_setpoint_p99', _fmt(latency_p99)))
-    if overruns_window > 0:
-        return StatusReport('loop timing', DiagnosticLevel.WARN,
-                            f'{overruns_window} late physics tick(s)', values)
-    return StatusReport('loop timing', DiagnosticLevel.OK, 'on time', values)
