@@ -219,3 +219,15 @@ def test_fast_message_path_writes_the_same_bytes_as_mcap_add_message():
         writer.finish()
         outputs.append(stream.getvalue())
     assert outputs[0] == outputs[1]
+
+
+def test_python_can_frames_encode_like_the_field_by_field_encoder():
+    import can
+    for frame_id in ('', 'c', 'can0', 'vcan12'):
+        frame = can.Message(timestamp=1700000000.123456789, arbitration_id=0x1ABCDEF,
+                            is_extended_id=True, is_remote_frame=False, dlc=3,
+                            data=b'\x01\x02\x03', channel=frame_id)
+        from ddmr_twin.recording import frame_to_cdr
+        assert frame_to_cdr(frame, frame_id) == encode_can_frame(
+            int(round(frame.timestamp * 1e9)), frame_id, 0x1ABCDEF, False, True, False, 3,
+            b'\x01\x02\x03')

@@ -43,9 +43,25 @@ def encode_can_frame(stamp_ns: int, frame_id: str, arbitration_id: int, is_remot
         dlc & 0xFF, bytes(data[:8]))
 
 
+_LAYOUTS: dict = {}
+
+
+def _layout(frame_id: str) -> tuple:
+    """Return (struct, name bytes) of the whole message for one frame_id (cached)."""
+    layout = _LAYOUTS.get(frame_id)
+    if layout is None:
+        name = frame_id.encode('utf-8') + b'\x00'
+        padding = (-(12 + len(name))) % 4
+        layout = (struct.Struct(f'<4siII{len(name)}s{padding}xI???B8s'), name)
+        _LAYOUTS[frame_id] = layout
+    return layout
+
+
 def frame_to_cdr(frame, frame_id: str = 'can') -> bytes:
     """Encode a python-can ``can.Message`` (bus timestamp in seconds) as a Frame."""
     stamp_ns = int(round(frame.timestamp * 1e9)) if frame.timestamp else 0
-    return encode_can_frame(stamp_ns, frame_id, frame.arbitration_id, frame.is_remote_frame,
-                            frame.is_extended_id, frame.is_error_frame, frame.dlc,
-                            bytes(frame.data))
+    layout, name = _LAYOUTS.get(frame_id) or _layout(frame_id)
+    return layout.pack(_ENCAPSULATION, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000,
+                       len(name), name, frame.arbitration_id & 0xFFFFFFFF,
+                       frame.is_remote_frame, frame.is_extended_id, frame.is_error_frame,
+                       frame.dlc & 0xFF, bytes(frame.data[:8]))
