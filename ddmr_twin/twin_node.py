@@ -63,7 +63,7 @@ from ddmr_twin.model import InverseDynamicsTracker, MotorModel
 from ddmr_twin.model.channels import channel_index
 from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
-from ddmr_twin.ros.entry import coerce_overrides, declaration_message, \
+from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
 from ddmr_twin.ros.hardware import clear_faults, drive_options
 from ddmr_twin.ros.interface import TOPICS
@@ -171,6 +171,7 @@ class TwinNode(LifecycleNode):
         self._clock_publisher = None
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._declare_parameters()
+        self.add_pre_set_parameters_callback(integers_as_floats)   # 1 for 1.0 at run time
         self.add_on_set_parameters_callback(self._on_set_parameters)
         refuse_invalid_transitions(self)
         self.recorder = NodeRecorder(self)      # MCAP (log.*): taps publish and cmd_vel

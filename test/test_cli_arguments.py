@@ -144,3 +144,47 @@ def test_debug_flag_adds_the_traceback(capsys):
     assert a.run_guarded(raiser(ConfigError('bad')), [], debug=True) == 2
     err = capsys.readouterr().err
     assert 'Traceback' in err and err.endswith('error: bad\n')
+
+
+class FakeTerminal:
+    """stderr as a terminal: collects what is written."""
+
+    def __init__(self):
+        self.text = ''
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass
+
+
+def test_progress_on_a_terminal_only_for_long_runs(monkeypatch):
+    terminal = FakeTerminal()
+    monkeypatch.setattr(a.sys, 'stderr', terminal)
+    now = [0.0]
+    progress = a.progress_printer('simulate')
+    progress._clock = lambda: now[0]
+    progress.start = 0.0
+    progress(10, 100)                       # within the first second: quiet
+    assert terminal.text == ''
+    now[0] = 1.5
+    progress(40, 100)
+    assert terminal.text == '\rsimulate: 40/100 steps ( 40 %, 1.5 s)\x1b[K'
+    now[0] = 1.6
+    progress(50, 100)                       # at most 5 lines a second
+    assert terminal.text.count('\r') == 1
+    now[0] = 3.0
+    progress(100, 100)
+    assert terminal.text.endswith('100/100 steps (100 %, 3.0 s)\x1b[K\n')
+    short = a.progress_printer('simulate')
+    short(100, 100)                         # finished before the first line: nothing
+    assert terminal.text.count('\n') == 1
+    monkeypatch.setattr(terminal, 'isatty', lambda: False)
+    piped = a.progress_printer('simulate')
+    piped._clock = lambda: 5.0
+    piped(1, 2)
+    assert terminal.text.count('\r') == 2   # not a terminal: nothing new

@@ -153,3 +153,23 @@ def test_ctrl_c_under_load_stops_cleanly_every_time(tmp_path):
         for burner in load:
             burner.kill()
             burner.wait()
+
+
+def test_integers_for_float_parameters_in_a_node():
+    # item 12: `-p physics_rate:=500`, `cmd_vel_timeout: 1`: "expecting type DOUBLE"; and
+    # `ros2 param set ... cmd_vel_timeout 2` at run time
+    from node_harness import Harness, overrides
+    from rclpy.parameter import Parameter
+    harness = Harness(overrides(physics_rate=500, cmd_vel_timeout=1), start=False)
+    try:
+        node = harness.node
+        assert node.declaration_error is None
+        assert node.get_parameter('physics_rate').value == 500.0
+        assert node.get_parameter('cmd_vel_timeout').type_ == Parameter.Type.DOUBLE
+        result, = node.set_parameters([Parameter('cmd_vel_timeout', value=2)])
+        assert result.successful, result.reason
+        assert node.get_parameter('cmd_vel_timeout').value == 2.0
+        result, = node.set_parameters([Parameter('cmd_vel_timeout', value='soon')])
+        assert not result.successful                # other types are still refused
+    finally:
+        harness.close()

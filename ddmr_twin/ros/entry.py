@@ -180,6 +180,18 @@ def coerce_overrides(overrides: dict, specs: Iterable) -> None:
                                              [float(v) for v in value])
 
 
+def integers_as_floats(parameters: list) -> list:
+    """
+    Pre-set-parameters callback: ``ros2 param set /ddmr_twin cmd_vel_timeout 1`` works.
+
+    The same coercion as :func:`coerce_overrides`, for parameters set at run time.
+    """
+    from ddmr_twin.ros.parameters import PARAMETERS
+    by_name = {p.name: p for p in parameters}
+    coerce_overrides(by_name, PARAMETERS)
+    return [by_name[p.name] for p in parameters]
+
+
 def declaration_message(name: str, value, default, error: Exception, spec=None) -> str:
     """Describe a failed ``declare_parameter`` in the user's terms: name, value, expected."""
     kind = type(error).__name__
@@ -307,5 +319,5 @@ def _compile_notice() -> None:
 
 
 __all__ = ['check_arguments', 'check_params_file', 'coerce_overrides', 'declaration_message',
-           'report_tf_unavailable', 'run_node', 'tf_unavailable_message', 'usage',
+           'integers_as_floats', 'report_tf_unavailable', 'run_node', 'tf_unavailable_message', 'usage',
            'UsageError']
