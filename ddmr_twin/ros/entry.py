@@ -262,7 +262,8 @@ def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin nod
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as err:  # noqa: B902 - rclpy raises RCLError (not exported) here
-        sys.stderr.write(f'error: the ROS arguments were refused: {" ".join(str(err).split())}\n')
+        text = ' '.join(str(err).split())
+        sys.stderr.write(f'error: the ROS arguments were refused: {text}\n')
         return 2
     previous = {}
     if threading.current_thread() is threading.main_thread():
@@ -319,5 +320,5 @@ def _compile_notice() -> None:
 
 
 __all__ = ['check_arguments', 'check_params_file', 'coerce_overrides', 'declaration_message',
-           'integers_as_floats', 'report_tf_unavailable', 'run_node', 'tf_unavailable_message', 'usage',
-           'UsageError']
+           'integers_as_floats', 'report_tf_unavailable', 'run_node', 'tf_unavailable_message',
+           'usage', 'UsageError']
