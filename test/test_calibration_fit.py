@@ -220,10 +220,12 @@ def test_unidentifiable_and_correlated_parameters_are_reported(tmp_path, run_cli
     assert result.returncode == 0, result.stderr
     warnings = [line for line in result.stderr.splitlines() if line.startswith('warning:')]
     assert any('motor.torque_constant: no effect' in w for w in warnings), warnings
-    assert any(IG in w and ('poorly identified' in w or 'no effect' in w) for w in warnings)
+    # straight driving leaves the yaw inertia (nearly) undetermined: not written
+    assert any(IG in w and 'not identified' in w for w in warnings), warnings
     assert 'not identifiable' in result.stdout
     calibrated = load_robot(tmp_path / 'c.yaml')
     assert calibrated.motor.torque_constant == nominal.motor.torque_constant
+    assert calibrated.body.yaw_inertia == nominal.body.yaw_inertia
     assert abs(calibrated.drive_wheels.rolling_resistance_left - 0.12) < 0.012
     # nothing to fit: an error
     result = run_cli('calibrate', straight, '--robot', NOMINAL, '--fit',

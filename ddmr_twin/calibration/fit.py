@@ -86,7 +86,8 @@ class FitOptions:
     loss: str = 'soft_l1'
     loss_scale: float = 3.0           # robust loss: residuals beyond ~3 sigma count less
     window: float = 2.0               # [s] forward method: length of a shooting window
-    block: float = 5.0                # [s] blocks of the cluster-robust covariance
+    block: float = 5.0                # [s] longest block of the cluster-robust covariance
+    min_blocks: int = 10              # shorter blocks (down to 1 s) for short logs
     forward_dt: float = 0.005         # [s] forward method: largest integration step
     max_evaluations: int = 200
     tolerance: float = 1e-5           # least_squares ftol, xtol, gtol (intervals are ~1e-3)
@@ -576,7 +577,15 @@ class _Problem:
             pool.setup(datasets, robot, parameters, options, self.windows)
 
     def groups(self) -> np.ndarray:
-        """Block label of every residual (blocks of ``options.block`` s per dataset)."""
+        """
+        Block label of every residual, per dataset.
+
+        Blocks are ``options.block`` seconds long, shorter (down to 1 s) when the logs hold
+        fewer than ``options.min_blocks`` of them: the cluster-robust covariance needs many
+        blocks, and residuals decorrelate within the smoothing window (0.3 s).
+        """
+        total = sum(float(d.time[-1]) for d in self.datasets)
+        length = min(self.options.block, max(1.0, total / self.options.min_blocks))
         labels = []
         for i, dataset in enumerate(self.datasets):
             if self.options.method == 'forward':
@@ -584,7 +593,7 @@ class _Problem:
                 rows = (w.starts[:, None] + np.arange(w.length)[None, :])[w.mask]
             else:
                 rows = np.flatnonzero(dataset.mask)
-            block = np.floor(dataset.time[rows] / self.options.block).astype(np.int64)
+            block = np.floor(dataset.time[rows] / length).astype(np.int64)
             labels.append(np.repeat(block + i * 10_000_000, 2))
         return np.concatenate(labels)
 
@@ -713,7 +722,7 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
     z = r1_ / sigma0
     c = options.loss_scale
     weights = 1.0 / np.sqrt(1.0 + (z / c) ** 2) if options.loss == 'soft_l1' else np.ones_like(z)
-    # cluster-robust (sandwich) covariance over blocks of options.block seconds: residuals
+    # cluster-robust (sandwich) covariance over blocks of a few seconds: residuals
     # of smoothed signals are correlated sample to sample, and a systematic misfit is
     # correlated with the regressors; both widen the interval, as they should
     groups = problem.groups()
@@ -750,10 +759,10 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
             identified = False
             note = ('not identified by these logs (95 % interval wider than +-50 %): left '
                     'unchanged')
-            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key)}')
+            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key, "; ")}')
         elif fitted != 0.0 and half > RELATIVE_CI_WARN * abs(fitted):
             note = 'poorly identified (95 % interval wider than +-25 %)'
-            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key)}')
+            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key, ": ")}')
         at_bound = abs(ua[a] - low[j]) < 1e-9 * max(1.0, abs(low[j])) or \
             abs(ua[a] - high[j]) < 1e-9 * max(1.0, abs(high[j]))
         if at_bound:
@@ -799,15 +808,15 @@ def _no_effect_reason(key: str, datasets) -> str:
     return 'no effect on the residuals of these logs'
 
 
-def _weak_reason(key: str) -> str:
+def _weak_reason(key: str, separator: str) -> str:
     hints = {
-        'body.yaw_inertia': ': little yaw acceleration in these logs (drive turns and spins)',
-        'drive_wheels.scrub_torque_scale': ': little turning in these logs',
-        'drive_wheels.friction_coefficient': ': little turning in these logs (it enters '
+        'body.yaw_inertia': 'little yaw acceleration in these logs (drive turns and spins)',
+        'drive_wheels.scrub_torque_scale': 'little turning in these logs',
+        'drive_wheels.friction_coefficient': 'little turning in these logs (it enters '
                                              'through the scrub torques M1, M2)',
-        'casters.relaxation_angle': ': few caster swivels (curvature changes) in these logs',
+        'casters.relaxation_angle': 'few caster swivels (curvature changes) in these logs',
     }
-    return hints.get(key, '')
+    return separator + hints[key] if key in hints else ''
 
 
 __all__ = ['calibrate', 'CalibrationResult', 'Dataset', 'FitOptions', 'FitParameter',
