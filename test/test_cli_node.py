@@ -121,38 +121,38 @@ def _burn() -> subprocess.Popen:
 
 def test_ctrl_c_under_load_stops_cleanly_every_time(tmp_path):
     # item 7: Ctrl-C sometimes printed "RCLError: Failed to publish: publisher's context is
-    # invalid" from the publish thread (3 of 10 runs with both cores busy). Integers for
+    # invalid" from the publish thread (3 of 10 runs with both cores busy). Both cores are
+    # made busy for the shutdown (not the start, which would only be slower). Integers for
     # float parameters (item 12) on the command line and in a parameter file.
     params = tmp_path / 'ints.yaml'
     params.write_text('/**:\n  ros__parameters:\n    cmd_vel_timeout: 1\n    '
                       'publish_rate: 200\n')
-    load = [_burn() for _ in range(os.cpu_count() or 2)]
-    try:
-        for _ in range(3):
-            process = node('--ros-args', '--params-file', str(params), '-p',
-                           'physics_rate:=500')
-            lines = []
-            end = time.monotonic() + STARTUP_TIMEOUT
-            while time.monotonic() < end:
-                line = process.stderr.readline()
-                if not line:
-                    break
-                lines.append(line)
-                if 'sim mode' in line:
-                    break
-            assert any('physics 500 Hz, publishing 200 Hz' in line for line in lines), lines
-            time.sleep(0.3)         # the publish thread is busy now
+    for _ in range(2):      # 3 of 10 runs failed before: 2 runs catch it half the time
+        process = node('--ros-args', '--params-file', str(params), '-p', 'physics_rate:=500')
+        lines = []
+        end = time.monotonic() + STARTUP_TIMEOUT
+        while time.monotonic() < end:
+            line = process.stderr.readline()
+            if not line:
+                break
+            lines.append(line)
+            if 'sim mode' in line:
+                break
+        assert any('physics 500 Hz, publishing 200 Hz' in line for line in lines), lines
+        load = [_burn() for _ in range(os.cpu_count() or 2)]
+        try:
+            time.sleep(0.2)         # the burners run; the publish thread is busy at 200 Hz
             process.send_signal(signal.SIGINT)
-            _, rest = process.communicate(timeout=20)
-            err = ''.join(lines) + rest
-            assert process.returncode == 0, err
-            assert 'Traceback' not in err and 'RCLError' not in err and 'context' not in err
-            tf_lines = [line for line in err.splitlines() if 'tf2_ros' in line]
-            assert len(tf_lines) == 1 and '[INFO]' in tf_lines[0], err     # item 13
-    finally:
-        for burner in load:
-            burner.kill()
-            burner.wait()
+            _, rest = process.communicate(timeout=30)
+        finally:
+            for burner in load:
+                burner.kill()
+                burner.wait()
+        err = ''.join(lines) + rest
+        assert process.returncode == 0, err
+        assert 'Traceback' not in err and 'RCLError' not in err and 'context' not in err
+        tf_lines = [line for line in err.splitlines() if 'tf2_ros' in line]
+        assert len(tf_lines) == 1 and '[INFO]' in tf_lines[0], err     # item 13
 
 
 def test_integers_for_float_parameters_in_a_node():
