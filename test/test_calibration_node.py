@@ -26,11 +26,14 @@ the emulator's rolling resistances within 10 % with the 95 % intervals covering 
 
 import json
 
+from ddmr_twin.calibration.bag import read_drive_log
+from ddmr_twin.calibration.fit import wheel_torque_from_current
 from ddmr_twin.cli import main as ddmr_twin_main
 from ddmr_twin.config import load_robot
 from ddmr_twin.drive.can.emulator import CanEmulator
 from ddmr_twin.drive.can.settings import CanSettings
 from node_harness import Harness, overrides
+import numpy as np
 import pytest
 
 K1L, K1R = 'drive_wheels.rolling_resistance_left', 'drive_wheels.rolling_resistance_right'
@@ -90,10 +93,27 @@ def test_node_recording_calibrates_the_emulated_robot(recorded_bag, tmp_path, ca
         assert row['ci95'][0] <= true <= row['ci95'][1], row
     assert load_robot(out).drive_wheels.rolling_resistance_left == pytest.approx(
         result['parameters'][0]['fitted'], rel=1e-6)
-    code, before, _ = run_cli(capsys, 'replay', recorded_bag, '--robot', 'nico_bot', '--json')
-    assert code == 0
+    # the robot defaults to the one the node recorded with (the bag's metadata)
+    code, before, _ = run_cli(capsys, 'replay', recorded_bag, '--json')
+    assert code == 0 and json.loads(before)['robot'] == 'nico_bot'
     code, after, _ = run_cli(capsys, 'replay', recorded_bag, '--robot', out, '--json')
     assert code == 0
     rms_before = json.loads(before)['residual_rms']
     rms_after = json.loads(after)['residual_rms']
     assert all(a < b for a, b in zip(rms_after, rms_before)), (rms_before, rms_after)
+
+
+def test_motor_currents_are_rebuilt_from_the_recorded_can_frames(recorded_bag):
+    log = read_drive_log(recorded_bag)
+    assert log.current is not None, log.warnings
+    inside = np.isfinite(log.current).all(axis=1)
+    assert inside.mean() > 0.9
+    # the node's effort is the same relation applied to the current it had at publish time:
+    # the currents decoded from the frames (100 Hz, interpolated to the JointState stamps)
+    # give the effort back to within the current's change over one feedback period
+    nominal = load_robot('nico_bot')
+    rebuilt = wheel_torque_from_current(nominal.motor, log.current[inside],
+                                        log.velocity[inside])
+    error = np.abs(rebuilt - log.effort[inside])
+    span = np.ptp(log.effort[inside], axis=0)
+    assert np.median(error, axis=0).max() < 0.05 * span.min(), (np.median(error, axis=0), span)

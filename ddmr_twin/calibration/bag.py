@@ -51,6 +51,9 @@ JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 #: message types that carry motor currents [A] per wheel (vector.x left, vector.y right)
 CURRENT_TYPE = 'geometry_msgs/msg/Vector3Stamped'
 CURRENT_TOPIC_SUFFIX = 'motor_current'
+#: raw CAN frames the node records in hardware mode (received: ~/can/rx)
+CAN_FRAME_TYPE = 'can_msgs/msg/Frame'
+CAN_RX_SUFFIX = 'can/rx'
 
 
 @dataclass
@@ -208,6 +211,83 @@ class DriveLog:
         return float(np.median(np.diff(self.time))) if self.time.size > 1 else math.nan
 
 
+class _Frame:
+    """A recorded can_msgs/msg/Frame in the shape a python-can codec decodes."""
+
+    __slots__ = ('arbitration_id', 'is_extended_id', 'is_remote_frame', 'is_error_frame',
+                 'dlc', 'data', 'timestamp')
+
+    def __init__(self, message, stamp_ns: int) -> None:
+        self.arbitration_id = int(message.id)
+        self.is_extended_id = bool(message.is_extended)
+        self.is_remote_frame = bool(message.is_rtr)
+        self.is_error_frame = bool(message.is_error)
+        self.dlc = int(message.dlc)
+        self.data = bytearray(bytes(message.data)[:self.dlc])
+        self.timestamp = stamp_ns * 1e-9
+
+
+def can_currents(frames: list, explain: dict, warnings: list):
+    """
+    Motor currents [A] per side, ``[[(stamp_ns, I), ...], [...]]``, from raw CAN frames.
+
+    The frames are decoded with the node's own codec (``ddmr_twin.drive.can``), configured
+    by the ``can.*`` parameters the recording stored in its ``ddmr_twin`` metadata record;
+    each current is turned into the wheel's forward sense by ``can.left/right.direction``,
+    as the hardware drive does. None (and a warning) when the bag does not say how.
+    """
+    text = explain.get('parameters')
+    if not text:
+        warnings.append('raw CAN frames in the bag, but no recorded can.* parameters to '
+                        'decode them with: motor currents not rebuilt')
+        return None
+    try:
+        import yaml
+        from ddmr_twin.drive.can.codec import CurrentFeedback
+        from ddmr_twin.drive.can.settings import can_settings_from_values, create_codec
+        parameters = yaml.safe_load(text) or {}
+        settings = can_settings_from_values({k: v for k, v in parameters.items()
+                                             if k.startswith('can.')})
+        codec = create_codec(settings)
+    except Exception as err:  # noqa: B902 - any failure here only loses the currents
+        warnings.append(f'cannot decode the raw CAN frames ({type(err).__name__}: {err}): '
+                        'motor currents not rebuilt')
+        return None
+    out: list = [[], []]
+    bad = 0
+    for item in frames:
+        stamp = _stamp_ns(item.message, item.log_time_ns)
+        try:
+            feedback = codec.decode(_Frame(item.message, stamp))
+        except Exception:  # noqa: B902 - a malformed frame is skipped, as the drive does
+            bad += 1
+            continue
+        if isinstance(feedback, CurrentFeedback):
+            side = feedback.side
+            out[side].append((stamp, settings.directions[side] * float(feedback.current)))
+    if bad:
+        warnings.append(f'{bad} CAN frames did not decode (skipped)')
+    if not all(out):
+        warnings.append('the raw CAN frames hold no motor current feedback of both motors')
+        return None
+    return out
+
+
+def recording_robot(log: 'DriveLog'):
+    """Return the robot a ddmr_twin node recorded the bag with (its metadata), or None."""
+    text = log.metadata.get('ddmr_twin', {}).get('robot')
+    if not text:
+        return None
+    import yaml
+    from ddmr_twin.config import robot_from_mapping
+    from ddmr_twin.errors import ConfigError
+    try:
+        return robot_from_mapping((yaml.safe_load(text) or {}).get('robot'),
+                                  f'{log.source} (recorded robot)')
+    except (ConfigError, yaml.YAMLError, AttributeError):
+        return None
+
+
 def _pick_topic(topics: dict, requested: str | None, source: str) -> str:
     if requested is not None:
         if requested not in topics:
@@ -261,7 +341,8 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
         if topic is not None:
             return name == topic
         return type_name == JOINT_STATE_TYPE or (
-            type_name == CURRENT_TYPE and name.endswith(CURRENT_TOPIC_SUFFIX))
+            type_name == CURRENT_TYPE and name.endswith(CURRENT_TOPIC_SUFFIX)) or (
+            type_name == CAN_FRAME_TYPE and name.endswith(CAN_RX_SUFFIX))
 
     for item in iter_messages(path, selected, contents):
         messages.setdefault(item.topic, []).append(item)
@@ -274,12 +355,19 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
     currents: list = []
     seen_names: set = set()
     missing_rows = 0
+    frames: list = []
     for name in messages:
         if contents.topics[name] == CURRENT_TYPE:
             for item in messages[name]:
                 message = item.message
                 currents.append((_stamp_ns(message, item.log_time_ns),
                                  float(message.vector.x), float(message.vector.y)))
+        elif contents.topics[name] == CAN_FRAME_TYPE:
+            frames.extend(messages[name])
+    per_side = None
+    can_warnings: list = []
+    if not currents and frames:
+        per_side = can_currents(frames, contents.metadata.get('ddmr_twin', {}), can_warnings)
     for item in messages.get(chosen, []):
         message = item.message
         names = list(message.name)
@@ -325,6 +413,15 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
     start = int(stamps[0])
     time = (stamps - start) * 1e-9
     current = None
+    warnings.extend(can_warnings)
+    if per_side is not None and all(len(side) > 1 for side in per_side):
+        columns = []
+        for side in per_side:
+            side.sort()
+            ct = (np.array([c[0] for c in side], dtype=np.int64) - start) * 1e-9
+            columns.append(np.interp(time, ct, np.array([c[1] for c in side]), left=np.nan,
+                                     right=np.nan))
+        current = np.column_stack(columns)
     if currents:
         currents.sort()
         ct = (np.array([c[0] for c in currents], dtype=np.int64) - start) * 1e-9
@@ -338,5 +435,6 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
                     tuple(warnings), dict(contents.metadata))
 
 
-__all__ = ['BagContents', 'BagMessage', 'bag_files', 'DEFAULT_JOINTS', 'DEFAULT_TOPIC',
-           'DriveLog', 'iter_messages', 'list_topics', 'read_drive_log']
+__all__ = ['BagContents', 'BagMessage', 'bag_files', 'can_currents', 'DEFAULT_JOINTS',
+           'DEFAULT_TOPIC', 'DriveLog', 'iter_messages', 'list_topics', 'read_drive_log',
+           'recording_robot']

@@ -114,7 +114,7 @@ def replay_main(argv: Sequence[str]) -> int:
                         help='rosbag2 directory or .mcap file')
     parser.add_argument('--robot', default=None,
                         help='robot name in config/ or a robot YAML file (default: the robot '
-                             'the bag names, if it is a shipped one)')
+                             'a ddmr_twin node recorded the bag with)')
     parser.add_argument('--out', default=None, metavar='OUT[.mcap]',
                         help='write the recomputed topics to this bag (a rosbag2 directory; '
                              'a trailing .mcap is dropped from its name)')
@@ -140,12 +140,12 @@ def replay_main(argv: Sequence[str]) -> int:
         out_dir = out
     log = read_drive_log(args.bag, args.joints, args.topic)
     if args.robot is None:
-        explain = log.metadata.get('ddmr_twin', {})
-        name = explain.get('robot_name') or explain.get('robot')
-        if not name:
-            parser.error('argument --robot: required (the bag does not name its robot)')
-        args.robot = name
-    robot, _ = _robot_source(args.robot)
+        from ddmr_twin.calibration.bag import recording_robot
+        robot = recording_robot(log)
+        if robot is None:
+            parser.error('argument --robot: required (the bag does not record its robot)')
+    else:
+        robot, _ = _robot_source(args.robot)
     if args.slope_deg is not None:
         robot = robot.replace(**{'terrain.slope_primary': math.radians(args.slope_deg)})
     for warning in log.warnings:
@@ -265,7 +265,8 @@ def calibrate_main(argv: Sequence[str]) -> int:
                                              'from motor current (auto: current if logged)')
     parser.add_argument('--recorded-with', default=None, metavar='NAME|FILE',
                         help='robot file the recording node ran with: its motor section '
-                             'turned current into the logged effort (default: --robot); '
+                             'turned current into the logged effort (default: the robot the '
+                             'bag records, else --robot); '
                              'used to recover currents from effort with --torque-from current')
     parser.add_argument('--smoothing', type=real('s', above=0.0, at_most=10.0), default=0.3,
                         help='Savitzky-Golay window [s] (default 0.3)')

@@ -166,8 +166,9 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
 
     ``recorded_with`` is the robot whose motor section turned current into the logged
     effort (the node's hardware mode: ``G eta k_t (I - I0 sgn omega)``); with
-    ``torque_source = 'current'`` and no current topic in the bag, the currents are
-    recovered from the effort with it (default: ``robot``).
+    ``torque_source = 'current'`` and no currents in the bag, the currents are recovered
+    from the effort with it (default: the robot the bag's ddmr_twin metadata records, else
+    ``robot``).
     """
     if log.time.size < 10:
         raise CalibrationError(f'{log.source}: only {log.time.size} samples; need >= 10')
@@ -230,11 +231,15 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
         if not log.has_effort:
             raise CalibrationError(f'{log.source}: --torque-from current, but the bag has '
                                    'neither motor currents nor efforts')
-        motor = (recorded_with or robot).motor
-        current = current_from_wheel_torque(motor, effort, raw)
+        from ddmr_twin.calibration.bag import recording_robot
+        recorder = recorded_with or recording_robot(log)
+        which = 'the recording node' if recorded_with is None and recorder is not None \
+            else None
+        recorder = recorder or robot
+        current = current_from_wheel_torque(recorder.motor, effort, raw)
         warnings.append('no motor currents in the bag: recovered from the JointState effort '
-                        f'with the motor section of {(recorded_with or robot).name} (the '
-                        "node's hardware mode logs G eta k_t (I - I0 sgn omega))")
+                        f"with the motor section of {which or recorder.name} (the node's "
+                        'hardware mode logs G eta k_t (I - I0 sgn omega))')
     measured = current if source == 'current' else effort
     finite = np.isfinite(measured).all(axis=1)
     if not finite.any():
