@@ -239,7 +239,7 @@ DIFF_DRIVE_CONTROLLER = (
     ('twist_covariance_diagonal', '[0.0 x 6]', 'same; default [0.001 x 5, 0.01]'),
     ('open_loop', 'false', 'same: odometry integrates the limited command'),
     ('position_feedback', 'true', 'same: false integrates the wheel speeds x dt'),
-    ('enable_odom_tf', 'true', 'same (needs tf2_ros; a WARN without it)'),
+    ('enable_odom_tf', 'true', 'same (needs tf2_ros; without it, one INFO line at start)'),
     ('cmd_vel_timeout', '0.5', 'same; 0 disables the timeout, with a WARN'),
     ('publish_limited_velocity', 'false', 'same: ~/cmd_vel_out (TwistStamped)'),
     ('velocity_rolling_window_size', '10', 'same meaning (mean of the odom twist); default 1: '
