@@ -231,3 +231,45 @@ def test_python_can_frames_encode_like_the_field_by_field_encoder():
         assert frame_to_cdr(frame, frame_id) == encode_can_frame(
             int(round(frame.timestamp * 1e9)), frame_id, 0x1ABCDEF, False, True, False, 3,
             b'\x01\x02\x03')
+
+
+def test_struct_encoders_decode_like_rclpy_serialisation():
+    # rclpy leaves its padding bytes uninitialised: compare lengths and what rclpy decodes
+    import random
+    from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    from ddmr_twin.recording.cdr import serializer
+    rng = random.Random(8)
+    value = lambda: rng.uniform(-1e4, 1e4)  # noqa: E731
+    messages = []
+    for frame in ('', 'a', 'ab', 'abc', 'abcd', 'robot_2/base_link'):   # every padding
+        vector = Vector3Stamped()
+        vector.header.frame_id = frame
+        vector.header.stamp.sec, vector.header.stamp.nanosec = -3, 999_999_999
+        vector.vector.x, vector.vector.z = value(), -0.0
+        wrench = WrenchStamped()
+        wrench.header.frame_id = frame
+        wrench.wrench.force.y, wrench.wrench.torque.z = value(), value()
+        messages += [vector, wrench]
+        for child in ('', 'x', 'base_link'):
+            odom = Odometry()
+            odom.header.frame_id, odom.child_frame_id = frame, child
+            odom.pose.pose.position.x, odom.pose.pose.orientation.w = value(), 1.0
+            odom.pose.covariance[7] = odom.twist.covariance[35] = value()
+            odom.twist.twist.angular.z = value()
+            messages.append(odom)
+        for names, count in (([], 0), (['w'], 1), (['wheel_left_joint', 'ab', 'abc'], 3)):
+            joints = JointState()
+            joints.header.frame_id = frame
+            joints.name = names
+            joints.position = [value() for _ in range(count)]
+            joints.velocity = [value()] * (count % 2)
+            messages.append(joints)
+    for message in messages:
+        kind = type(message)
+        name = f'{kind.__module__.split(".")[0]}/msg/{kind.__name__}'
+        ours = serializer(name)(message)
+        assert len(ours) == len(serialize_message(message)), name
+        assert deserialize_message(ours, kind) == message, name

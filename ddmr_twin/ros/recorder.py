@@ -17,12 +17,13 @@ The node's MCAP recorder: taps, a bounded queue and a writer thread (off the con
 
 The node hands every message it publishes (publish tap), the ``cmd_vel`` it receives
 (receive tap) and, in hardware mode, every raw CAN frame (the drive's frame tap) to
-:class:`NodeRecorder`. A tap does only the work that cannot wait (rclpy's C serialisation
-of a message object the node reuses, a clock read) and appends to a bounded deque; the
-writer thread drains it into :class:`ddmr_twin.recording.BagWriter`. When the queue is full
-(the disk cannot keep up) messages are dropped and counted; when writing fails (disk full,
-folder not writable) recording stops. Either way the status ``recording`` on /diagnostics
-is ERROR and control and publishing go on untouched.
+:class:`NodeRecorder`. A tap does only the work that cannot wait (serialising a message
+object the node reuses: struct encoders for the node's own types, rclpy for the rest; a
+clock read) and appends to a bounded queue; the writer thread drains it into
+:class:`ddmr_twin.recording.BagWriter` (:class:`ddmr_twin.recording.QueuedWriter`). When
+the queue is full (the disk cannot keep up) messages are dropped and counted; when writing
+fails (disk full, folder not writable) recording stops. Either way the status
+``recording`` on /diagnostics is ERROR and control and publishing go on untouched.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import time
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.errors import LogError
 from ddmr_twin.recording.bag import qos_from_rclpy, qos_profile
+from ddmr_twin.recording.cdr import serializer
 from ddmr_twin.recording.definitions import CAN_FRAME, TF_MESSAGE
 
 CAN_TOPICS = {'rx': '~/can/rx', 'tx': '~/can/tx'}
@@ -54,6 +56,7 @@ class NodeRecorder:
         self.node = node
         self.settings = None
         self._selected: dict = {}       # table topic name -> (resolved name, type)
+        self._encoders: dict = {}       # table topic name -> message -> CDR bytes
         self._active = None             # the QueuedWriter while recording
         self._writer = None             # the bag being (or last) recorded
         self._error = ''
@@ -61,7 +64,6 @@ class NodeRecorder:
         self._dropped_reported = 0
         self._services: list = []
         self._drive = None
-        self._serialize = None
         self._clock = node.get_clock()
         self._system_clock = False
         self.bag_path = None
@@ -73,7 +75,6 @@ class NodeRecorder:
         from rclpy.serialization import serialize_message
         from std_srvs.srv import Trigger
         self.settings = settings.log
-        self._serialize = serialize_message
         node = self.node
         candidates = {t.name: t.type for t in topic_table
                       if t.direction == 'pub' and (t.name in node._topic_publishers
@@ -89,6 +90,8 @@ class NodeRecorder:
             if any(fnmatch.fnmatchcase(name, p) or fnmatch.fnmatchcase(resolved, p)
                    for p in self.settings.topics):
                 self._selected[name] = (resolved, TF_MESSAGE if name == '/tf' else type_name)
+        self._encoders = {name: serializer(type_name) or serialize_message
+                          for name, (_, type_name) in self._selected.items()}
         if hasattr(drive, 'add_frame_tap') and any(n in self._selected
                                                    for n in CAN_TOPICS.values()):
             drive.add_frame_tap(self._on_frame)
@@ -228,7 +231,7 @@ class NodeRecorder:
         if topic == '/tf':          # a fresh TransformStamped: encoded by the writer thread
             payload = {'transforms': [message]}
         else:                       # the node reuses its message objects: serialise now
-            payload = self._serialize(message)
+            payload = self._encoders[topic](message)
         active.put((selected[0], selected[1], payload, self._now_ns(), None))
 
     def on_received(self, topic: str, message) -> None:
@@ -238,8 +241,8 @@ class NodeRecorder:
             return
         selected = self._selected.get(topic)
         if selected is not None:
-            active.put((selected[0], selected[1], self._serialize(message), self._now_ns(),
-                        None))
+            active.put((selected[0], selected[1], self._encoders[topic](message),
+                        self._now_ns(), None))
 
     def _on_frame(self, direction: str, frame) -> None:
         # log time: the bus timestamp (the receive time; encoded by the writer thread)

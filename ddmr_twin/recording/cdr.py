@@ -1,0 +1,139 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+CDR of the node's own message types, packed with ``struct`` (the recorder's hot path).
+
+rclpy's ``serialize_message`` converts a message to its C struct first and costs 15-30 us
+for a ``Vector3Stamped`` or an ``Odometry``: at 50 Hz over every topic that was most of what
+recording cost the publishing thread. These encoders write the same bytes (XCDR1 little
+endian with the encapsulation header, as rmw_fastrtps writes; a test compares them with
+``serialize_message`` byte for byte) from the message's attributes. :func:`serializer`
+returns the encoder of a message class, or ``None`` for any other type (the recorder then
+uses rclpy).
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+from typing import Callable
+
+_HEAD = b'\x00\x01\x00\x00'
+_U32 = struct.Struct('<I')
+_TIME = struct.Struct('<iI')
+
+
+class _Out:
+    """A CDR byte builder; offsets count from after the encapsulation header."""
+
+    __slots__ = ('parts', 'size')
+
+    def __init__(self) -> None:
+        self.parts = [_HEAD]
+        self.size = 0
+
+    def align(self, boundary: int) -> None:
+        padding = (-self.size) % boundary
+        if padding:
+            self.parts.append(b'\x00' * padding)
+            self.size += padding
+
+    def raw(self, data: bytes) -> None:
+        self.parts.append(data)
+        self.size += len(data)
+
+    def string(self, text: str) -> None:
+        self.align(4)
+        data = text.encode('utf-8')
+        self.raw(_U32.pack(len(data) + 1) + data + b'\x00')
+
+    def doubles(self, values) -> None:
+        self.align(8)
+        if getattr(values, 'typecode', '') == 'd' or getattr(values, 'dtype', None) == '<f8':
+            data = values.tobytes()         # array.array / numpy float64 of rclpy
+        else:
+            data = struct.pack(f'<{len(values)}d', *values)
+        self.raw(data)
+
+    def double_sequence(self, values) -> None:
+        self.align(4)
+        self.raw(_U32.pack(len(values)))
+        self.doubles(values)        # aligned to 8 even when empty, as Fast CDR does
+
+    def header(self, header) -> None:
+        stamp = header.stamp
+        self.raw(_TIME.pack(stamp.sec, stamp.nanosec))
+        self.string(header.frame_id)
+
+    def result(self) -> bytes:
+        return b''.join(self.parts)
+
+
+def _vector3_stamped(message) -> bytes:
+    out = _Out()
+    out.header(message.header)
+    v = message.vector
+    out.doubles((v.x, v.y, v.z))
+    return out.result()
+
+
+def _wrench_stamped(message) -> bytes:
+    out = _Out()
+    out.header(message.header)
+    f, t = message.wrench.force, message.wrench.torque
+    out.doubles((f.x, f.y, f.z, t.x, t.y, t.z))
+    return out.result()
+
+
+def _odometry(message) -> bytes:
+    out = _Out()
+    out.header(message.header)
+    out.string(message.child_frame_id)
+    pose, twist = message.pose, message.twist
+    p, q = pose.pose.position, pose.pose.orientation
+    out.doubles((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+    out.raw(pose.covariance.astype('<f8', copy=False).tobytes())
+    linear, angular = twist.twist.linear, twist.twist.angular
+    out.raw(struct.pack('<6d', linear.x, linear.y, linear.z, angular.x, angular.y, angular.z))
+    out.raw(twist.covariance.astype('<f8', copy=False).tobytes())
+    return out.result()
+
+
+def _joint_state(message) -> bytes:
+    out = _Out()
+    out.header(message.header)
+    names = message.name
+    out.align(4)
+    out.raw(_U32.pack(len(names)))
+    for name in names:
+        out.string(name)
+    for values in (message.position, message.velocity, message.effort):
+        out.double_sequence(values)
+    return out.result()
+
+
+_ENCODERS = {
+    'geometry_msgs/msg/Vector3Stamped': _vector3_stamped,
+    'geometry_msgs/msg/WrenchStamped': _wrench_stamped,
+    'nav_msgs/msg/Odometry': _odometry,
+    'sensor_msgs/msg/JointState': _joint_state,
+}
+
+
+def serializer(type_name: str) -> Callable | None:
+    """Return the struct encoder of ``type_name`` ('pkg/msg/Type'), or None."""
+    if sys.byteorder != 'little':     # tobytes() of the arrays is native order
+        return None
+    return _ENCODERS.get(type_name)
