@@ -173,3 +173,13 @@ def test_integers_for_float_parameters_in_a_node():
         assert not result.successful                # other types are still refused
     finally:
         harness.close()
+
+
+def test_a_package_error_outside_the_lifecycle_is_one_line(capfd):
+    from ddmr_twin.errors import ConfigError
+
+    def failing_factory():
+        raise ConfigError('robot.yaml: robot.body: missing robot.body.mass')
+    assert entry.run_node(failing_factory, ['twin_node']) == 2
+    err = capfd.readouterr().err
+    assert err == 'error: robot.yaml: robot.body: missing robot.body.mass\n'

@@ -258,6 +258,8 @@ def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin nod
         return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from ddmr_twin.errors import DdmrError
     from rclpy.signals import SignalHandlerOptions
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -292,6 +294,9 @@ def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin nod
                 executor.spin_once(timeout_sec=0.1)     # Ctrl-C acts within 0.1 s
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except DdmrError as err:            # raised outside the lifecycle callbacks
+        sys.stderr.write(f'error: {" ".join(str(err).split())}\n')
+        status = 2
     finally:
         notice.cancel()
         for number in previous:              # a second Ctrl-C must not cut the clean-up
