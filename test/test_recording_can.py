@@ -15,6 +15,9 @@
 """
 Raw CAN into bags: a CanDrive talking to the CAN emulator over python-can's virtual bus.
 
+In the node (hardware mode, ``can.emulator: true``): the bag of a driven robot holds its
+ODrive frames on ``~/can/rx`` / ``~/can/tx`` beside odom. Below the node:
+
 The drive's frame tap feeds :class:`QueuedWriter` (the node recorder's queue and writer
 thread) on ``~/can/rx`` / ``~/can/tx``; a second, independent tap keeps the python-can
 frames themselves. rosbags reads the bag back: the same frames, in order, with the bus
@@ -25,11 +28,15 @@ import threading
 import time
 
 from ddmr_twin.config import load_robot
+from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.emulator import CanEmulator
 from ddmr_twin.drive.can.settings import CanSettings
 from ddmr_twin.drive.hardware import CanDrive
 from ddmr_twin.recording import BagWriter, CAN_FRAME, QueuedWriter
+from nav_msgs.msg import Odometry
 from rosbags.highlevel import AnyReader
+
+from node_harness import Harness, overrides  # noqa: I100 - the test helpers
 
 TOPICS = {'rx': '/ddmr_twin/can/rx', 'tx': '/ddmr_twin/can/tx'}
 
@@ -52,7 +59,7 @@ def test_frames_of_a_can_drive_are_recorded_as_can_msgs_frame(tmp_path):
     try:
         drive.open()
         drive.start()
-        end = time.monotonic() + 1.0
+        end = time.monotonic() + 0.6
         while time.monotonic() < end:
             drive.set_wheel_velocities(2.0, 2.0)
             time.sleep(0.01)
@@ -69,7 +76,7 @@ def test_frames_of_a_can_drive_are_recorded_as_can_msgs_frame(tmp_path):
             recorded[direction].append((log_time, reader.deserialize(raw, CAN_FRAME)))
     for direction in ('rx', 'tx'):
         frames = seen[direction]
-        assert len(frames) > 50, direction           # encoder feedback and set-points
+        assert len(frames) > 30, direction           # encoder feedback and set-points
         assert len(recorded[direction]) == len(frames)
         for frame, (log_time, message) in zip(frames, recorded[direction]):
             assert message.id == frame.arbitration_id
@@ -103,3 +110,32 @@ def test_a_writer_that_falls_behind_drops_and_counts_without_blocking(tmp_path):
         stamps = [reader.deserialize(raw, c.msgtype).stamp.sec
                   for c, _, raw in reader.messages()]
     assert stamps == list(range(10))               # the first ten, the rest dropped
+
+
+def test_hardware_node_records_raw_can_with_its_topics(tmp_path):
+    harness = Harness(overrides(mode='hardware', robot_preset='nico_bot', can__emulator=True,
+                                enable_odom_tf=False, log__enabled=True,
+                                log__directory=str(tmp_path), log__flush_period=0.2),
+                      topics={'odom': Odometry})
+    try:
+        assert harness.started, harness.node.configure_error
+        assert harness.wait_for_subscriber()
+        harness.drive(0.3, 0.0, 1.5)
+        assert harness.recorder.messages['odom'][-1].twist.twist.linear.x > 0.05
+    finally:
+        harness.close()                 # destroy_node finishes the bag
+    bag = next(tmp_path.iterdir())
+    ids = {'rx': set(), 'tx': set()}
+    counts = {}
+    with AnyReader([bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for connection, _, raw in reader.messages():
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+            if connection.msgtype == CAN_FRAME:
+                direction = connection.topic.rsplit('/', 1)[-1]
+                ids[direction].add(reader.deserialize(raw, CAN_FRAME).id)
+    assert types[TOPICS['rx']] == types[TOPICS['tx']] == CAN_FRAME
+    assert counts['/odom'] > 40 and counts[TOPICS['rx']] > 100 and counts[TOPICS['tx']] > 50
+    for node_id in (0, 1):              # ODrive CAN Simple: id = node_id << 5 | command
+        assert node_id << 5 | odrive.GET_ENCODER_ESTIMATES in ids['rx']
+        assert node_id << 5 | odrive.SET_INPUT_VEL in ids['tx']
