@@ -115,7 +115,8 @@ def test_a_writer_that_falls_behind_drops_and_counts_without_blocking(tmp_path):
 def test_hardware_node_records_raw_can_with_its_topics(tmp_path):
     harness = Harness(overrides(mode='hardware', robot_preset='nico_bot', can__emulator=True,
                                 enable_odom_tf=False, log__enabled=True,
-                                log__directory=str(tmp_path), log__flush_period=0.2),
+                                log__directory=str(tmp_path), log__flush_period=0.2,
+                                log__topics=['odom', '~/can/*', '/cmd_vel']),
                       topics={'odom': Odometry})
     try:
         assert harness.started, harness.node.configure_error
@@ -134,6 +135,8 @@ def test_hardware_node_records_raw_can_with_its_topics(tmp_path):
             if connection.msgtype == CAN_FRAME:
                 direction = connection.topic.rsplit('/', 1)[-1]
                 ids[direction].add(reader.deserialize(raw, CAN_FRAME).id)
+    # log.topics: table names, patterns and resolved names select; nothing else is recorded
+    assert set(types) == {'/odom', '/cmd_vel', TOPICS['rx'], TOPICS['tx']}
     assert types[TOPICS['rx']] == types[TOPICS['tx']] == CAN_FRAME
     assert counts['/odom'] > 40 and counts[TOPICS['rx']] > 100 and counts[TOPICS['tx']] > 50
     for node_id in (0, 1):              # ODrive CAN Simple: id = node_id << 5 | command

@@ -144,6 +144,24 @@ def test_bag_holds_what_subscribers_received_and_services_control_it(tmp_path):
     assert parameters['log.flush_period'] == FLUSH_PERIOD and parameters['publish_rate'] == 50
 
 
+@pytest.mark.parametrize('name, value, expected', [
+    ('log.compression', 'gzip', "expected 'zstd', 'lz4' or 'none'"),
+    ('log.directory', ' ', 'expected a folder name'),
+    ('log.topics', ['odom', ''], 'expected a list of topic names'),
+    ('log.flush_period', 0.0, 'allowed range is [0.05, 60] s'),
+])
+def test_bad_log_parameters_are_refused_by_name(name, value, expected):
+    from ddmr_twin.errors import ConfigError
+    from ddmr_twin.ros.parameters import PARAMETERS, settings_from_values
+    values = {spec.name: spec.default for spec in PARAMETERS}
+    values.update({spec.name: float('nan') for spec in PARAMETERS if spec.default is None})
+    assert settings_from_values(values).log.topics == ('*',)
+    values[name] = value
+    with pytest.raises(ConfigError, match=name.replace('.', r'\.')) as error:
+        settings_from_values(values)
+    assert expected in str(error.value)
+
+
 def _node(tmp_path: Path, namespace: str, *extra: str, wrap: list | None = None):
     command = [*(wrap or []), sys.executable, '-m', 'ddmr_twin', 'node', '--ros-args',
                '-r', f'__ns:={namespace}', '-p', 'log.enabled:=true',
