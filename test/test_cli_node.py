@@ -127,7 +127,7 @@ def test_ctrl_c_under_load_stops_cleanly_every_time(tmp_path):
     params = tmp_path / 'ints.yaml'
     params.write_text('/**:\n  ros__parameters:\n    cmd_vel_timeout: 1\n    '
                       'publish_rate: 200\n')
-    for _ in range(2):      # 3 of 10 runs failed before: 2 runs catch it half the time
+    for _ in range(2):      # the old main() failed 6 of 8 such runs (200 Hz, both cores busy)
         process = node('--ros-args', '--params-file', str(params), '-p', 'physics_rate:=500')
         lines = []
         end = time.monotonic() + STARTUP_TIMEOUT
