@@ -127,7 +127,7 @@ def test_ctrl_c_stops_a_study_sweep_and_its_workers(tmp_path):
 
 
 @pytest.mark.parametrize('args', [['robots'], ['-h'], ['study', '-h'],
-                                  ['study', 'sensitivity', '-h']])
+                                  ['study', 'sensitivity', '-h'], ['node', '--help']])
 def test_closed_pipe_is_quiet(args, tmp_path):
     # item 10: `-h | head -3` and `robots | head -1` gave BrokenPipeError tracebacks
     process = subprocess.Popen([sys.executable, '-m', 'ddmr_twin', *args], cwd=tmp_path,
