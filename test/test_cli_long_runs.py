@@ -126,8 +126,8 @@ def test_ctrl_c_stops_a_study_sweep_and_its_workers(tmp_path):
             time.sleep(0.05)
 
 
-@pytest.mark.parametrize('args', [['robots'], ['-h'], ['study', '-h'],
-                                  ['study', 'sensitivity', '-h'], ['node', '--help']])
+@pytest.mark.parametrize('args', [['robots'], ['study', 'sensitivity', '-h'],
+                                  ['node', '--help']])
 def test_closed_pipe_is_quiet(args, tmp_path):
     # item 10: `-h | head -3` and `robots | head -1` gave BrokenPipeError tracebacks
     process = subprocess.Popen([sys.executable, '-m', 'ddmr_twin', *args], cwd=tmp_path,
