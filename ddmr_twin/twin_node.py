@@ -113,12 +113,17 @@ class PeriodicThread:
     thread-safe; the executor is left with cmd_vel and the services. The period is steady
     time divided by ``speed`` (the simulation's real-time factor when it is the clock); the
     callbacks read the node's clock, so a step over a clock that stood still has dt = 0.
+    An exception in ``callback`` does not end the thread: ``on_error(name, exception)`` is
+    told of the first and of every 100th after it, and the next period runs as usual.
     """
 
     def __init__(self, name: str, rate: float, callback: Callable[[], None],
-                 speed: float = 1.0) -> None:
+                 speed: float = 1.0, on_error: Callable | None = None) -> None:
+        self.name = name
         self.period = 1.0 / (rate * speed)
         self.callback = callback
+        self.on_error = on_error
+        self.errors = 0
         self._running = True
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
@@ -132,7 +137,12 @@ class PeriodicThread:
                 time.sleep(delay)
             if not self._running:
                 break
-            self.callback()
+            try:
+                self.callback()
+            except Exception as err:  # noqa: B902 - the loop must go on; reported below
+                self.errors += 1
+                if self.on_error is not None and self.errors % 100 == 1:
+                    self.on_error(self.name, err)
             next_time += period
             now = time.monotonic()
             if next_time <= now:
@@ -480,16 +490,21 @@ class TwinNode(LifecycleNode):
         speed = settings.real_time_factor if settings.publish_clock else 1.0
         self.recorder.activate()            # before the first message goes out
         self._threads = [
-            PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control, speed),
-            PeriodicThread('ddmr_twin_publish', settings.publish_rate, self._on_publish, speed),
+            PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control, speed,
+                           self._thread_failed),
+            PeriodicThread('ddmr_twin_publish', settings.publish_rate, self._on_publish, speed,
+                           self._thread_failed),
             # diagnostics on the steady clock: they go on when ROS time stands still
             PeriodicThread('ddmr_twin_diagnostics', settings.diagnostics_rate,
-                           self._on_diagnostics),
+                           self._on_diagnostics, on_error=self._thread_failed),
         ]
         self.get_logger().info(
             f'{settings.mode} mode, robot {self.robot.name}: physics {settings.physics_rate:g} '
             f'Hz, publishing {settings.publish_rate:g} Hz')
         return TransitionCallbackReturn.SUCCESS
+
+    def _thread_failed(self, name: str, err: Exception) -> None:
+        self.get_logger().error(f'{name}: {type(err).__name__}: {err} (the thread goes on)')
 
     def _stop_threads(self) -> None:
         threads, self._threads = self._threads, []

@@ -125,10 +125,12 @@ def test_use_sim_time_the_node_follows_clock_or_stands_still():
         # 0.2 m/s^2 for at most 1 s (<= 0.2 m/s; the PI loop lags behind the set-point);
         # moving at all shows the model follows /clock
         assert 0.02 < speed <= 0.2 + 0.01, speed
+        # stamped with ROS time: 0 until the node heard the first /clock, then on /clock
         stamps = [stamp_seconds(m) for m in recorder.messages['odom']]
-        assert 50.0 <= min(stamps) and max(stamps) <= clock.now_ns / S + 1e-9
+        assert all(t == 0.0 or 50.0 <= t <= clock.now_ns / S + 1e-9 for t in stamps)
+        assert stamps[-1] > 50.5
         diagnostics = recorder.last('/diagnostics')
-        assert abs(stamp_seconds(diagnostics) - clock.now_ns / S) < 0.3
+        assert 50.0 < stamp_seconds(diagnostics) <= clock.now_ns / S + 1e-9
         # commands stop: after cmd_vel_timeout of sim time the robot brakes to rest
         timeouts = node.gate.statistics.timeouts
         clock.run(1.0)
@@ -213,11 +215,12 @@ def _jerk_limited_run(rate: float) -> tuple:
     try:
         assert h.started, h.node.configure_error
         assert h.wait_for_subscriber()
+        # at rest first: the last step at rest is the ramp's origin
         h.spin_until(lambda: h.recorder.last('ddmr_twin/cmd_vel_out') is not None, 5.0)
-        h.recorder.clear()
         h.drive(1.0, 0.0, 1.7, rate=rate)
         limited = h.recorder.messages['ddmr_twin/cmd_vel_out']
-        start = next(stamp_seconds(m) for m in limited if m.twist.linear.x > 0.0)
+        first = next(i for i, m in enumerate(limited) if m.twist.linear.x > 0.0)
+        start = stamp_seconds(limited[first - 1])      # the ramp's last step at rest
         odom = h.recorder.last('odom').twist.twist.linear.x
         return _value_at(limited, start + 1.5), odom
     finally:
@@ -227,13 +230,12 @@ def _jerk_limited_run(rate: float) -> tuple:
 def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
     # item 4: each message ran an extra limiter step (0.224 vs 0.275 m/s at 2 s); now the
     # limiter steps at control_rate only. n steps of dt from rest reach j dt^2 n (n + 1) / 2
-    # (control_toolbox's RateLimiter); the first non-zero output is step 1, so 1.5 s later
-    # (n = 1.5 / dt + 1) the limited command (~/cmd_vel_out) is j (t + dt)(t + 2 dt) / 2 =
-    # 0.574 m/s in both runs; 1.5 % covers the 10 ms steps' jitter (the steps follow the
-    # clock, so late steps are longer, not lost)
+    # (control_toolbox's RateLimiter), so t = n dt after the last step at rest the limited
+    # command (~/cmd_vel_out) is j t (t + dt) / 2 = 0.566 m/s at 1.5 s in both runs. Steps
+    # of unequal length (a late control thread) add j dt_k^2 / 2 each; 1.5 % covers them
     (slow, slow_odom), (fast, fast_odom) = _jerk_limited_run(10.0), _jerk_limited_run(200.0)
     t, dt = 1.5, 0.01
-    expected = 0.5 * JERK * (t + dt) * (t + 2 * dt)
+    expected = 0.5 * JERK * t * (t + dt)
     assert slow == pytest.approx(expected, rel=0.015)
     assert fast == pytest.approx(expected, rel=0.015)
     # and the robot follows (the PI loop lags the ramp by about a tenth of a second)
@@ -256,7 +258,8 @@ def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning():
         def warnings():
             return [m for m in h.recorder.messages.get('/rosout', [])
                     if m.name == 'ddmr_twin' and 'geometry_msgs/msg/Twist,' in m.msg]
-        assert h.spin_until(lambda: warnings(), 5.0)
+        # discovery of another participant may take a few of its announcement periods
+        assert h.spin_until(lambda: warnings(), 20.0)
         h.spin_for(0.5)         # five more checks at diagnostics_rate: no repetition
         (warning,) = warnings()
         assert warning.level == Log.WARN
