@@ -29,15 +29,13 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from node_harness import Harness, overrides, stamp_seconds
 import pytest
-from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 S = 1_000_000_000
-TOPICS = {'odom': Odometry, '/diagnostics': DiagnosticArray, '/clock': Clock,
-          '/rosout': Log}
+TOPICS = {'odom': Odometry, '/diagnostics': DiagnosticArray, '/clock': Clock}
 JERK = 0.5              # [m/s^3] linear.x.max_jerk of the rate test
 BASE = {'robot_preset': 'nico_bot', 'diagnostics_rate': 10.0, 'publish_rate': 50.0}
 
@@ -242,13 +240,16 @@ def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
     assert 0.3 < slow_odom < 1.0 and 0.3 < fast_odom < 1.0
 
 
-def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning():
-    h = Harness(overrides(**BASE), topics={'/rosout': Log})
+def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning(capfd):
+    # the node's log as the user sees it (the console; /rosout depends on rclpy's process-wide
+    # logging state, which earlier in-process rclpy.init calls of a test session may change)
+    h = Harness(overrides(**BASE))
     # teleop_twist_keyboard in a process (DDS participant) of its own: one participant
     # cannot hold both types on one topic
     context = rclpy.Context()
     rclpy.init(context=context)
     teleop_node = rclpy.create_node('teleop_twist_keyboard', context=context)
+    log = []
     try:
         assert h.started, h.node.configure_error
         teleop = teleop_node.create_publisher(Twist, 'cmd_vel', 10)
@@ -256,16 +257,17 @@ def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning():
             teleop.publish(Twist())
 
         def warnings():
-            return [m for m in h.recorder.messages.get('/rosout', [])
-                    if m.name == 'ddmr_twin' and 'geometry_msgs/msg/Twist,' in m.msg]
+            log.append(capfd.readouterr().err)
+            return [line for line in ''.join(log).splitlines()
+                    if '[ddmr_twin]' in line and 'geometry_msgs/msg/Twist,' in line]
         # discovery of another participant may take a few of its announcement periods
         assert h.spin_until(lambda: warnings(), 20.0)
         h.spin_for(0.5)         # five more checks at diagnostics_rate: no repetition
         (warning,) = warnings()
-        assert warning.level == Log.WARN
-        assert 'geometry_msgs/msg/TwistStamped' in warning.msg
-        assert 'use_stamped_vel: false' in warning.msg
-        assert '/teleop_twist_keyboard' in warning.msg
+        assert warning.startswith('[WARN]')
+        assert 'geometry_msgs/msg/TwistStamped' in warning
+        assert 'use_stamped_vel: false' in warning
+        assert '/teleop_twist_keyboard' in warning
         assert h.node.gate.statistics.accepted == 0
     finally:
         teleop_node.destroy_node()
