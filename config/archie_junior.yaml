@@ -51,7 +51,7 @@
         load_passes: 2            # loads <-> accelerations fixed-point passes (docs/MODEL.md)
         allow_com_outside_support: false
     # ---- twin node parameters (table: README.md, "The twin node"; or `node --help`) ----
-    mode: sim                     # sim | hardware (CAN, a later issue)
+    mode: sim                     # sim | hardware (CAN motor controllers: can.*, README)
     physics_rate: 1000.0          # [Hz] forward model + PI wheel loops (Sec. 5.1: 1 ms)
     control_rate: 100.0           # [Hz] command limiter -> wheel set-points
     publish_rate: 50.0            # [Hz] odom, joint_states, force topics

@@ -58,10 +58,10 @@ class Rig:
 
     def __init__(self, settings=None, **emulator_options) -> None:
         self.channel = channel()
-        self.settings = settings or CanSettings(interface='virtual', channel=self.channel)
-        if settings is not None:
-            from dataclasses import replace
-            self.settings = replace(settings, interface='virtual', channel=self.channel)
+        # feedback_timeout 0.25 s: a loaded test machine can stall a thread for 0.1 s
+        from dataclasses import replace
+        self.settings = replace(settings or CanSettings(feedback_timeout=0.25),
+                                interface='virtual', channel=self.channel)
         self.emulator = CanEmulator(ROBOT, 'virtual', self.channel, self.settings,
                                     **emulator_options)
         self.emulator.start()
@@ -181,7 +181,7 @@ def test_feedback_timeout_zeroes_both_motors_and_recovers_by_itself(rig):
     r = rig()
     assert wait_for(r.armed, 2.0)
     r.run(3.0, 3.0, 0.3)
-    r.emulator.mute(0, 0.4)
+    r.emulator.mute(0, 0.6)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
     fault = r.drive.read().fault
     assert 'left motor (node 0): no encoder feedback' in fault
@@ -245,7 +245,7 @@ def test_controller_error_is_named_and_cleared_by_clear_fault(rig):
 
 
 def test_auto_rearm(rig):
-    r = rig(CanSettings(auto_rearm=True))
+    r = rig(CanSettings(auto_rearm=True, feedback_timeout=0.25))
     assert wait_for(r.armed, 2.0)
     r.emulator.inject_error(0)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
@@ -268,8 +268,9 @@ def test_stop_sends_zero_velocity_then_idle(rig):
 
 
 def test_firmware_05_and_the_dbc_controller_drive_too(rig):
-    for settings in (CanSettings(odrive_firmware='0.5'), CanSettings(
-            protocol='dbc', dbc=CanSettings().dbc.__class__(file='generic_motor_controller.dbc'))):
+    for settings in (CanSettings(odrive_firmware='0.5', feedback_timeout=0.25), CanSettings(
+            protocol='dbc', feedback_timeout=0.25,
+            dbc=CanSettings().dbc.__class__(file='generic_motor_controller.dbc'))):
         r = rig(settings)
         assert wait_for(r.armed, 2.0)
         r.run(-3.0, 3.0, 0.6)

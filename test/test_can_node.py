@@ -47,7 +47,9 @@ NETNS = os.environ.get('DDMR_TWIN_NETNS') == '1'
 # a multicast group of this test session (the private namespace isolates it anyway)
 GROUP = f'239.74.{os.getpid() % 250}.{os.getpid() // 250 % 250 + 1}'
 COMMON = {'mode': 'hardware', 'robot_preset': 'nico_bot', 'enable_odom_tf': False,
-          'diagnostics_rate': 5.0, 'publish_rate': 50.0}
+          'diagnostics_rate': 5.0, 'publish_rate': 50.0,
+          # a loaded test machine can stall a process for 0.1 s: no spurious timeouts
+          'can.feedback_timeout': 0.3}
 
 
 def statuses(harness) -> dict:
@@ -145,7 +147,7 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         assert status['CAN bus'].level == b'\x00', status['CAN bus'].message
 
         # feedback timeout: the left controller falls silent
-        emulator.tell('mute left 0.6')
+        emulator.tell('mute left 1.2')
         drive = wait_status(h, 'drive', lambda s: s.level == b'\x02', 2.0)
         assert 'left motor (node 0): no encoder feedback' in drive.message
         sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)

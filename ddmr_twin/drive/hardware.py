@@ -46,6 +46,7 @@ from __future__ import annotations
 
 from collections import Counter
 import math
+import sys
 import threading
 import time
 
@@ -53,8 +54,8 @@ from ddmr_twin.config import RobotParameters
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.control.filters import Histogram
 from ddmr_twin.drive.base import DriveInterface, LoopTiming, WheelStates
-from ddmr_twin.drive.can.codec import BUS, BusFeedback, CURRENT, CurrentFeedback, ENCODER, \
-    EncoderFeedback, MalformedFrame, STATUS, StatusFeedback, UnexpectedFrame
+from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, MalformedFrame, STATUS, \
+    UnexpectedFrame
 from ddmr_twin.drive.can.settings import CanSettings, create_codec
 from ddmr_twin.drive.can.units import motor_revolutions, TWO_PI, wheel_torque_from_current
 from ddmr_twin.errors import ConfigError, HardwareError
@@ -69,6 +70,7 @@ RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
 POLL_AFTER = 2.5               # control periods without a needed feedback: poll it (RTR)
 BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
 SIDES = ('left', 'right')
+GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
 
 
 class _Motor:
@@ -172,6 +174,8 @@ class CanDrive(DriveInterface):
                 motor.arming = 'activating' if self.codec.needs_activation else 'armed'
                 motor.arming_since = now
                 motor.activation_sent = -math.inf
+        if sys.getswitchinterval() > GIL_SWITCH_INTERVAL:
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL)    # the reader gets the GIL promptly
         self._running = True
         self._thread = threading.Thread(target=self._service_loop, name='ddmr_twin_can',
                                         daemon=True)
@@ -285,28 +289,25 @@ class CanDrive(DriveInterface):
 
     def _apply(self, feedback, stamp: float, now: float) -> None:
         motor = self._motors[feedback.side]
-        self.counters['feedback'] += 1
-        motor.counts[feedback.__class__.kind] += 1
-        if isinstance(feedback, EncoderFeedback):
+        kind = feedback.kind
+        motor.counts[kind] += 1
+        motor.received[kind] = now
+        if kind is ENCODER:
             motor.position = feedback.position
             motor.velocity = feedback.velocity
             if motor.origin is None:
                 motor.origin = feedback.position
             motor.stamp = stamp
-            motor.received[ENCODER] = now
-        elif isinstance(feedback, CurrentFeedback):
+        elif kind is CURRENT:
             motor.current = feedback.current
-            motor.received[CURRENT] = now
-        elif isinstance(feedback, StatusFeedback):
+        elif kind is STATUS:
             motor.state = feedback.state
             motor.running = feedback.running
             motor.errors = feedback.errors
             motor.error_code = feedback.error_code
-            motor.received[STATUS] = now
-        elif isinstance(feedback, BusFeedback):
+        elif kind is BUS:
             motor.voltage = feedback.voltage
             motor.bus_current = feedback.current
-            motor.received[BUS] = now
 
     # set-points ------------------------------------------------------------------------
     def _targets(self) -> tuple:
@@ -469,8 +470,14 @@ class CanDrive(DriveInterface):
         """Report the bus and each motor as StatusReport objects (the node appends them)."""
         now = time.monotonic()
         transport = self.transport
-        counts = Counter(transport.rx_counts)
-        counters = Counter(self.counters) + Counter(transport.counters)
+        counts, counters = Counter(), Counter()
+        for _ in range(5):          # the reader may add an id while this copies
+            try:
+                counts = Counter(transport.rx_counts)
+                counters = Counter(self.counters) + Counter(transport.counters)
+                break
+            except RuntimeError:
+                continue
         elapsed = None if self._report_time is None else now - self._report_time
         window_counts = counts - self._report_counts
         window = counters - self._report_counters
@@ -482,6 +489,7 @@ class CanDrive(DriveInterface):
             ('interface', self.interface), ('channel', str(self.channel)),
             ('protocol', self.codec.name), ('frames_per_s_by_id', rates or '-'),
             ('rx_frames', str(sum(counts.values()))), ('tx_frames', str(counters['tx_frames'])),
+            ('rx_by_id', ' '.join(f'0x{aid:x}:{n}' for aid, n in sorted(counts.items()))),
             ('malformed', str(counters['malformed'])), ('unexpected', str(counters['unexpected'])),
             ('dropped', str(counters['malformed'] + counters['unexpected']
                             + counters['handler_errors'])),

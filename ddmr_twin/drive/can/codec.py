@@ -23,6 +23,10 @@ Units at this interface are the motor controller's: motor revolutions, revolutio
 second, amperes, volts. The drive converts to wheel angles with the gear ratio and the
 mounting direction.
 
+The feedback objects are slotted dataclasses, not frozen ones (several thousand are made per
+second on the reader thread, and a frozen dataclass is three times slower to build): treat
+them as read-only values.
+
 ``decode`` returns ``None`` for a frame that is not feedback (a command frame of this or
 another host, an RTR request; on a shared bus they are normal) and raises
 :class:`MalformedFrame` for a frame that claims to be feedback but cannot be (wrong length,
@@ -52,7 +56,7 @@ class UnexpectedFrame(HardwareError):
     """A frame from a controller's id range with an id this protocol does not expect."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class EncoderFeedback:
     """Encoder estimate of one motor."""
 
@@ -62,7 +66,7 @@ class EncoderFeedback:
     velocity: float             # [rev/s]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class CurrentFeedback:
     """Torque-producing (q-axis) motor current."""
 
@@ -72,7 +76,7 @@ class CurrentFeedback:
     setpoint: float = float('nan')  # Iq set-point [A] (NaN: not reported)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StatusFeedback:
     """State and errors of one controller (ODrive heartbeat, a DBC status signal)."""
 
@@ -84,7 +88,7 @@ class StatusFeedback:
     error_code: int = 0         # the raw error bits / code
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class BusFeedback:
     """DC bus of one controller."""
 

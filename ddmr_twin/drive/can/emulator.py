@@ -46,6 +46,7 @@ the same as lines on stdin (``truth``, ``mute left 0.5``, ``garbage``, ``error r
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 import json
 import math
 import random
@@ -129,6 +130,7 @@ class CanEmulator:
         self._thread = None
         self._running = False
         self.frames_sent = 0
+        self.sent_by_id = Counter()     # arbitration id -> frames sent
         self.commands_received = 0
         self.send_errors = 0
 
@@ -220,13 +222,15 @@ class CanEmulator:
                 'forward_speed': truth.forward_speed, 'yaw_rate': truth.yaw_rate,
                 'wheel_angles': list(states.position), 'wheel_speeds': list(states.velocity),
                 'wheel_torques': list(states.effort), 'axes': axes,
-                'frames_sent': self.frames_sent, 'commands_received': self.commands_received}
+                'frames_sent': self.frames_sent, 'commands_received': self.commands_received,
+                'sent_by_id': {f'0x{k:x}': n for k, n in sorted(self.sent_by_id.items())}}
 
     # the loop ---------------------------------------------------------------------------
     def _send(self, message) -> None:
         try:
             self.bus.send(message, timeout=0.0)
             self.frames_sent += 1
+            self.sent_by_id[message.arbitration_id] += 1
         except can.CanError:
             self.send_errors += 1
 
@@ -307,7 +311,9 @@ class CanEmulator:
         axis.input_velocity = velocity if axis.enabled else 0.0
 
     def _loop(self) -> None:
-        period = TICKS_PER_WAKEUP / self.physics_rate
+        # wake every two physics ticks, or every tick when a feedback rate needs it
+        ticks = 1 if max(self.rates.values()) > 0.5 * self.physics_rate else TICKS_PER_WAKEUP
+        period = ticks / self.physics_rate
         next_time = time.monotonic() + period
         due = {kind: next_time for kind in self.rates}
         while self._running:
@@ -324,7 +330,7 @@ class CanEmulator:
                     speed = axis.input_velocity * 2.0 * math.pi / self.robot.motor.gear_ratio
                     setpoints.append(self.directions[side] * speed if active else 0.0)
                 self._sim.set_wheel_velocities(*setpoints)
-                self._sim.advance(TICKS_PER_WAKEUP)
+                self._sim.advance(ticks)
                 frames = self._feedback(now, due)
             for frame in frames:
                 self._send(frame)

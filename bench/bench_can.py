@@ -1,0 +1,254 @@
+# Copyright 2026 ddmr_twin developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark of hardware mode: feedback decoding rate, CPU share, cmd_vel-to-frame latency.
+
+In a private network namespace (``tools/in-private-netns python bench/bench_can.py``) the
+robot is ``python -m ddmr_twin can-emulator`` in its own process on ``udp_multicast``,
+sending encoder estimates and Iq at 1 kHz per motor (4,000 feedback frames/s, plus the
+heartbeats), and the twin node runs in hardware mode as a subprocess, driven by 50 Hz
+``TwistStamped`` commands from this script. Reported:
+
+* feedback frames decoded per second by the node and lost frames (the emulator's count per
+  id against the node's, over the whole run), target >= 4,000/s without loss;
+* CPU share of one core of the node process over the window, target <= 25 %;
+* cmd_vel-to-command-frame latency p50 / p99 (the command's stamp to the Set_Input_Vel
+  frame leaving the drive), target p99 <= one control period (10 ms);
+
+against a baseline measured in the same run: a bare python-can receiver process on the
+same bus (``bus.recv`` in a loop, counting), i.e. what python-can itself costs per frame.
+
+Outside a private namespace udp_multicast is not used (its frames could leave the
+machine): the emulator and a CanDrive then share one process on the ``virtual`` bus, and
+the CPU figures are those of the drive's reader thread, against a bare ``recv`` thread.
+
+    python bench/bench_can.py [--duration 20]
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import threading
+import time
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(40 + os.getpid() % 20))
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO),
+                                                         os.environ.get('PYTHONPATH')]))
+sys.path.insert(0, str(REPO))
+CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
+FEEDBACK_IDS = ('0x9', '0x14', '0x29', '0x34')     # encoder and Iq of nodes 0 and 1
+RATE = 1000.0                   # [Hz] per motor and frame type
+
+
+def cpu_seconds(pid: int, tid: int | None = None) -> float:
+    """Return utime + stime [s] of a process (or one of its threads)."""
+    path = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
+    with open(path) as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def bare_receiver(group: str, seconds: float) -> None:
+    """Child: count the feedback frames on the bus for ``seconds`` and print the count."""
+    import can
+    bus = can.Bus(interface='udp_multicast', channel=group, ignore_config=True)
+    feedback = {int(k, 16) for k in FEEDBACK_IDS}
+    count = 0
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        message = bus.recv(0.05)
+        if message is not None and message.arbitration_id in feedback:
+            count += 1
+    bus.shutdown()
+    print(count)
+
+
+def values_of(status) -> dict:
+    return {v.key: v.value for v in status.values}
+
+
+def by_id(text: str) -> dict:
+    return {k: int(v) for k, v in (item.split(':') for item in text.split())}
+
+
+def netns_run(duration: float) -> None:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped
+    group = f'239.74.{os.getpid() % 250}.200'
+    env = dict(os.environ)
+    emulator = subprocess.Popen(
+        [sys.executable, '-m', 'ddmr_twin', 'can-emulator', '--robot', 'nico_bot',
+         '--interface', 'udp_multicast', '--channel', group, '--encoder-rate', str(RATE),
+         '--iq-rate', str(RATE), '--watchdog-timeout', '2'], cwd=REPO, env=env,
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert json.loads(emulator.stdout.readline())['ready']
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'ddmr_twin', 'node', '--ros-args', '--params-file',
+         str(REPO / 'config' / 'nico_bot.yaml'), '-p', 'mode:=hardware',
+         '-p', 'can.interface:=udp_multicast', '-p', f'can.channel:={group}',
+         '-p', 'enable_odom_tf:=false'], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    client = rclpy.create_node('bench_can_driver')
+    publisher = client.create_publisher(TwistStamped, 'cmd_vel', 10)
+    last = {}
+
+    def on_diagnostics(message):
+        for status in message.status:
+            last[status.name.split(': ', 1)[-1]] = status
+
+    client.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        next_send = time.monotonic()
+        while time.monotonic() < end:
+            if time.monotonic() >= next_send:
+                message = TwistStamped()
+                message.header.stamp = client.get_clock().now().to_msg()
+                message.twist.linear.x = 0.3 if int(time.monotonic() * 2) % 2 else 0.1
+                publisher.publish(message)
+                next_send += 0.02
+            rclpy.spin_once(client, timeout_sec=0.005)
+
+    def ask(command):
+        emulator.stdin.write(command + '\n')
+        emulator.stdin.flush()
+        return json.loads(emulator.stdout.readline())
+
+    try:
+        start = time.monotonic()
+        while 'left motor' not in last or last['left motor'].level != b'\x00':
+            spin(0.2)
+            if time.monotonic() - start > 60 or node.poll() is not None:
+                raise SystemExit(f'the node did not come up: {node.stderr.read()}')
+        spin(2.0)                                       # warm-up
+        baseline = subprocess.Popen([sys.executable, __file__, '--bare-receiver', group,
+                                     str(duration)], env=env, stdout=subprocess.PIPE,
+                                    text=True)
+        time.sleep(0.5)
+        cpu0, wall0, base0 = cpu_seconds(node.pid), time.monotonic(), cpu_seconds(baseline.pid)
+        spin(duration - 1.0)
+        cpu1, wall1, base1 = cpu_seconds(node.pid), time.monotonic(), cpu_seconds(baseline.pid)
+        bare_frames = int(baseline.communicate(timeout=30)[0])
+        emulator.stdin.write(f'mute both {duration + 30}\n')    # stop feedback: let the
+        emulator.stdin.flush()                                  # counts settle
+        spin(2.5)
+        sent = ask('truth')['sent_by_id']
+        received = by_id(values_of(last['CAN bus'])['rx_by_id'])
+        loop = values_of(last['loop timing'])
+    finally:
+        node.terminate()
+        node.wait(timeout=20)
+        emulator.stdin.write('quit\n')
+        emulator.stdin.flush()
+        emulator.wait(timeout=20)
+        client.destroy_node()
+        rclpy.try_shutdown()
+    window = wall1 - wall0
+    sent_feedback = sum(sent.get(k, 0) for k in FEEDBACK_IDS)
+    got_feedback = sum(received.get(k, 0) for k in FEEDBACK_IDS)
+    run = sent_feedback / (RATE * 4.0)
+    node_cpu = (cpu1 - cpu0) / window
+    base_cpu = (base1 - base0) / window
+    bare_expected = 4.0 * RATE * duration
+    print(f'feedback: emulator sent {sent_feedback} encoder+Iq frames in ~{run:.0f} s '
+          f'({sent_feedback / run:.0f}/s); the node decoded {got_feedback}, lost '
+          f'{sent_feedback - got_feedback} ({100 * (1 - got_feedback / sent_feedback):.1f} %); '
+          f'the bare receiver lost {100 * (1 - bare_frames / bare_expected):.1f} % in its '
+          f'{duration:g} s (target >= 4000/s, no loss)')
+    print(f'CPU of one core: node process {100 * node_cpu:.1f} % (target <= 25 %), bare '
+          f'python-can receiver {100 * base_cpu:.1f} %, ratio '
+          f'{node_cpu / max(base_cpu, 1e-9):.2f}x')
+    p99 = float(loop['cmd_to_setpoint_p99'])
+    print(f'cmd_vel -> Set_Input_Vel frame: p50 {1e3 * float(loop["cmd_to_setpoint_p50"]):.2f}'
+          f' ms, p99 {1e3 * p99:.2f} ms = {p99 / 0.01:.2f} control periods (target <= 1)')
+
+
+def virtual_run(duration: float) -> None:
+    import can
+    from ddmr_twin.config import load_robot
+    from ddmr_twin.drive.can.emulator import CanEmulator
+    from ddmr_twin.drive.can.settings import CanSettings
+    from ddmr_twin.drive.hardware import CanDrive
+    print('not in a private network namespace: emulator and drive share one process on '
+          "python-can's virtual bus (run under tools/in-private-netns for udp_multicast and "
+          'the node process)')
+    robot = load_robot('nico_bot')
+    settings = CanSettings(interface='virtual', channel='bench_can')
+    emulator = CanEmulator(robot, 'virtual', 'bench_can', settings, encoder_rate=RATE,
+                           iq_rate=RATE, watchdog_timeout=2.0)
+    emulator.start()
+    drive = CanDrive(robot, settings)
+    drive.open()
+    drive.start()
+    bare = can.Bus(interface='virtual', channel='bench_can', ignore_config=True)
+    bare_count = [0, True]
+
+    def bare_loop():
+        bare_count.append(threading.get_native_id())
+        while bare_count[1]:
+            if bare.recv(0.05) is not None:
+                bare_count[0] += 1
+
+    thread = threading.Thread(target=bare_loop, daemon=True)
+    thread.start()
+    time.sleep(1.0)
+    reader = drive.transport._thread.native_id
+    pid = os.getpid()
+    c0, b0, w0 = cpu_seconds(pid, reader), cpu_seconds(pid, bare_count[2]), time.monotonic()
+    end = time.monotonic() + duration
+    while time.monotonic() < end:
+        drive.set_wheel_velocities(2.0, 2.0, time.time_ns())
+        time.sleep(0.01)
+    c1, b1, w1 = cpu_seconds(pid, reader), cpu_seconds(pid, bare_count[2]), time.monotonic()
+    emulator.mute(None, 60.0)
+    time.sleep(0.5)
+    sent = sum(emulator.sent_by_id[int(k, 16)] for k in FEEDBACK_IDS)
+    got = sum(drive.transport.rx_counts[int(k, 16)] for k in FEEDBACK_IDS)
+    bare_count[1] = False
+    drive.close()
+    emulator.stop()
+    bare.shutdown()
+    window = w1 - w0
+    print(f'feedback: sent {sent}, decoded {got}, lost {sent - got}; reader thread '
+          f'{100 * (c1 - c0) / window:.1f} % of a core, bare recv thread '
+          f'{100 * (b1 - b0) / window:.1f} %, ratio {(c1 - c0) / max(b1 - b0, 1e-9):.2f}x')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--duration', type=float, default=20.0, help='window [s]')
+    parser.add_argument('--bare-receiver', nargs=2, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.bare_receiver:
+        bare_receiver(args.bare_receiver[0], float(args.bare_receiver[1]))
+        return 0
+    if os.environ.get('DDMR_TWIN_NETNS') == '1':
+        netns_run(args.duration)
+    else:
+        virtual_run(args.duration)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
