@@ -19,7 +19,9 @@ Target: 4 parameters from a 5-minute recording at 50 Hz in <= 10 s wall with ``i
 and <= 60 s with ``forward``, on the 2-core development machine. Each figure is the wall
 time of the command as a user runs it (a fresh interpreter: imports, reading the bag,
 preparing, fitting, writing the YAML). Scaling: the same fit on 1, 2.5 and 5 minutes of the
-recording, and 1, 2 and 4 parameters; several bags with ``--workers 1`` and ``2``. The
+recording, and 1, 2 and 4 parameters; ``forward`` with the default workers (min(2, CPUs),
+sharing the shooting windows) and with ``--workers 1``; several bags with ``--workers 1``
+and ``2``. The
 baseline, measured in the same run, is ``replay`` of the 5-minute bag (read it, run the
 node's estimation chain once): the ratios say how many "passes over the bag" a fit costs.
 
@@ -80,10 +82,12 @@ def run(*args) -> tuple:
     return elapsed, json.loads(out.stdout.splitlines()[-1])
 
 
-def calibrate(bags, keys, method, out: Path, workers=1) -> tuple:
+def calibrate(bags, keys, method, out: Path, workers=None) -> tuple:
+    """Wall time and JSON of ``calibrate`` (``workers`` None: the command's default)."""
     bags = bags if isinstance(bags, list) else [bags]
+    extra = [] if workers is None else ['--workers', workers]
     return run('calibrate', *bags, '--robot', 'nico_bot', '--fit', ','.join(keys),
-               '--method', method, '--out', out, '--workers', workers, '--json')
+               '--method', method, '--out', out, '--json', *extra)
 
 
 def main() -> int:
@@ -110,6 +114,8 @@ def main() -> int:
             figures[f'{method}_errors_percent'] = {
                 p['key']: 100.0 * (p['fitted'] / TRUTH[p['key']] - 1.0)
                 for p in result['parameters']}
+        figures['forward_4_params_workers_1_s'], _ = calibrate(
+            bags['full'], KEYS, 'forward', out, 1)
         if not args.quick:
             for name in ('first_1min', 'first_2_5min'):
                 figures[f'inverse_4_params_{name}_s'], _ = calibrate(bags[name], KEYS,
@@ -143,6 +149,9 @@ def main() -> int:
               f'{figures[f"{method}_evaluations"]} evaluations, {elapsed / base:.1f} x '
               f'replay)')
         print(f'           errors against the truth: {errors}')
+    single = figures['forward_4_params_workers_1_s']
+    print(f'  forward  4 parameters, --workers 1     {single:7.2f} s   (the default above: '
+          'min(2, CPUs) workers share the shooting windows)')
     if not args.quick:
         for method in ('inverse', 'forward'):
             t1 = figures[f'{method}_4_params_first_1min_s']

@@ -302,3 +302,17 @@ def test_workers_split_the_bags_and_give_the_same_fit(tmp_path, run_cli):
                 for w in (1, 2))
     assert [p.fitted for p in one.parameters] == [p.fitted for p in two.parameters]
     assert one.rms_after == two.rms_after
+
+
+def test_coarse_sampling_of_the_thesis_still_calibrates():
+    # Sec. 4.3.1.1: speeds and currents sampled every 50 ms gave spiky inverse torques; the
+    # smoothed derivatives still recover the rolling resistances and the yaw inertia
+    nominal = load_robot(NOMINAL)
+    truth = nominal.replace(**TRUTH)
+    commands = syn.command_series(syn.mixed_profile(seed=8, duration=60.0))
+    d = syn.synthesize(truth, commands, sample_rate=20.0, velocity_noise=VELOCITY_NOISE,
+                       effort_noise=EFFORT_NOISE, seed=108)
+    dataset = fit.prepare(d.log, nominal)
+    assert dataset.dt == pytest.approx(0.05)
+    result = fit.calibrate([dataset], nominal, list(TRUTH))
+    check_recovered(result.parameters, TRUTH)

@@ -787,8 +787,13 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
                                 'determine a combination of them, not each')
     robot_fit, scales = apply(robot, parameters, values)
     before = problem.per_dataset(u0)
+    rms_before, rms_after = _rms(before), _rms(per)
+    if rms_after > 0.8 * rms_before:
+        warnings.append(f'the RMS residual fell only from {rms_before:.4g} to {rms_after:.4g}: '
+                        'the initial values were right already, or these parameters do not '
+                        'explain the mismatch (do others differ, or the slope and heading?)')
     return CalibrationResult(
-        options.method, unit, tuple(rows), _rms(before), _rms(per),
+        options.method, unit, tuple(rows), rms_before, rms_after,
         _rms_wheels(before), _rms_wheels(per), int(sum(p.shape[0] for p in per)),
         correlation, tuple(warnings), problem.evaluations, robot_fit, scales)
 
