@@ -281,3 +281,17 @@ def test_firmware_05_and_the_dbc_controller_drive_too(rig):
             assert states.position[side] == pytest.approx(truth['wheel_angles'][side],
                                                           abs=0.08)
         assert states.velocity[0] == pytest.approx(-3.0, abs=0.3)
+
+
+def test_in_drive_emulator_runs_the_true_robot_file():
+    drive = CanDrive(ROBOT, CanSettings(emulator=True, emulator_robot='archie_junior',
+                                        feedback_timeout=0.25))
+    drive.open()
+    try:
+        assert drive.interface == 'virtual'
+        assert drive.emulator.robot.name == 'archie_junior' and drive.robot.name == 'nico_bot'
+        drive.start()
+        assert wait_for(lambda: all(m.arming == 'armed' for m in drive._motors), 2.0)
+    finally:
+        drive.close()
+    assert drive.emulator is None           # stopped with the drive
