@@ -48,10 +48,17 @@ from typing import Callable, Iterable, NoReturn, Sequence
 
 # a value, not an option: -1, -.5, -1e-3, -100,-100, -inf, -nan
 _NEGATIVE_VALUE = re.compile(r'^-(\d|\.\d|inf|nan)', re.IGNORECASE)
+_NEGATIVE_NUMBER = re.compile(r'^-(\d|\.\d|inf$|nan$)', re.IGNORECASE)
 
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with one ``error:`` line (exit 2) and negative values after a space."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse takes '-1e-3' or '-100,-100' for an option unless it looks like a negative
+        # number to it; this also covers several values of an nargs='+' option
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str) -> NoReturn:
         """Print ``error: MESSAGE`` and one hint line to stderr; exit with status 2."""

@@ -44,6 +44,14 @@ def test_values_parse(argv, expected):
         assert args[key] == value
 
 
+def test_several_negative_values_of_one_option():
+    p = a.ArgumentParser(prog='prog')
+    p.add_argument('--values', nargs='+', action='extend', type=a.number_list('m'))
+    p.add_argument('--torques', type=a.pair('N m'))
+    args = p.parse_args(['--values', '-1e-3', '-2e-3,-4', '--torques', '-1,-2'])
+    assert args.values == [[-1e-3], [-2e-3, -4.0]] and args.torques == (-1.0, -2.0)
+
+
 def test_negative_zero_is_plain_zero():
     args = parser().parse_args(['--torques', '-0,-0.0'])
     assert str(args.torques) == '(0.0, 0.0)'
