@@ -184,3 +184,33 @@ def test_calibration_never_imports_rclpy():
                          cwd=ROOT, timeout=120)
     assert out.stdout.strip() == '[]', out.stderr
     assert math.isfinite(1.0)
+
+
+def test_fast_joint_state_decoder_matches_the_generic_one(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from ddmr_twin.calibration.bag import decode_joint_state
+    names = ('wheel_left_joint', 'x_joint_long_name', 'wheel_right_joint')
+    bag, _ = write_bag(tmp_path, 'fast', n=30, names=names)
+    writer = BagWriter(tmp_path, 'empty_arrays')
+    writer.write('/joint_states', JOINT_STATE, joint_state(START + 5, ['a'], [], [], []),
+                 START + 5)
+    writer.close()
+    count = 0
+    for path in (next(bag.glob('*.mcap')), next((tmp_path / 'empty_arrays').glob('*.mcap'))):
+        with open(path, 'rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for schema, _, message, generic in reader.iter_decoded_messages(
+                    topics=['/joint_states']):
+                fast = decode_joint_state(message.data)
+                assert fast is not None
+                assert (fast.header.stamp.sec, fast.header.stamp.nanosec) == \
+                    (generic.header.stamp.sec, generic.header.stamp.nanosec)
+                assert fast.header.frame_id == generic.header.frame_id
+                assert list(fast.name) == list(generic.name)
+                for field in ('position', 'velocity', 'effort'):
+                    assert_array_equal(np.asarray(getattr(fast, field)),
+                                       np.asarray(getattr(generic, field), dtype=float))
+                count += 1
+    assert count == 31
+    assert decode_joint_state(b'\x01\x00\x00\x00' + bytes(20)) is None     # big endian

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import math
 import os
 from pathlib import Path
+import struct
 from typing import Callable, Iterable, Iterator
 
 from ddmr_twin.errors import LogError
@@ -102,13 +103,82 @@ def bag_files(path: str | os.PathLike) -> list:
     return files
 
 
+class _Stamp:
+    __slots__ = ('sec', 'nanosec')
+
+
+class _Header:
+    __slots__ = ('stamp', 'frame_id')
+
+
+class _JointState:
+    """A decoded sensor_msgs/msg/JointState (the fields the calibration reads)."""
+
+    __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
+
+
+_STAMP = struct.Struct('<iI')
+_UINT32 = struct.Struct('<I')
+
+
+def decode_joint_state(data: bytes):
+    """
+    Decode a CDR (little-endian XCDR1) sensor_msgs/msg/JointState directly; None otherwise.
+
+    The generic mcap_ros2 decoder walks the schema field by field in Python; this reads the
+    fixed layout (header, name[], position[], velocity[], effort[]) with struct and numpy,
+    about ten times faster. The tests compare both.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] != 1:
+        return None
+    buf = memoryview(data)[4:]
+    sec, nanosec = _STAMP.unpack_from(buf, 0)
+    length = _UINT32.unpack_from(buf, 8)[0]
+    frame_id = bytes(buf[12:12 + max(length - 1, 0)]).decode('utf-8', 'replace')
+    pos = 12 + length
+    pos = (pos + 3) & ~3
+    count = _UINT32.unpack_from(buf, pos)[0]
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos = (pos + 3) & ~3
+        length = _UINT32.unpack_from(buf, pos)[0]
+        text = bytes(buf[pos + 4:pos + 4 + max(length - 1, 0)])
+        names.append(text.decode('utf-8', 'replace'))
+        pos += 4 + length
+    arrays = []
+    for _ in range(3):
+        pos = (pos + 3) & ~3
+        count = _UINT32.unpack_from(buf, pos)[0]
+        pos += 4
+        if count:
+            pos = (pos + 7) & ~7
+            arrays.append(np.frombuffer(buf, '<f8', count, pos))
+            pos += 8 * count
+        else:
+            arrays.append(np.empty(0))
+    if pos > len(buf):
+        return None
+    message = _JointState()
+    message.header = _Header()
+    message.header.stamp = _Stamp()
+    message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
+    message.header.frame_id = frame_id
+    message.name = names
+    message.position, message.velocity, message.effort = arrays
+    return message
+
+
 def iter_messages(path: str | os.PathLike,
                   topics: Iterable[str] | Callable[[str, str], bool] | None = None,
-                  contents: BagContents | None = None) -> Iterator[BagMessage]:
+                  contents: BagContents | None = None,
+                  fast_decoders: dict | None = None) -> Iterator[BagMessage]:
     """
     Decode the messages of ``topics`` (all when None) in file order.
 
     ``topics`` is a collection of topic names or a predicate ``(topic, type_name) -> bool``.
+    ``fast_decoders`` maps a type name to a function ``bytes -> message or None`` tried
+    before the generic decoder (None from it: the generic decoder decodes).
 
     Damaged or truncated files are read up to the damage; ``contents.warnings`` says so.
     """
@@ -148,6 +218,9 @@ def iter_messages(path: str | os.PathLike,
                             decoder = factory.decoder_for(channel.message_encoding, schema)
                             if decoder is None:
                                 continue
+                            fast = (fast_decoders or {}).get(type_name)
+                            if fast is not None and channel.message_encoding == 'cdr':
+                                decoder = _with_fallback(fast, decoder)
                             decoders[channel.id] = decoder
                         yield BagMessage(channel.topic, type_name, record.log_time,
                                          decoder(record.data))
@@ -167,6 +240,16 @@ def iter_messages(path: str | os.PathLike,
             contents.warnings.append(
                 f'{file.name}: damaged or truncated ({type(err).__name__}: {err}); read '
                 f'{count} messages of the selected topics up to the damage')
+
+
+def _with_fallback(fast, generic):
+    def decode(data):
+        try:
+            message = fast(data)
+        except (struct.error, ValueError, IndexError):
+            message = None
+        return message if message is not None else generic(data)
+    return decode
 
 
 def _stamp_ns(message, log_time_ns: int) -> int:
@@ -344,7 +427,8 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
             type_name == CURRENT_TYPE and name.endswith(CURRENT_TOPIC_SUFFIX)) or (
             type_name == CAN_FRAME_TYPE and name.endswith(CAN_RX_SUFFIX))
 
-    for item in iter_messages(path, selected, contents):
+    for item in iter_messages(path, selected, contents,
+                              fast_decoders={JOINT_STATE_TYPE: decode_joint_state}):
         messages.setdefault(item.topic, []).append(item)
     if not contents.message_count:
         raise LogError(f'{source}: the bag holds no messages'
@@ -435,6 +519,7 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
                     tuple(warnings), dict(contents.metadata))
 
 
-__all__ = ['BagContents', 'BagMessage', 'bag_files', 'can_currents', 'DEFAULT_JOINTS',
+__all__ = ['BagContents', 'BagMessage', 'bag_files', 'can_currents', 'decode_joint_state',
+           'DEFAULT_JOINTS',
            'DEFAULT_TOPIC', 'DriveLog', 'iter_messages', 'list_topics', 'read_drive_log',
            'recording_robot']

@@ -38,10 +38,12 @@ reduction. Two methods:
     (multiple shooting: the forward model has unstable modes while the casters' scrub
     forces saturate, docs/MODEL.md, so long open-loop runs drift).
 
-The 95 % intervals come from the Jacobian at the solution (Gauss-Newton covariance with
-the robust loss's weights), widened by the residuals' integrated autocorrelation time
-(smoothed residuals are not independent sample to sample). Parameters the data cannot
-move are reported (yaw inertia from straight driving), as are strongly correlated pairs.
+The 95 % intervals come from the Jacobian at the solution: a cluster-robust (sandwich)
+covariance over blocks of a few seconds with the robust loss's weights, and Student's t
+for the number of blocks (smoothed residuals are not independent sample to sample). They
+describe the noise, not model error. Parameters the data cannot move are reported (yaw
+inertia from straight driving), as are poorly identified ones and strongly correlated
+pairs.
 
 Fitted keys are the robot file's dotted keys under ``robot`` (``body.yaw_inertia``), any
 numeric one, bounded by its valid range, plus the synthetic per-wheel keys
@@ -707,7 +709,6 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
         return problem(full(ua)) / sigma
 
     ua = u0[index]
-    passes = []
     for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
         sigma = sigma0
         solution = least_squares(scaled, ua, bounds=(low[index], high[index]),
@@ -715,7 +716,6 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
                                  x_scale=1.0, max_nfev=options.max_evaluations,
                                  method='trf', ftol=options.tolerance,
                                  xtol=options.tolerance, gtol=options.tolerance)
-        passes.append(solution.nfev)
         ua = solution.x
         r = problem(full(ua))
         sigma0 = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
