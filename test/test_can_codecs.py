@@ -35,15 +35,32 @@ def frame(arbitration_id, data, **kw):
     return can.Message(arbitration_id=arbitration_id, is_extended_id=False, data=data, **kw)
 
 
-def test_codecs_and_transport_import_neither_ros_nor_the_model():
-    code = ('import sys\n'
-            'import ddmr_twin.drive.can.odrive, ddmr_twin.drive.can.dbc\n'
-            'import ddmr_twin.drive.can.transport, ddmr_twin.drive.can.settings\n'
-            'bad = [m for m in sys.modules if m == "rclpy" or m.startswith("ddmr_twin.model")]\n'
-            'print(bad)\n')
+def imported_modules(statement):
+    """Return the ddmr_twin / rclpy / python-can modules ``statement`` loads in a fresh process."""
+    code = (f'import sys\n{statement}\n'
+            'print(" ".join(m for m in sys.modules if m == "rclpy" or m == "can"'
+            ' or m.startswith(("ddmr_twin.", "can."))))\n')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             check=True)
-    assert result.stdout.strip() == '[]'
+    return set(result.stdout.split())
+
+
+def test_codecs_and_transport_import_neither_ros_nor_the_model():
+    loaded = imported_modules('import ddmr_twin.drive.can.odrive, ddmr_twin.drive.can.dbc\n'
+                              'import ddmr_twin.drive.can.transport, ddmr_twin.drive.can.settings')
+    assert 'can' in loaded          # the check sees what was imported
+    assert not {m for m in loaded if m == 'rclpy' or m.startswith('ddmr_twin.model')}
+
+
+def test_hardware_drive_imports_no_model_and_sim_drive_no_python_can():
+    # STYLE's layering: the CAN backend never imports the model's integrator (nor ROS);
+    # sim mode never imports python-can
+    hardware = imported_modules('import ddmr_twin.drive.hardware')
+    assert 'ddmr_twin.drive.hardware' in hardware and 'ddmr_twin.control.diagnostics' in hardware
+    assert not {m for m in hardware if m == 'rclpy' or m.startswith('ddmr_twin.model')}, hardware
+    sim = imported_modules('import ddmr_twin.drive.sim')
+    assert 'ddmr_twin.model.forward' in sim     # the sim drive does load the model
+    assert not {m for m in sim if m == 'can' or m.startswith('can.')}, sim
 
 
 # ODrive 0.6: ids and byte layouts of can_simple_messages.hpp ---------------------------------
