@@ -65,7 +65,7 @@ from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
-from ddmr_twin.ros.hardware import clear_faults, drive_options
+from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, loop_rate
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
@@ -499,8 +499,8 @@ class TwinNode(LifecycleNode):
                            self._on_diagnostics, on_error=self._thread_failed),
         ]
         self.get_logger().info(
-            f'{settings.mode} mode, robot {self.robot.name}: physics {settings.physics_rate:g} '
-            f'Hz, publishing {settings.publish_rate:g} Hz')
+            f'{settings.mode} mode, robot {self.robot.name}: {drive_summary(settings)}, '
+            f'publishing {settings.publish_rate:g} Hz')
         return TransitionCallbackReturn.SUCCESS
 
     def _thread_failed(self, name: str, err: Exception) -> None:
@@ -757,7 +757,7 @@ class TwinNode(LifecycleNode):
             timing.overruns - self._overruns_reported, timing.ticks - self._ticks_before,
             timing.overruns, quantile(window_counts, 0.5), quantile(window_counts, 0.99),
             quantile(timing.latency_counts, 0.5), quantile(timing.latency_counts, 0.99),
-            settings.physics_rate)
+            *loop_rate(settings))
         self._ticks_before = timing.ticks
         loop = StatusReport(loop.name, loop.level, loop.message, loop.values + (
             ('lateness_p50_total', f'{quantile(counts, 0.5):.6g}'),

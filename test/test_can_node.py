@@ -41,6 +41,7 @@ from node_harness import Harness, overrides, REPO, start_node_process, \
     subprocess_env, yaw_of  # noqa: I100
 
 from ddmr_twin.drive.can import odrive  # noqa: I100
+from ddmr_twin.ros.hardware import drive_summary
 
 TOPICS = {'odom': Odometry, 'joint_states': JointState, '/diagnostics': DiagnosticArray}
 NETNS = os.environ.get('DDMR_TWIN_NETNS') == '1'
@@ -201,7 +202,7 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
     assert [axis['state'] for axis in final['axes']] == ['IDLE', 'IDLE']
 
 
-def test_dbc_controller_with_the_in_node_emulator():
+def test_dbc_controller_with_the_in_node_emulator(capfd):
     h = Harness(overrides(**COMMON, can__emulator=True, can__protocol='dbc',
                           can__dbc__file='generic_motor_controller.dbc'), topics=TOPICS)
     try:
@@ -222,6 +223,17 @@ def test_dbc_controller_with_the_in_node_emulator():
         status = statuses(h)
         assert status['CAN bus'].level == b'\x00'
         assert status['left motor'].level == b'\x00', status['left motor'].message
+        # hardware mode times its set-point loop, not a physics loop (start-up line too)
+        loop = {v.key: v.value for v in status['loop timing'].values}
+        assert loop['control_rate'] == '100' and 'physics_rate' not in loop
+        summary = drive_summary(h.node.settings)
+        assert summary == ('control 100 Hz, DBC generic_motor_controller.dbc on the in-node '
+                           'emulator (virtual bus)')
+        # the start-up line as the user sees it on the console (not /rosout: see
+        # test_node_time's twist-type test)
+        started = [line for line in capfd.readouterr().err.splitlines()
+                   if '[ddmr_twin]' in line and 'hardware mode, robot nico_bot' in line]
+        assert len(started) == 1 and f': {summary}, publishing 50 Hz' in started[0], started
     finally:
         h.close()
 

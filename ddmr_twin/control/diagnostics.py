@@ -197,11 +197,11 @@ class LoopTimingMonitor:
     """
     Loop timing status with hysteresis, one :meth:`report` per diagnostics window.
 
-    WARN when more than ``late_fraction`` of the window's physics wake-ups started later
-    than ``lateness_limit``, or the window's lateness p99 exceeds the limit; OK again only
-    after ``clear_windows`` consecutive windows with at most half that fraction and p99
-    within the limit. One late tick in a window of a thousand is scheduling noise on a
-    desktop kernel, not a problem of the twin.
+    WARN when more than ``late_fraction`` of the window's loop wake-ups (sim: physics,
+    hardware: set-points) started later than ``lateness_limit``, or the window's lateness
+    p99 exceeds the limit; OK again only after ``clear_windows`` consecutive windows with at
+    most half that fraction and p99 within the limit. One late tick in a window of a
+    thousand is scheduling noise on a desktop kernel, not a problem of the twin.
     """
 
     def __init__(self, late_fraction: float, lateness_limit: float,
@@ -230,10 +230,15 @@ class LoopTimingMonitor:
 
     def report(self, late_ticks: int, ticks: int, overruns_total: int, lateness_p50: float,
                lateness_p99: float, latency_p50: float, latency_p99: float,
-               physics_rate: float) -> StatusReport:
+               rate: float, rate_name: str = 'physics_rate') -> StatusReport:
+        """
+        Status of one window; ``rate`` [Hz] is the timed loop's, reported as ``rate_name``.
+
+        ``physics_rate`` in sim mode, ``control_rate`` in hardware mode.
+        """
         warning = self.evaluate(late_ticks, ticks, lateness_p99)
         fraction = late_ticks / ticks if ticks > 0 else 0.0
-        values = (('physics_rate', _fmt(physics_rate)),
+        values = ((rate_name, _fmt(rate)),
                   ('overruns', str(late_ticks)),
                   ('window_ticks', str(ticks)),
                   ('late_fraction', _fmt(fraction)),

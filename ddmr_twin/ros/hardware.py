@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ddmr_twin.errors import DdmrError
 
 
@@ -29,6 +31,30 @@ def drive_options(settings) -> dict:
             'controller_damping': settings.controller_damping,
             'initial_heading': settings.initial_heading,
             'lateness_limit': settings.thresholds.loop_lateness_limit}
+
+
+def drive_summary(settings) -> str:
+    """Describe the drive loop for the node's start-up line: physics (sim) or the CAN bus."""
+    if settings.mode != 'hardware':
+        return f'physics {settings.physics_rate:g} Hz'
+    can = settings.can
+    if can.protocol == 'odrive':
+        protocol = f'ODrive CAN Simple {can.odrive_firmware}'
+    else:
+        protocol = f'DBC {Path(can.dbc.file).name}' if can.dbc.file else 'DBC'
+    if can.emulator:
+        bus = 'the in-node emulator (virtual bus)'
+    else:
+        bus = f'{can.interface} {can.channel}, {can.bitrate / 1000:g} kbit/s' + (
+            ', CAN FD' if can.fd else '')
+    return f'control {settings.control_rate:g} Hz, {protocol} on {bus}'
+
+
+def loop_rate(settings) -> tuple[float, str]:
+    """Rate [Hz] and name of the loop the drive times: the physics (sim) or the set-points."""
+    if settings.mode == 'hardware':
+        return settings.control_rate, 'control_rate'
+    return settings.physics_rate, 'physics_rate'
 
 
 def clear_faults(drive, response):

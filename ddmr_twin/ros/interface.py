@@ -194,8 +194,9 @@ DIAGNOSTICS = (
     ('command input', 'WARN: NaN/Inf or absurd cmd_vel rejected since the last report; '
      'counts of accepted, clamped, stale, timeouts'),
     ('loop timing', 'WARN: more than diagnostics.loop_late_fraction of the physics wake-ups '
-     'of a window later than diagnostics.loop_lateness_limit, or the lateness p99 of the '
-     'window above it; OK again after diagnostics.loop_clear_windows good windows; lateness and '
+     '(hardware: set-point ticks) of a window later than diagnostics.loop_lateness_limit, or '
+     'the lateness p99 of the window above it; OK again after diagnostics.loop_clear_windows '
+     'good windows; physics_rate (hardware: control_rate) [Hz], lateness and '
      'cmd_vel-to-set-point latency p50/p99 [s]'),
     ('drive', 'ERROR: drive fault (safe state: zero set-points)'),
     ('clock', 'WARN: ROS time stood still over the window (use_sim_time without /clock); '

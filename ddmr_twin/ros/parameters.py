@@ -136,8 +136,9 @@ PARAMETERS = [
                   nan_disables=True),
     ParameterSpec('diagnostics.residual_warn', NAN, 'model residual WARN above |measured - '
                   'model drive force|', 'N', nan_disables=True),
-    ParameterSpec('diagnostics.loop_lateness_limit', 0.002, 'a physics tick later than this '
-                  'counts as an overrun', 's', 1e-5, 1.0, read_only=True),
+    ParameterSpec('diagnostics.loop_lateness_limit', 0.002, 'a physics tick (hardware: '
+                  'set-point tick) later than this counts as an overrun', 's', 1e-5, 1.0,
+                  read_only=True),
     ParameterSpec('diagnostics.hardware_id', '', 'hardware_id of the statuses (empty: the '
                   'TF prefix and the robot name, e.g. robot1/archie_junior)', read_only=True),
     # time and lifecycle (use_sim_time is rclpy's own parameter, settable at run time)
@@ -196,7 +197,8 @@ PARAMETERS = [
     ParameterSpec('publish_limited_velocity', False, 'publish the limited command on '
                   '~/cmd_vel_out (TwistStamped) at the control rate', read_only=True),
     ParameterSpec('diagnostics.loop_late_fraction', 0.01, 'loop timing WARN when more than '
-                  "this fraction of the window's physics ticks is late", '', 0.0, 1.0),
+                  "this fraction of the window's physics ticks (hardware: set-point ticks) "
+                  'is late', '', 0.0, 1.0),
     ParameterSpec('diagnostics.loop_clear_windows', 3, 'loop timing returns to OK after '
                   'this many windows below half the fraction and with p99 within the limit',
                   '', 1, 100),
