@@ -129,8 +129,8 @@ def test_calibrate_joint_state_bag_recovers_the_truth(truth_bag, tmp_path, run_c
         value = params[f'robot.{key}'].value
         assert value.type == ParameterType.PARAMETER_DOUBLE
         assert value.double_value == pytest.approx(rows[key]['fitted'], rel=1e-6)
-    # replay with the calibrated file lowers the node's residual on both wheels (the
-    # node's causal 5 Hz derivative filter and the raw torque noise stay in both)
+    # replay with the calibrated file lowers the node's residual on both wheels (the raw
+    # torque noise, averaged over two samples per interval, stays in both)
     before = run_cli('replay', bag, '--robot', NOMINAL, '--json')
     after = run_cli('replay', bag, '--robot', out, '--json')
     assert before.returncode == 0 and after.returncode == 0, after.stderr
@@ -163,8 +163,11 @@ def test_replayed_bag_has_the_node_topics_read_by_an_independent_reader(tmp_path
                 measured.append((message.vector.x, message.vector.y))
             else:
                 model.append(message.wrench.force.x)
+    # the measured drive force of each interval between rows: a bag has torque samples (no
+    # impulse), so the trapezoid of the two samples / r1; the first row has no interval
     r1 = truth.drive_wheels.radius
-    np.testing.assert_allclose(np.array(measured), log.effort / r1, rtol=1e-12)
+    trapezoid = np.vstack([log.effort[:1], 0.5 * (log.effort[1:] + log.effort[:-1])]) / r1
+    np.testing.assert_allclose(np.array(measured), trapezoid, rtol=1e-12)
     np.testing.assert_allclose(np.array(model), expected.model_force[:, 0], rtol=1e-12)
 
 

@@ -101,8 +101,7 @@ class _Progress:
 def replay_main(argv: Sequence[str]) -> int:
     """``replay``: the node's estimates recomputed from a bag; summary, optional new bag."""
     from ddmr_twin.calibration.bag import read_drive_log
-    from ddmr_twin.calibration.replay import DEFAULT_ACCEL_FILTER_CUTOFF, replay, \
-        replay_messages
+    from ddmr_twin.calibration.replay import replay, replay_messages
 
     parser = ArgumentParser(
         prog='python -m ddmr_twin replay',
@@ -122,9 +121,6 @@ def replay_main(argv: Sequence[str]) -> int:
                         default=0.0, help='initial heading theta_1i on the slope [deg]')
     parser.add_argument('--slope-deg', type=real('deg', at_least=-45.0, at_most=45.0),
                         default=None, help='primary slope theta_2p [deg] (default: robot file)')
-    parser.add_argument('--accel-filter-cutoff', type=real('Hz', above=0.0, at_most=1000.0),
-                        default=DEFAULT_ACCEL_FILTER_CUTOFF,
-                        help="the node's inverse_model.accel_filter_cutoff [Hz]")
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     _add_input_options(parser)
     args = parser.parse_args(argv)
@@ -150,7 +146,7 @@ def replay_main(argv: Sequence[str]) -> int:
         robot = robot.replace(**{'terrain.slope_primary': math.radians(args.slope_deg)})
     for warning in log.warnings:
         print(f'warning: {warning}', file=sys.stderr)
-    result = replay(log, robot, args.accel_filter_cutoff, math.radians(args.heading_deg))
+    result = replay(log, robot, math.radians(args.heading_deg))
     summary = result.summary()
     if out_dir is not None:
         from ddmr_twin.recording import BagWriter

@@ -16,11 +16,15 @@
 Replay: the node's hardware-mode estimates recomputed from a logged drive.
 
 The same blocks the node runs on every wheel reading (``twin_node._publish_once``) run
-here on the logged JointState rows, in order: exact-arc wheel odometry, the filtered
-derivatives of v3 and theta_1 dot, the online inverse model (:class:`InverseDynamicsTracker`,
-caster angles integrated along the motion), the measured drive forces (torque / r1) and
-their residual against the model. With other robot parameters (a calibrated file) the
-same log gives other forces: that is how a calibration is checked.
+here on the logged JointState rows, in order: exact-arc wheel odometry, then
+:class:`ddmr_twin.control.tracking.DriveForceTracker` on a
+:class:`ddmr_twin.drive.base.WheelStates` built from the row (the node's own code, not a
+copy): the inverse model evaluated at the middle of each interval between rows with the
+mean accelerations (v3 - v3_last) / dt, the casters following the encoder path
+increments, the measured drive force of the interval (a bag holds torque samples, no
+torque impulse: the trapezoid of the two samples, / r1) and their residual, not evaluated
+near standstill. With other robot parameters (a calibrated file) the same log gives other
+forces: that is how a calibration is checked.
 
 :func:`replay_messages` turns the result into the node's messages (plain dicts, the types
 and fields of ``ddmr_twin.ros.interface.TOPICS``) for a bag writer; nothing here imports
@@ -34,13 +38,13 @@ import math
 
 from ddmr_twin.calibration.bag import DriveLog
 from ddmr_twin.config import RobotParameters
-from ddmr_twin.control import FilteredDerivative, WheelOdometry
-from ddmr_twin.model import InverseDynamicsTracker, MotorModel
+from ddmr_twin.control import WheelOdometry
+from ddmr_twin.control.tracking import DriveForceTracker
+from ddmr_twin.drive.base import WheelStates
+from ddmr_twin.errors import ModelError
 from ddmr_twin.model import kernels as k
+from ddmr_twin.model import MotorModel
 import numpy as np
-
-DEFAULT_ACCEL_FILTER_CUTOFF = 5.0     # [Hz], the node's inverse_model.accel_filter_cutoff
-STANDSTILL_SPEED = 0.02               # [m/s] wheel speeds below it are left out of the summary
 
 
 @dataclass(frozen=True)
@@ -53,7 +57,8 @@ class ReplayResult:
     pose: np.ndarray                # (n, 5) odometry x, y, yaw, v3, theta_1 dot
     caster_angles: np.ndarray       # (n, 2) theta_5, theta_6 of the inverse model [rad]
     channels: np.ndarray            # (n, N_CHANNELS) the inverse model's sample
-    measured_force: np.ndarray      # (n, 2) torque / r1 [N] (NaN without effort)
+    measured_force: np.ndarray      # (n, 2) mean torque / r1 of the interval [N]
+    residual: np.ndarray            # (n, 2) measured - model [N]; NaN near standstill
     electrical_power: np.ndarray    # (n,) [W] (from currents, or modelled from torque)
     mechanical_power: np.ndarray    # (n,) [W]
     energy: np.ndarray              # (n, 2) mechanical, electrical [J]
@@ -62,73 +67,78 @@ class ReplayResult:
     def model_force(self) -> np.ndarray:
         return self.channels[:, [k.C_F1, k.C_F2]]
 
-    @property
-    def residual(self) -> np.ndarray:
-        """Measured minus model drive force [N], as the node's residual diagnostics."""
-        return self.measured_force - self.model_force
-
     def summary(self) -> dict:
         """
         RMS and mean residual per wheel, peak forces, smallest traction margin.
 
-        The residual statistics use the samples where both wheels roll faster than
-        ``STANDSTILL_SPEED`` (at rest, sgn(v) of the rolling resistance is meaningless).
+        The residual statistics use the intervals where the node evaluates the residual
+        (:class:`DriveForceTracker`: both drive wheel rims and both caster king pins faster
+        than twice ``robot.model.standstill_speed`` at both ends; at rest static friction
+        holds any torque up to breakaway).
         """
         residual = self.residual
-        finite = np.isfinite(residual).all(axis=1)
-        r1 = self.robot.drive_wheels.radius
-        wheel = np.abs(self.log.velocity) * r1 if self.log.has_velocity \
-            else np.full_like(residual, np.inf)
-        moving = finite & (wheel > STANDSTILL_SPEED).all(axis=1)
-        r = residual[moving]
+        r = residual[np.isfinite(residual).all(axis=1)]
         margins = self.channels[:, [k.C_MARGIN_LEFT, k.C_MARGIN_RIGHT]]
         return {
             'robot': self.robot.name, 'source': self.log.source, 'samples': int(self.time.size),
+            'residual_samples': int(r.shape[0]),
             'duration': float(self.time[-1] - self.time[0]) if self.time.size else 0.0,
             'residual_rms': [float(np.sqrt(np.mean(r[:, s] ** 2))) if r.size else math.nan
                              for s in (0, 1)],
             'residual_mean': [float(np.mean(r[:, s])) if r.size else math.nan for s in (0, 1)],
-            'peak_model_force': [float(np.max(np.abs(self.model_force[:, s])))
+            'peak_model_force': [float(np.nanmax(np.abs(self.model_force[:, s])))
                                  for s in (0, 1)],
             'peak_measured_force': [float(np.nanmax(np.abs(self.measured_force[:, s])))
                                     if np.isfinite(self.measured_force[:, s]).any()
                                     else math.nan for s in (0, 1)],
-            'min_traction_margin': float(np.min(margins)),
+            'min_traction_margin': float(np.nanmin(margins)),
             'final_pose': [float(v) for v in self.pose[-1, :3]],
         }
 
 
-def replay(log: DriveLog, robot: RobotParameters,
-           accel_filter_cutoff: float = DEFAULT_ACCEL_FILTER_CUTOFF,
-           initial_heading: float = 0.0) -> ReplayResult:
-    """Run the node's estimation chain over every row of ``log``."""
+def replay(log: DriveLog, robot: RobotParameters, initial_heading: float = 0.0) -> ReplayResult:
+    """
+    Run the node's estimation chain over every row of ``log``.
+
+    The inverse model's casters start at the logged swivel angles of the first row when
+    the bag has them (a ddmr_twin node in hardware mode logs its tracker's angles, so a
+    recording started later resumes the node's state), else at 0 like the node's. A row
+    the model refuses (non-finite values: the node skips such a reading) gets NaN.
+    """
     wheels = robot.drive_wheels
     odometry = WheelOdometry(wheels.radius, wheels.track_width)
-    accel_filter = FilteredDerivative(accel_filter_cutoff)
-    yaw_accel_filter = FilteredDerivative(accel_filter_cutoff)
-    casters = tuple(log.caster_angles[0]) if log.caster_angles is not None else (0.0, 0.0)
-    tracker = InverseDynamicsTracker(robot, initial_heading, casters)
+    casters = (0.0, 0.0)
+    if log.caster_angles is not None and np.isfinite(log.caster_angles[0]).all():
+        casters = tuple(float(c) for c in log.caster_angles[0])
+    tracker = DriveForceTracker(robot, initial_heading, casters)
     motor = MotorModel(robot.motor)
     n = log.time.size
     velocity = log.velocity.copy()
     if not log.has_velocity:        # a driver without speeds: differences of the angles
         velocity = np.gradient(log.position, log.time, axis=0)
+    effort = log.effort
     pose = np.empty((n, 5))
     caster_angles = np.empty((n, 2))
-    channels = np.empty((n, k.N_CHANNELS))
-    last_time = None
+    channels = np.full((n, k.N_CHANNELS), math.nan)
+    measured = np.full((n, 2), math.nan)
+    residual = np.full((n, 2), math.nan)
     for i in range(n):
-        dt = 0.0 if last_time is None else float(log.time[i] - last_time)
-        last_time = log.time[i]
-        p = odometry.update(float(log.position[i, 0]), float(log.position[i, 1]),
-                            float(velocity[i, 0]), float(velocity[i, 1]))
-        accel = accel_filter.update(p.linear, dt)
-        yaw_accel = yaw_accel_filter.update(p.angular, dt)
-        channels[i] = tracker.update(dt, p.linear, p.angular, accel, yaw_accel).values
+        position = (float(log.position[i, 0]), float(log.position[i, 1]))
+        speeds = (float(velocity[i, 0]), float(velocity[i, 1]))
+        p = odometry.update(*position, *speeds)
         pose[i] = (p.x, p.y, p.yaw, p.linear, p.angular)
+        states = WheelStates(log.start_ns + int(round(log.time[i] * 1e9)), position, speeds,
+                             (float(effort[i, 0]), float(effort[i, 1])), (0.0, 0.0))
+        try:
+            tracked = tracker.update(states)
+        except ModelError:
+            caster_angles[i] = tracker.caster_angles
+            continue
+        channels[i] = tracked.values
+        measured[i] = tracked.measured_force
+        if tracked.residual is not None:
+            residual[i] = tracked.residual
         caster_angles[i] = tracker.caster_angles
-    effort = log.effort
-    measured = effort / wheels.radius
     mechanical = effort[:, 0] * velocity[:, 0] + effort[:, 1] * velocity[:, 1]
     if log.current is not None:
         current = log.current
@@ -142,7 +152,7 @@ def replay(log: DriveLog, robot: RobotParameters,
         for j, power in enumerate((np.nan_to_num(mechanical), np.nan_to_num(electrical))):
             energy[1:, j] = np.cumsum(0.5 * dts * (power[1:] + power[:-1]))
     return ReplayResult(log, robot, log.time.copy(), pose, caster_angles, channels, measured,
-                        np.asarray(electrical, dtype=float), mechanical, energy)
+                        residual, np.asarray(electrical, dtype=float), mechanical, energy)
 
 
 def _stamp(ns: int) -> dict:

@@ -55,8 +55,9 @@ class TrackedInterval:
 class DriveForceTracker:
     """Feeds wheel readings to the inverse model and compares the drive forces."""
 
-    def __init__(self, robot: RobotParameters, initial_heading: float = 0.0) -> None:
-        self.tracker = InverseDynamicsTracker(robot, initial_heading)
+    def __init__(self, robot: RobotParameters, initial_heading: float = 0.0,
+                 caster_angles: tuple = (0.0, 0.0)) -> None:
+        self.tracker = InverseDynamicsTracker(robot, initial_heading, caster_angles)
         self.set_robot(robot)
         self._last: WheelStates | None = None
 
