@@ -245,3 +245,31 @@ def test_model_residual_along_a_shortened_s_path_is_within_5_percent():
           f'{worst:.1f} N ({100 * worst / peak:.2f} %), RMS {rms:.2f} N')
     assert peak > 500.0                                   # the ramps load the drive
     assert worst <= 0.05 * peak
+
+
+def test_a_repeated_reading_repeats_the_interval_instead_of_a_zero_acceleration_sample():
+    # A drive whose reading has not advanced between two publish ticks returns the same
+    # stamp again. The tracker must then say what it said for that stamp (the node
+    # republishes it), not evaluate the model with zero accelerations: while the robot
+    # accelerates that would differ from the interval's forces by M a.
+    robot = load_robot('nico_bot')
+    drive = SimDrive(robot, physics_rate=1000.0, threaded=False)
+    drive.open()
+    tracker = DriveForceTracker(robot)
+    setpoint = 0.4 / robot.drive_wheels.radius          # accelerating towards 0.4 m/s
+    tracked = None
+    for step in range(1, 16):
+        drive.set_wheel_velocities(setpoint, setpoint)
+        drive.advance(20)
+        states = dataclasses.replace(drive.read(), stamp_ns=step * 20_000_000)
+        tracked = tracker.update(states)
+    assert tracked.dt == pytest.approx(0.02)
+    assert tracked.residual is not None
+    repeated = tracker.update(states)
+    assert repeated.dt == 0.0 and repeated.residual is None     # counted once
+    np.testing.assert_array_equal(repeated.values, tracked.values)
+    assert repeated.measured_force == tracked.measured_force
+    # the next reading closes the interval from the last real one again
+    drive.advance(20)
+    after = tracker.update(dataclasses.replace(drive.read(), stamp_ns=16 * 20_000_000))
+    assert after.dt == pytest.approx(0.02)

@@ -29,6 +29,7 @@ breakaway, and the residual is not evaluated.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -60,6 +61,7 @@ class DriveForceTracker:
         self.tracker = InverseDynamicsTracker(robot, initial_heading, caster_angles)
         self.set_robot(robot)
         self._last: WheelStates | None = None
+        self._last_interval: TrackedInterval | None = None
 
     def set_robot(self, robot: RobotParameters) -> None:
         self.tracker.set_robot(robot)
@@ -97,12 +99,29 @@ class DriveForceTracker:
         return True
 
     def update(self, states: WheelStates) -> TrackedInterval:
-        """Close the interval since the last reading; raise ModelError on bad input."""
+        """
+        Close the interval since the last reading; raise ModelError on bad input.
+
+        A reading with the stamp of the previous one (the drive has nothing new yet) closes
+        no interval: it returns the previous interval's model and forces again, with
+        ``dt = 0`` and no residual (it was counted once), rather than an instant sample
+        with zero accelerations that would differ from what was just published under the
+        same stamp.
+        """
+        if self._last is not None and self._last_interval is not None \
+                and states.stamp_ns == self._last.stamp_ns:
+            return dataclasses.replace(self._last_interval, dt=0.0, residual=None)
+        interval = self._close_interval(states)
+        self._last_interval = interval
+        return interval
+
+    def _close_interval(self, states: WheelStates) -> TrackedInterval:
         last, self._last = self._last, states
         speed, yaw_rate = self._twist(states.velocity)
         r = self.radius
         dt = 0.0 if last is None else (states.stamp_ns - last.stamp_ns) * 1e-9
         if dt <= 0.0:
+            # the first reading, or the clock went back: an instant sample, no interval
             samples = self.tracker.update(0.0, speed, yaw_rate, 0.0, 0.0)
             force = (states.effort[0] / r, states.effort[1] / r)
             return TrackedInterval(0.0, samples.values, force, None, speed, yaw_rate)
