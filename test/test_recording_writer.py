@@ -131,8 +131,13 @@ def test_schema_text_is_rosbag2_concatenation():
     assert [s.split('\n', 1)[0] for s in sections[1:]] == [
         'MSG: geometry_msgs/Twist', 'MSG: geometry_msgs/Vector3', 'MSG: std_msgs/Header',
         'MSG: builtin_interfaces/Time']
-    share = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0], 'share')
-    assert sections[0] == (share / 'geometry_msgs' / 'msg' / 'TwistStamped.msg').read_text()
+    # the installed file, found as the ament index finds it: the first prefix that has it
+    # (under colcon test the package's own install prefix comes first)
+    installed = [Path(prefix, 'share', 'geometry_msgs', 'msg', 'TwistStamped.msg')
+                 for prefix in os.environ['AMENT_PREFIX_PATH'].split(os.pathsep) if prefix]
+    installed = [path for path in installed if path.is_file()]
+    assert installed, 'geometry_msgs is not in the ament index'
+    assert sections[0] == installed[0].read_text()
 
 
 def test_can_frame_hash_rule_reproduces_installed_hashes():
