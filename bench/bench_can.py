@@ -22,10 +22,14 @@ heartbeats), and the twin node runs in hardware mode as a subprocess, driven by 
 ``TwistStamped`` commands from this script. Reported:
 
 * feedback frames decoded per second by the node and lost frames (the emulator's count per
-  id against the node's, over the whole run), target >= 4,000/s without loss;
+  id against the node's data frames, from a first quiet bus once the node is armed, so
+  frames sent before the node opened its bus do not count, to the end), target >= 4,000/s
+  without loss;
 * CPU share of one core of the node process over the window, target <= 25 %;
 * cmd_vel-to-command-frame latency p50 / p99 (the command's stamp to the Set_Input_Vel
-  frame leaving the drive), target p99 <= one control period (10 ms);
+  frame leaving the drive, over the whole run), target p99 <= one control period (10 ms):
+  the fixed-period limiter applies a command on the command thread's next 10 ms tick, so
+  this is that wait (uniform, 0-10 ms) plus the DDS delivery to the node's callback;
 
 against a baseline measured in the same run: a bare python-can receiver process on the
 same bus (``bus.recv`` in a loop, counting), i.e. what python-can itself costs per frame.
@@ -85,6 +89,10 @@ def values_of(status) -> dict:
     return {v.key: v.value for v in status.values}
 
 
+def feedback_sum(counts: dict) -> int:
+    return sum(counts.get(k, 0) for k in FEEDBACK_IDS)
+
+
 def by_id(text: str) -> dict:
     return {k: int(v) for k, v in (item.split(':') for item in text.split())}
 
@@ -111,10 +119,12 @@ def netns_run(duration: float) -> None:
     client = rclpy.create_node('bench_can_driver')
     publisher = client.create_publisher(TwistStamped, 'cmd_vel', 10)
     last = {}
+    fresh = {}                  # statuses arrived since the caller last cleared it
 
     def on_diagnostics(message):
         for status in message.status:
             last[status.name.split(': ', 1)[-1]] = status
+            fresh[status.name.split(': ', 1)[-1]] = status
 
     client.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
 
@@ -135,20 +145,44 @@ def netns_run(duration: float) -> None:
         emulator.stdin.flush()
         return json.loads(emulator.stdout.readline())
 
-    try:
+    def wait_armed():
         start = time.monotonic()
-        while 'left motor' not in last or last['left motor'].level != b'\x00':
+        while any(side not in last or last[side].level != b'\x00'
+                  for side in ('left motor', 'right motor')):
             spin(0.2)
             if time.monotonic() - start > 60 or node.poll() is not None:
                 raise SystemExit(f'the node did not come up: {node.stderr.read()}')
+
+    def quiet_counts(seconds):
+        """Mute the feedback; return (sent, received) per id once both sides are settled."""
+        emulator.stdin.write(f'mute both {seconds}\n')
+        emulator.stdin.flush()
+        spin(0.3)                       # frames in flight reach the node
+        sent = ask('truth')['sent_by_id']
+        fresh.clear()                   # a CAN bus status from now on: the quiet bus
+        end = time.monotonic() + seconds
+        while 'CAN bus' not in fresh and time.monotonic() < end:
+            spin(0.05)
+        return sent, by_id(values_of(fresh['CAN bus'])['rx_by_id'])
+
+    try:
+        wait_armed()
+        # loss is counted from here: the emulator sends from its start, before the node
+        # (a second later) has opened the bus; a mute longer than a diagnostics period
+        # gives one count of both sides with nothing in flight (the node faults on the
+        # missing feedback and recovers)
+        sent_before, received_before = quiet_counts(2.5)
+        wait_armed()
         spin(2.0)                                       # warm-up
         baseline = subprocess.Popen([sys.executable, __file__, '--bare-receiver', group,
                                      str(duration)], env=env, stdout=subprocess.PIPE,
                                     text=True)
         time.sleep(0.5)
         cpu0, wall0, base0 = cpu_seconds(node.pid), time.monotonic(), cpu_seconds(baseline.pid)
+        window_sent0 = feedback_sum(ask('truth')['sent_by_id'])
         spin(duration - 1.0)
         cpu1, wall1, base1 = cpu_seconds(node.pid), time.monotonic(), cpu_seconds(baseline.pid)
+        window_sent1 = feedback_sum(ask('truth')['sent_by_id'])
         bare_frames = int(baseline.communicate(timeout=30)[0])
         emulator.stdin.write(f'mute both {duration + 30}\n')    # stop feedback: let the
         emulator.stdin.flush()                                  # counts settle
@@ -156,6 +190,8 @@ def netns_run(duration: float) -> None:
         sent = ask('truth')['sent_by_id']
         received = by_id(values_of(last['CAN bus'])['rx_by_id'])
         loop = values_of(last['loop timing'])
+        sent = {k: n - sent_before.get(k, 0) for k, n in sent.items()}
+        received = {k: n - received_before.get(k, 0) for k, n in received.items()}
     finally:
         node.terminate()
         node.wait(timeout=20)
@@ -165,17 +201,16 @@ def netns_run(duration: float) -> None:
         client.destroy_node()
         rclpy.try_shutdown()
     window = wall1 - wall0
-    sent_feedback = sum(sent.get(k, 0) for k in FEEDBACK_IDS)
-    got_feedback = sum(received.get(k, 0) for k in FEEDBACK_IDS)
-    run = sent_feedback / (RATE * 4.0)
+    sent_feedback = feedback_sum(sent)
+    got_feedback = feedback_sum(received)
     node_cpu = (cpu1 - cpu0) / window
     base_cpu = (base1 - base0) / window
-    bare_expected = 4.0 * RATE * duration
-    print(f'feedback: emulator sent {sent_feedback} encoder+Iq frames in ~{run:.0f} s '
-          f'({sent_feedback / run:.0f}/s); the node decoded {got_feedback}, lost '
+    print(f'feedback: emulator sent {sent_feedback} encoder+Iq frames, '
+          f'{(window_sent1 - window_sent0) / window:.0f}/s in the CPU window (nominal '
+          f'{4 * RATE:.0f}/s); the node decoded {got_feedback}, lost '
           f'{sent_feedback - got_feedback} ({100 * (1 - got_feedback / sent_feedback):.1f} %); '
-          f'the bare receiver lost {100 * (1 - bare_frames / bare_expected):.1f} % in its '
-          f'{duration:g} s (target >= 4000/s, no loss)')
+          f'the bare receiver counted {bare_frames / duration:.0f}/s over its {duration:g} s '
+          '(target >= 4000/s, no loss)')
     print(f'CPU of one core: node process {100 * node_cpu:.1f} % (target <= 25 %), bare '
           f'python-can receiver {100 * base_cpu:.1f} %, ratio '
           f'{node_cpu / max(base_cpu, 1e-9):.2f}x')

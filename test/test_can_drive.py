@@ -132,6 +132,25 @@ def test_reader_survives_bad_handlers_and_detects_its_own_death_and_stall():
         transport.close()
 
 
+def test_remote_frames_are_counted_apart_from_the_data_frames_of_their_id():
+    # a poll (RTR) seen on the bus, e.g. the drive's own on udp_multicast, is no feedback
+    name = channel()
+    seen = []
+    transport = CanTransport('virtual', name, seen.append)
+    transport.open()
+    peer = can.Bus(interface='virtual', channel=name, ignore_config=True)
+    try:
+        peer.send(can.Message(arbitration_id=0x09, is_extended_id=False, is_remote_frame=True,
+                              dlc=8))
+        peer.send(can.Message(arbitration_id=0x09, is_extended_id=False, data=bytes(8)))
+        assert wait_for(lambda: len(seen) == 2)
+        assert transport.rx_counts == {0x09: 1} and transport.counters['rx_remote'] == 1
+        assert transport.receive_buffer == 0    # the virtual bus has no socket to enlarge
+    finally:
+        peer.shutdown()
+        transport.close()
+
+
 def test_a_bus_that_cannot_be_opened_names_interface_and_channel():
     with pytest.raises(HardwareError, match="interface 'no_such_interface', channel 'x9'"):
         CanTransport('no_such_interface', 'x9', lambda m: None).open()

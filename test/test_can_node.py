@@ -119,6 +119,9 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
                 topics=TOPICS)
     try:
         assert h.started, h.node.configure_error
+        # the socket's receive buffer was enlarged (the kernel caps it at net.core.rmem_max,
+        # then doubles it for its bookkeeping, so only "a socket answered" is portable)
+        assert h.node.drive.transport.receive_buffer > 0
         assert h.wait_for_subscriber()
         # drive an arc through cmd_vel, stop, compare with the emulator's ground truth
         h.drive(0.5, 0.4, 1.5)

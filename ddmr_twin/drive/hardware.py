@@ -490,6 +490,7 @@ class CanDrive(DriveInterface):
             ('protocol', self.codec.name), ('frames_per_s_by_id', rates or '-'),
             ('rx_frames', str(sum(counts.values()))), ('tx_frames', str(counters['tx_frames'])),
             ('rx_by_id', ' '.join(f'0x{aid:x}:{n}' for aid, n in sorted(counts.items()))),
+            ('rx_remote', str(counters['rx_remote'])),
             ('malformed', str(counters['malformed'])), ('unexpected', str(counters['unexpected'])),
             ('dropped', str(counters['malformed'] + counters['unexpected']
                             + counters['handler_errors'])),

@@ -32,6 +32,8 @@ bus-off states taken from the controller-problem and bus-off classes.
 from __future__ import annotations
 
 from collections import Counter
+import os
+import socket
 import threading
 import time
 from typing import Callable
@@ -41,6 +43,10 @@ from ddmr_twin.errors import HardwareError
 
 READ_TIMEOUT = 0.02             # [s] recv timeout: the reader's heartbeat period at idle
 STALL_LIMIT = 0.5               # [s] a reader heartbeat older than this: stalled
+# [bytes] socket receive buffer asked for (the kernel caps it at net.core.rmem_max): the
+# default (~200 kB) holds ~150 frames on udp_multicast, 40 ms of feedback at 4,000 frames/s,
+# so a process descheduled that long on a loaded machine lost datagrams
+RECEIVE_BUFFER = 4 * 1024 * 1024
 CAN_ERR_CRTL = 0x004            # SocketCAN error class: controller problems (data[1])
 CAN_ERR_BUSOFF = 0x040
 CAN_ERR_CRTL_PASSIVE = 0x10 | 0x20  # RX / TX error-passive
@@ -57,12 +63,13 @@ class CanTransport:
         self.filters = filters
         self.bus_options = bus_options
         self.bus = None
+        self.receive_buffer = 0                 # [bytes] the socket's, 0 = not a socket
         self._taps: list = []
         self._thread = None
         self._running = False
         self._heartbeat = time.monotonic()
         self._lock = threading.Lock()
-        self.rx_counts: Counter = Counter()     # arbitration id -> frames received
+        self.rx_counts: Counter = Counter()     # arbitration id -> data frames received
         self.counters: Counter = Counter()      # event -> count
         self.last_handler_error = ''
         self.last_send_error = ''
@@ -76,6 +83,7 @@ class CanTransport:
                                ignore_config=True, **self.bus_options)
             if self.filters:
                 self.bus.set_filters(self.filters)
+            self.receive_buffer = enlarge_receive_buffer(self.bus)
         except Exception as err:  # noqa: B902 - backends raise CanError, OSError, ImportError...
             self.bus = None
             raise HardwareError(f'cannot open the CAN bus: interface {self.interface!r}, '
@@ -147,7 +155,12 @@ class CanTransport:
                 continue
             if message is None:
                 continue
-            counts[message.arbitration_id] += 1
+            if message.is_remote_frame:
+                # requests (on udp_multicast our own polls come back): not feedback, so
+                # they must not make a silent controller's id look alive in rx_by_id
+                counters['rx_remote'] += 1
+            else:
+                counts[message.arbitration_id] += 1
             if message.is_error_frame:
                 self._error_frame(message)
             for tap in taps:
@@ -184,3 +197,27 @@ class CanTransport:
         if age > STALL_LIMIT:
             return f'CAN reader stalled for {age:.2f} s'
         return ''
+
+
+def enlarge_receive_buffer(bus, size: int = RECEIVE_BUFFER) -> int:
+    """
+    Ask for a ``size``-byte receive buffer on the bus's socket; return what it has [bytes].
+
+    For interfaces with a socket file descriptor (socketcan, udp_multicast); others
+    (virtual, vendor drivers) keep their own queues and return 0. Best effort: a refused
+    option leaves the default buffer.
+    """
+    try:
+        descriptor = bus.fileno()
+    except Exception:  # noqa: B902 - NotImplementedError, or a backend without fileno
+        return 0
+    if not isinstance(descriptor, int) or descriptor < 0:
+        return 0
+    try:
+        # a duplicate of the descriptor: closing it leaves the bus's socket open
+        with socket.socket(fileno=os.dup(descriptor)) as sock:
+            if sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < size:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+            return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    except OSError:
+        return 0
