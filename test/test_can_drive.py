@@ -165,6 +165,16 @@ def test_drive_arms_follows_set_points_and_reads_the_emulated_encoders(rig):
     r = rig()
     assert wait_for(r.armed, 2.0)
     r.run(4.0, 2.0, 1.0)
+    # a loaded machine slows the emulator's physics thread behind the wall clock: drive on
+    # until the model has settled at the set-points, so the torques are steady and the
+    # Iq reading's lag of about one poll period does not meet the start transient
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end:
+        speeds = r.emulator.truth()['wheel_speeds']
+        if abs(speeds[0] - 4.0) < 0.05 and abs(speeds[1] - 2.0) < 0.05:
+            break
+        r.run(4.0, 2.0, 0.1)
+    r.run(4.0, 2.0, 0.2)
     states = r.drive.read()
     truth = r.emulator.truth()
     # encoder frames every 10 ms: the reading lags the model by at most ~1.5 periods at
