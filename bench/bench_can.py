@@ -19,20 +19,27 @@ In a private network namespace (``tools/in-private-netns python bench/bench_can.
 robot is ``python -m ddmr_twin can-emulator`` in its own process on ``udp_multicast``,
 sending encoder estimates and Iq at 1 kHz per motor (4,000 feedback frames/s, plus the
 heartbeats), and the twin node runs in hardware mode as a subprocess, driven by 50 Hz
-``TwistStamped`` commands from this script. Reported:
+``TwistStamped`` commands from this script (a slow ramp of linear.x, each command a little
+faster than the last). Reported:
 
 * feedback frames decoded per second by the node and lost frames (the emulator's count per
   id against the node's data frames, from a first quiet bus once the node is armed, so
   frames sent before the node opened its bus do not count, to the end), target >= 4,000/s
   without loss;
-* CPU share of one core of the node process over the window, target <= 25 %;
-* cmd_vel-to-command-frame latency p50 / p99 (the command's stamp to the Set_Input_Vel
-  frame leaving the drive, over the whole run), target p99 <= one control period (10 ms):
-  the fixed-period limiter applies a command on the command thread's next 10 ms tick, so
-  this is that wait (uniform, 0-10 ms) plus the DDS delivery to the node's callback;
+* CPU share of one core of the node process over the window, target <= 25 %, and of each of
+  its threads (OS thread names: ``ddmr_twin_can_r`` is the CAN reader);
+* cmd_vel-to-command-frame latency p50 / p99 on the wire, target p99 <= one control period
+  (10 ms): for each command of the CPU window, its stamp to the bus receive time of the
+  first Set_Input_Vel frame of the left motor that carries it (each command's value is its
+  own, and its first set-point is the command itself: the ramp is far inside the limits).
+  The node applies a new command at once (``apply_cmd_vel_on_arrival``), so this is the
+  DDS delivery, the node's handling and the bus. The node's own figure (stamp to its send
+  call, whole run, start-up included) is printed too;
 
 against a baseline measured in the same run: a bare python-can receiver process on the
-same bus (``bus.recv`` in a loop, counting), i.e. what python-can itself costs per frame.
+same bus (``bus.recv`` in a loop, counting), i.e. what python-can itself costs per frame;
+it runs from before the node starts to the end (mute phases included) and logs the
+Set_Input_Vel frames for the latency.
 
 Outside a private namespace udp_multicast is not used (its frames could leave the
 machine): the emulator and a CanDrive then share one process on the ``virtual`` bus, and
@@ -43,46 +50,55 @@ the CPU figures are those of the drive's reader thread, against a bare ``recv`` 
 
 import argparse
 import json
+import math
 import os
-from pathlib import Path
 import subprocess
 import sys
 import threading
 import time
 
-REPO = Path(__file__).resolve().parents[1]
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(40 + os.getpid() % 20))
-os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO),
-                                                         os.environ.get('PYTHONPATH')]))
-sys.path.insert(0, str(REPO))
-CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
+from _common import cpu_seconds, REPO, thread_seconds   # sets the environment
+import numpy
+
 FEEDBACK_IDS = ('0x9', '0x14', '0x29', '0x34')     # encoder and Iq of nodes 0 and 1
 RATE = 1000.0                   # [Hz] per motor and frame type
+COMMAND_RATE = 50.0             # [Hz] cmd_vel
+COMMAND_START = 0.1             # [m/s] the first command's linear.x ...
+COMMAND_STEP = 1e-5             # [m/s] ... and each next one's increase: a ramp of 0.5 mm/s^2,
+# far inside the limits, so each command's first set-point is the command itself and tells
+# the frames apart (about 1.6e-4 rev/s per step at the motor, float32 resolves 2e-7)
+SET_INPUT_VEL_LEFT = 0x0D       # node 0 (left), Set_Input_Vel
 
 
-def cpu_seconds(pid: int, tid: int | None = None) -> float:
-    """Return utime + stime [s] of a process (or one of its threads)."""
-    path = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
-    with open(path) as stream:
-        fields = stream.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+def bare_receiver(group: str) -> None:
+    """
+    Child: count the feedback frames on the bus until SIGTERM, and log the set-points.
 
-
-def bare_receiver(group: str, seconds: float) -> None:
-    """Child: count the feedback frames on the bus for ``seconds`` and print the count."""
+    Prints the count and the seconds it ran, then a JSON list of node 0's Set_Input_Vel
+    frames as [receive time [s], velocity [rev/s]] (the kernel's receive timestamps).
+    """
+    import signal
+    import struct
     import can
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     bus = can.Bus(interface='udp_multicast', channel=group, ignore_config=True)
     feedback = {int(k, 16) for k in FEEDBACK_IDS}
     count = 0
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    setpoints = []
+    start = time.monotonic()
+    while not stop:
         message = bus.recv(0.05)
-        if message is not None and message.arbitration_id in feedback:
+        if message is None:
+            continue
+        if message.arbitration_id in feedback:
             count += 1
+        elif message.arbitration_id == SET_INPUT_VEL_LEFT and len(message.data) == 8:
+            setpoints.append((message.timestamp, struct.unpack_from('<f', message.data)[0]))
+    elapsed = time.monotonic() - start
     bus.shutdown()
-    print(count)
+    print(count, elapsed)
+    print(json.dumps(setpoints))
 
 
 def values_of(status) -> dict:
@@ -109,6 +125,10 @@ def netns_run(duration: float) -> None:
          '--iq-rate', str(RATE), '--watchdog-timeout', '2'], cwd=REPO, env=env,
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     assert json.loads(emulator.stdout.readline())['ready']
+    # the baseline runs from before the node starts to the end: its start-up (a Python
+    # process importing python-can) does not land in the node's measured window
+    baseline = subprocess.Popen([sys.executable, __file__, '--bare-receiver', group],
+                                env=env, stdout=subprocess.PIPE, text=True)
     node = subprocess.Popen(
         [sys.executable, '-m', 'ddmr_twin', 'node', '--ros-args', '--params-file',
          str(REPO / 'config' / 'nico_bot.yaml'), '-p', 'mode:=hardware',
@@ -128,17 +148,34 @@ def netns_run(duration: float) -> None:
 
     client.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
 
-    def spin(seconds):
-        end = time.monotonic() + seconds
+    # the driver: commands from a thread of their own at 50 Hz, the executor spinning in
+    # another (blocking, woken only by /diagnostics), so this process stays light
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor()
+    executor.add_node(client)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    driving = threading.Event()
+    driving.set()
+
+    commands = []               # (stamp [s], linear.x [m/s]) of every command sent
+
+    def drive_commands():
         next_send = time.monotonic()
-        while time.monotonic() < end:
-            if time.monotonic() >= next_send:
-                message = TwistStamped()
-                message.header.stamp = client.get_clock().now().to_msg()
-                message.twist.linear.x = 0.3 if int(time.monotonic() * 2) % 2 else 0.1
-                publisher.publish(message)
-                next_send += 0.02
-            rclpy.spin_once(client, timeout_sec=0.005)
+        while driving.is_set():
+            message = TwistStamped()
+            now = time.time_ns()
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(now, 10 ** 9)
+            message.twist.linear.x = COMMAND_START + COMMAND_STEP * len(commands)
+            publisher.publish(message)
+            commands.append((now * 1e-9, message.twist.linear.x))
+            next_send += 1.0 / COMMAND_RATE
+            time.sleep(max(next_send - time.monotonic(), 0.0))
+
+    threading.Thread(target=drive_commands, daemon=True).start()
+
+    def spin(seconds):
+        time.sleep(seconds)
 
     def ask(command):
         emulator.stdin.write(command + '\n')
@@ -174,16 +211,19 @@ def netns_run(duration: float) -> None:
         sent_before, received_before = quiet_counts(2.5)
         wait_armed()
         spin(2.0)                                       # warm-up
-        baseline = subprocess.Popen([sys.executable, __file__, '--bare-receiver', group,
-                                     str(duration)], env=env, stdout=subprocess.PIPE,
-                                    text=True)
-        time.sleep(0.5)
         cpu0, wall0, base0 = cpu_seconds(node.pid), time.monotonic(), cpu_seconds(baseline.pid)
+        wall_clock0 = time.time()
+        threads0 = thread_seconds(node.pid)
         window_sent0 = feedback_sum(ask('truth')['sent_by_id'])
         spin(duration - 1.0)
         cpu1, wall1, base1 = cpu_seconds(node.pid), time.monotonic(), cpu_seconds(baseline.pid)
+        wall_clock1 = time.time()
+        threads1 = thread_seconds(node.pid)
         window_sent1 = feedback_sum(ask('truth')['sent_by_id'])
-        bare_frames = int(baseline.communicate(timeout=30)[0])
+        baseline.terminate()
+        counts_line, setpoints_line = baseline.communicate(timeout=30)[0].splitlines()[:2]
+        bare_frames, bare_seconds = (float(value) for value in counts_line.split())
+        window_commands = [c for c in commands if wall_clock0 <= c[0] <= wall_clock1]
         emulator.stdin.write(f'mute both {duration + 30}\n')    # stop feedback: let the
         emulator.stdin.flush()                                  # counts settle
         spin(2.5)
@@ -193,11 +233,16 @@ def netns_run(duration: float) -> None:
         sent = {k: n - sent_before.get(k, 0) for k, n in sent.items()}
         received = {k: n - received_before.get(k, 0) for k, n in received.items()}
     finally:
+        driving.clear()
+        if baseline.poll() is None:
+            baseline.kill()
         node.terminate()
         node.wait(timeout=20)
         emulator.stdin.write('quit\n')
         emulator.stdin.flush()
         emulator.wait(timeout=20)
+        executor.shutdown(timeout_sec=1.0)
+        spinner.join(timeout=2.0)
         client.destroy_node()
         rclpy.try_shutdown()
     window = wall1 - wall0
@@ -209,14 +254,50 @@ def netns_run(duration: float) -> None:
           f'{(window_sent1 - window_sent0) / window:.0f}/s in the CPU window (nominal '
           f'{4 * RATE:.0f}/s); the node decoded {got_feedback}, lost '
           f'{sent_feedback - got_feedback} ({100 * (1 - got_feedback / sent_feedback):.1f} %); '
-          f'the bare receiver counted {bare_frames / duration:.0f}/s over its {duration:g} s '
+          f'the bare receiver counted {bare_frames / bare_seconds:.0f}/s over its '
+          f'{bare_seconds:.0f} s, mute phases included '
           '(target >= 4000/s, no loss)')
     print(f'CPU of one core: node process {100 * node_cpu:.1f} % (target <= 25 %), bare '
           f'python-can receiver {100 * base_cpu:.1f} %, ratio '
           f'{node_cpu / max(base_cpu, 1e-9):.2f}x')
-    p99 = float(loop['cmd_to_setpoint_p99'])
-    print(f'cmd_vel -> Set_Input_Vel frame: p50 {1e3 * float(loop["cmd_to_setpoint_p50"]):.2f}'
-          f' ms, p99 {1e3 * p99:.2f} ms = {p99 / 0.01:.2f} control periods (target <= 1)')
+    shares = sorted(((threads1[name] - threads0.get(name, 0.0)) / window, name)
+                    for name in threads1)
+    print('  by thread: ' + ', '.join(f'{name} {100 * share:.1f} %' for share, name in
+                                      reversed(shares) if share >= 0.002))
+    latencies, unmatched = wire_latencies(window_commands, json.loads(setpoints_line))
+    p50, p99 = (float(numpy.percentile(latencies, q)) for q in (50, 99))
+    print(f'cmd_vel -> Set_Input_Vel frame on the bus, {len(latencies)} commands of the CPU '
+          f'window: p50 {1e3 * p50:.2f} ms, p99 {1e3 * p99:.2f} ms = {p99 / 0.01:.2f} control '
+          f'periods (target <= 1), max {1e3 * max(latencies):.1f} ms; {unmatched} without a '
+          'frame')
+    print(f"  the node's own figure (cmd_vel stamp to its send call, whole run, start-up "
+          f'included): p50 {1e3 * float(loop["cmd_to_setpoint_p50"]):.2f} ms, p99 '
+          f'{1e3 * float(loop["cmd_to_setpoint_p99"]):.2f} ms')
+
+
+def wire_latencies(commands: list, setpoints: list) -> tuple:
+    """
+    Match each command to the first Set_Input_Vel frame that carries it; return latencies.
+
+    ``commands``: (stamp [s], linear.x [m/s]); ``setpoints``: (bus time [s], rev/s) of the
+    left motor. The frame value is linear.x / r G / (2 pi) (angular.z = 0, direction +1);
+    a frame matches when it is within a third of a command step of that.
+    """
+    from ddmr_twin.config import load_robot
+    robot = load_robot('nico_bot')
+    scale = robot.motor.gear_ratio / (2.0 * math.pi * robot.drive_wheels.radius)
+    tolerance = COMMAND_STEP * scale / 3.0
+    times = numpy.array([t for t, _ in setpoints])
+    values = numpy.array([v for _, v in setpoints])
+    latencies, unmatched = [], 0
+    for stamp, linear in commands:
+        match = numpy.nonzero((times >= stamp) & (numpy.abs(values - linear * scale)
+                                                  < tolerance))[0]
+        if len(match):
+            latencies.append(times[match[0]] - stamp)
+        else:
+            unmatched += 1
+    return latencies, unmatched
 
 
 def virtual_run(duration: float) -> None:
@@ -273,10 +354,10 @@ def virtual_run(duration: float) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--duration', type=float, default=20.0, help='window [s]')
-    parser.add_argument('--bare-receiver', nargs=2, help=argparse.SUPPRESS)
+    parser.add_argument('--bare-receiver', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_receiver:
-        bare_receiver(args.bare_receiver[0], float(args.bare_receiver[1]))
+        bare_receiver(args.bare_receiver)
         return 0
     if os.environ.get('DDMR_TWIN_NETNS') == '1':
         netns_run(args.duration)

@@ -33,28 +33,13 @@ at 500 Hz, 100 Hz and 50 Hz), doing nothing.
 
 import argparse
 import math
-import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
 
-REPO = Path(__file__).resolve().parents[1]
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(70 + os.getpid() % 30))
-os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO),
-                                                         os.environ.get('PYTHONPATH')]))
-CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
-
-
-def cpu_seconds(pid: int) -> float:
-    """Return utime + stime of a process [s] (and its threads)."""
-    with open(f'/proc/{pid}/stat') as stream:
-        fields = stream.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+from _common import cpu_seconds, REPO   # sets the environment
 
 
 def baseline_child() -> None:

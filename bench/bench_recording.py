@@ -30,7 +30,6 @@ runs in both, so the difference is what recording costs:
 """
 
 import argparse
-import os
 from pathlib import Path
 import statistics
 import sys
@@ -38,14 +37,8 @@ import tempfile
 import threading
 import time
 
-REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(70 + os.getpid() % 30))
-os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO),
-                                                         os.environ.get('PYTHONPATH')]))
-
+from _common import REPO  # noqa: E402 - sets the environment first
 from bench_node import measure  # noqa: E402 - after the environment
 
 FRAME_RATE = 2000.0             # [frames/s] raw CAN handed to the frame tap

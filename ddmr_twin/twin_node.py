@@ -56,6 +56,7 @@ from ddmr_twin.control.clock import clock_report, RateMeter
 from ddmr_twin.control.diagnostics import command_report, DiagnosticLevel, \
     LoopTimingMonitor, StatusReport
 from ddmr_twin.control.filters import percentile
+from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.control.tracking import DriveForceTracker
 from ddmr_twin.drive import create_drive
 from ddmr_twin.errors import ConfigError, DdmrError, ModelError
@@ -72,11 +73,12 @@ from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMET
     PARAMETERS, settings_from_values, unknown_parameters
 from ddmr_twin.ros.recorder import NodeRecorder
 from ddmr_twin.ros.robot_description import caster_wheel_radius
+from ddmr_twin.ros.subscription_thread import SubscriptionThread
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, \
     SetParametersResult
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -103,56 +105,18 @@ def _descriptor(spec) -> ParameterDescriptor:
     return descriptor
 
 
-class PeriodicThread:
+def _no_event_handlers() -> PublisherEventCallbacks:
     """
-    Call ``callback`` at ``rate`` [Hz] from a plain thread (deadline scheduling).
+    Return publisher event callbacks that register no QoS event handler.
 
-    The node's periodic work (command gate, publishing) runs in such threads, not in rclpy
-    timers: every wake-up of rclpy's Python executor rebuilds its wait set over all of the
-    node's services and topics, which costs several times the work itself. Publishers are
-    thread-safe; the executor is left with cmd_vel and the services. The period is steady
-    time divided by ``speed`` (the simulation's real-time factor when it is the clock); the
-    callbacks read the node's clock, so a step over a clock that stood still has dt = 0.
-    An exception in ``callback`` does not end the thread: ``on_error(name, exception)`` is
-    told of the first and of every 100th after it, and the next period runs as usual.
+    rclpy's default (``use_default_callbacks=True``, also what ``PublisherEventCallbacks()``
+    means) gives every publisher two handlers (incompatible QoS, incompatible type) that log
+    a warning; each is a waitable that the executor adds to its wait set and polls on every
+    wake-up. With the node's twenty-odd publishers that doubled the cost of each cmd_vel
+    (2.4 instead of 1.0 ms of CPU per message on the benchmark machine). A subscriber with
+    incompatible QoS still warns on its own side (RViz, Foxglove, ``ros2 topic echo``).
     """
-
-    def __init__(self, name: str, rate: float, callback: Callable[[], None],
-                 speed: float = 1.0, on_error: Callable | None = None) -> None:
-        self.name = name
-        self.period = 1.0 / (rate * speed)
-        self.callback = callback
-        self.on_error = on_error
-        self.errors = 0
-        self._running = True
-        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
-        self._thread.start()
-
-    def _loop(self) -> None:
-        period = self.period
-        next_time = time.monotonic() + period
-        while self._running:
-            delay = next_time - time.monotonic()
-            if delay > 0.0:
-                time.sleep(delay)
-            if not self._running:
-                break
-            try:
-                self.callback()
-            except Exception as err:  # noqa: B902 - the loop must go on; reported below
-                self.errors += 1
-                if self.on_error is not None and self.errors % 100 == 1:
-                    self.on_error(self.name, err)
-            next_time += period
-            now = time.monotonic()
-            if next_time <= now:
-                next_time = now + period    # late: skip the missed periods, never burst
-
-    def stop(self) -> None:
-        """Stop and join (idempotent)."""
-        self._running = False
-        if self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
+    return PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class TwinNode(LifecycleNode):
@@ -423,16 +387,14 @@ class TwinNode(LifecycleNode):
                 continue
             if topic.sim_only and not self.drive.provides_ground_truth:
                 continue
-            # no QoS event handlers: each is a waitable the executor polls on every wake-up
             self._topic_publishers[topic.name] = self.create_publisher(
-                MESSAGE_TYPES[topic.type], topic.name, 10,
-                event_callbacks=PublisherEventCallbacks())
+                MESSAGE_TYPES[topic.type], topic.name, 10, event_callbacks=_no_event_handlers())
         frames = self.frames
         self._cmd_vel_out = None
         if settings.odometry.publish_limited_velocity:
             self._topic_publishers['~/cmd_vel_out'] = self._cmd_vel_out = \
                 self.create_publisher(TwistStamped, '~/cmd_vel_out', 10,
-                                      event_callbacks=PublisherEventCallbacks())
+                                      event_callbacks=_no_event_handlers())
         self._forces = msgs.ForceMessages(
             [n for n in self._topic_publishers if n not in ('odom', '~/ground_truth',
                                                             'joint_states', '/diagnostics',
@@ -446,16 +408,17 @@ class TwinNode(LifecycleNode):
         self._messages['joint_states'] = msgs.joint_state_template(self.joint_names)
         self._messages.update(self._forces.messages)
         message_type = TwistStamped if settings.use_stamped_vel else Twist
-        self._subscription = self.create_subscription(message_type, 'cmd_vel',
-                                                      self._on_cmd_vel, 10,
-                                                      event_callbacks=SubscriptionEventCallbacks())
+        # served by a thread of its own, not the executor (see ros.subscription_thread)
+        self._subscription = SubscriptionThread(self, message_type, 'cmd_vel',
+                                                self._on_cmd_vel, 10,
+                                                on_error=self._cmd_vel_failed)
         self._service = self.create_service(Trigger, '~/reset_odometry', self._on_reset_odometry)
         self._twist_watch = TwistTypeWatch(self._subscription.topic_name,
                                            settings.use_stamped_vel)
         self._clock_publisher = None
         if settings.publish_clock:
             self._clock_publisher = self.create_publisher(
-                Clock, '/clock', 10, event_callbacks=PublisherEventCallbacks())
+                Clock, '/clock', 10, event_callbacks=_no_event_handlers())
             self._topic_publishers['/clock'] = self._clock_publisher
         self._clear_service = self.create_service(
             Trigger, '~/clear_faults', lambda request, response: clear_faults(self.drive,
@@ -478,6 +441,25 @@ class TwinNode(LifecycleNode):
             if self.log_failures:
                 self.get_logger().error(f'activation failed: {err}')
             return TransitionCallbackReturn.FAILURE
+        try:
+            self._start_activity(settings)
+        except Exception as err:  # noqa: B902 - a half-active node must not pass for active
+            # rclpy's lifecycle would take the exception for an error transition, and the
+            # node would look active with nothing running: stop what started, say why
+            self._active = False
+            self._stop_threads()
+            self.drive.stop()
+            self.configure_error = DdmrError(f'activation failed: {type(err).__name__}: {err}')
+            if self.log_failures:
+                self.get_logger().error(str(self.configure_error))
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(
+            f'{settings.mode} mode, robot {self.robot.name}: {drive_summary(settings)}, '
+            f'publishing {settings.publish_rate:g} Hz')
+        return TransitionCallbackReturn.SUCCESS
+
+    def _start_activity(self, settings: NodeSettings) -> None:
+        """Take the drive's state as the start, open the input, start the threads."""
         # the encoder readings now are odometry's reference (the robot may move before the
         # first publish tick, and hardware encoders do not start at zero)
         start = self.drive.read()
@@ -498,10 +480,10 @@ class TwinNode(LifecycleNode):
             PeriodicThread('ddmr_twin_diagnostics', settings.diagnostics_rate,
                            self._on_diagnostics, on_error=self._thread_failed),
         ]
-        self.get_logger().info(
-            f'{settings.mode} mode, robot {self.robot.name}: {drive_summary(settings)}, '
-            f'publishing {settings.publish_rate:g} Hz')
-        return TransitionCallbackReturn.SUCCESS
+
+    def _cmd_vel_failed(self, err: Exception) -> None:
+        self.get_logger().error(f'cmd_vel: {type(err).__name__}: {err} (the input goes on)',
+                                throttle_duration_sec=1.0)
 
     def _thread_failed(self, name: str, err: Exception) -> None:
         self.get_logger().error(f'{name}: {type(err).__name__}: {err} (the thread goes on)')
@@ -546,7 +528,7 @@ class TwinNode(LifecycleNode):
         self._topic_publishers = {}
         self._clock_publisher = None
         if self._subscription is not None:
-            self.destroy_subscription(self._subscription)
+            self._subscription.destroy()
             self._subscription = None
         if self._service is not None:
             self.destroy_service(self._service)
@@ -591,9 +573,15 @@ class TwinNode(LifecycleNode):
             twist = message.twist
         else:
             stamp_ns, twist = 0, message
-        with self._command_lock:    # applied on the command thread's next step
+        with self._command_lock:    # stepped on the command thread's next tick
             result = self.gate.submit(twist.linear.x, twist.angular.z, now_ns, stamp_ns,
                                       self._steady_ns())
+            if result in ('accepted', 'clamped') and self.settings.apply_cmd_vel_on_arrival:
+                # the next tick's output, sent now (the limiter is not stepped: see
+                # CommandGate.preview)
+                preview = self.gate.preview(1.0 / self.settings.control_rate)
+                if preview is not None and self.drive is not None:
+                    self._send_command(self.drive, preview)
         if result in ('non_finite', 'absurd'):
             self.get_logger().warning(
                 f'cmd_vel rejected ({result}): linear.x {twist.linear.x}, angular.z '
@@ -618,18 +606,21 @@ class TwinNode(LifecycleNode):
             self.publish('/clock', Clock(clock=_stamp(now_ns)))
         with self._command_lock:    # one writer at a time: set-points stay in order
             command = self.gate.update(now_ns, self._steady_ns())
-            half = 0.5 * self.wheel_separation
-            left = (command.linear - half * command.angular) / self.wheel_radii[0]
-            right = (command.linear + half * command.angular) / self.wheel_radii[1]
-            self._command = (command.linear, command.angular)
-            try:
-                drive.set_wheel_velocities(left, right, command.source_stamp_ns)
-            except DdmrError as err:
-                self.get_logger().error(f'drive set-point failed: {err}',
-                                        throttle_duration_sec=1.0)
+            self._send_command(drive, command)
             if self._cmd_vel_out is not None:
                 self.publish('~/cmd_vel_out', msgs.twist_stamped(
                     _stamp(now_ns), self.frames.base, command.linear, command.angular))
+
+    def _send_command(self, drive, command) -> None:
+        """Hand the limited (v, w) to the drive as wheel set-points (under the command lock)."""
+        half = 0.5 * self.wheel_separation
+        left = (command.linear - half * command.angular) / self.wheel_radii[0]
+        right = (command.linear + half * command.angular) / self.wheel_radii[1]
+        self._command = (command.linear, command.angular)
+        try:
+            drive.set_wheel_velocities(left, right, command.source_stamp_ns)
+        except DdmrError as err:
+            self.get_logger().error(f'drive set-point failed: {err}', throttle_duration_sec=1.0)
 
     def _on_reset_odometry(self, request, response):
         with self._state_lock:

@@ -19,8 +19,11 @@ Real buses and real frames, in one process: every fault goes through the bus (a 
 controller, garbage frames, a peer whose receive queue is full, an axis error).
 """
 
+import collections
 import itertools
 import math
+import os
+import socket
 import struct
 import threading
 import time
@@ -324,3 +327,90 @@ def test_in_drive_emulator_runs_the_true_robot_file():
     finally:
         drive.close()
     assert drive.emulator is None           # stopped with the drive
+
+
+NETNS = os.environ.get('DDMR_TWIN_NETNS') == '1'
+
+
+@pytest.mark.skipif(not NETNS, reason='udp_multicast only inside a private network namespace '
+                    '(tools/in-private-netns): its frames would leave the machine')
+def test_direct_udp_multicast_reads_deliver_what_python_can_recv_does():
+    # the transport's own udp_multicast reader against python-can's recv on the same bus,
+    # with the codec's filters: the same frames, flags, data and (kernel) receive times
+    group = f'239.74.{os.getpid() % 250}.{os.getpid() // 250 % 250 + 1}'
+    filters = [{'can_id': 0 << 5, 'can_mask': 0x7E0, 'extended': False}]
+    received = {True: [], False: []}
+    transports = {direct: CanTransport('udp_multicast', group, received[direct].append,
+                                       filters, direct_reads=direct, fd=False)
+                  for direct in (True, False)}
+    for transport in transports.values():
+        transport.open()
+    assert transports[True].reader_kind == 'udp_multicast'
+    assert transports[False].reader_kind == 'recv'
+    peer = can.Bus(interface='udp_multicast', channel=group, ignore_config=True)
+    frames = [
+        can.Message(arbitration_id=0x09, is_extended_id=False, data=struct.pack('<ff', 1, 2)),
+        can.Message(arbitration_id=0x29, is_extended_id=False, data=bytes(8)),  # node 1: out
+        can.Message(arbitration_id=0x14, is_extended_id=False, is_remote_frame=True, dlc=8),
+        can.Message(arbitration_id=0x01, is_extended_id=False, data=[]),
+        can.Message(arbitration_id=0x09, is_extended_id=True, data=bytes(8)),   # 29 bit: out
+        can.Message(arbitration_id=0x03, is_extended_id=False, is_fd=True,      # FD: dropped
+                    data=bytes(12)),
+        can.Message(arbitration_id=0x17, is_extended_id=False, data=bytes(range(8))),
+    ]
+    try:
+        for frame in frames:
+            peer.send(frame)
+        # and a datagram that is not python-can's: a receive error on both paths
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+            raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+            raw.sendto(b'\xc1 not msgpack', (group, 43113))
+        peer.send(frames[0])
+        assert wait_for(lambda: all(len(r) == 5 for r in received.values()), 5.0), received
+
+        def fields(message):
+            return (message.arbitration_id, message.is_extended_id, message.is_remote_frame,
+                    message.is_error_frame, message.is_fd, message.dlc, bytes(message.data),
+                    type(message.data))
+        assert [fields(m) for m in received[True]] == [fields(m) for m in received[False]]
+        assert [m.arbitration_id for m in received[True]] == [0x09, 0x14, 0x01, 0x17, 0x09]
+        for direct, plain in zip(received[True], received[False]):
+            assert isinstance(direct, can.Message)
+            assert abs(direct.timestamp - plain.timestamp) < 0.05     # both the kernel's
+            assert abs(direct.timestamp - time.time()) < 5.0
+        for transport in transports.values():
+            assert transport.counters['receive_errors'] == 1
+            assert transport.rx_counts == {0x09: 2, 0x01: 1, 0x17: 1}
+            assert transport.counters['rx_remote'] == 1
+    finally:
+        peer.shutdown()
+        for transport in transports.values():
+            transport.close()
+
+
+def test_late_emulator_wake_up_sends_the_missed_cyclic_frames_up_to_a_limit():
+    # a controller's timer keeps its rates: a wake-up 3.5 periods late sends 4 frames of each
+    # cyclic kind; one after a long stall sends CATCH_UP_LIMIT and does not make up the rest
+    from ddmr_twin.drive.can import emulator as emulator_module
+    settings = CanSettings(interface='virtual', channel=channel())
+    emulator = CanEmulator(ROBOT, 'virtual', settings.channel, settings, encoder_rate=1000.0,
+                           iq_rate=1000.0)
+    emulator.start()
+    try:
+        with emulator._lock:
+            now = time.monotonic()
+            due = {kind: math.inf for kind in emulator.rates}
+            due['encoder'] = due['iq'] = now - 0.0035
+            frames = emulator._feedback(now, due)
+            per_id = collections.Counter(f.arbitration_id for f in frames)
+            assert per_id == {0x09: 4, 0x14: 4, 0x29: 4, 0x34: 4}
+            assert due['encoder'] == pytest.approx(now + 0.0005)
+            due['encoder'] = now - 1.0
+            due['iq'] = math.inf
+            frames = emulator._feedback(now, due)
+            limit = emulator_module.CATCH_UP_LIMIT
+            assert collections.Counter(f.arbitration_id for f in frames) == {0x09: limit,
+                                                                             0x29: limit}
+            assert due['encoder'] > now
+    finally:
+        emulator.stop()

@@ -88,6 +88,56 @@ def test_limiter_output_does_not_depend_on_the_command_rate():
     assert slow[-1] == pytest.approx(0.5 * 0.01 ** 2 * steps * (steps + 1) / 2, rel=1e-9)
 
 
+def _ramp_with_previews(command_rate: float, duration: float = 2.0) -> tuple:
+    """As _ramp, with a preview after each command: (tick outputs, previews)."""
+    gate = CommandGate(AxisLimits(max_jerk=0.5, max_acceleration=1.0), AxisLimits(), 0.5)
+    period = 10 * MS
+    outputs, previews, next_command = [], [], 3 * MS        # commands between the ticks
+    for now in range(0, int(duration * S) + 1, MS):
+        if now >= next_command:
+            gate.submit(5.0, 0.0, now, now)
+            preview = gate.preview(period * 1e-9)
+            previews.append((now, None if preview is None else preview.linear))
+            next_command += int(S / command_rate)
+        if now % period == 0:
+            outputs.append(gate.update(now).linear)
+    return outputs, previews
+
+
+def test_preview_is_the_next_step_and_does_not_step_the_limiter():
+    # apply_cmd_vel_on_arrival: the previews leave the limiter's fixed-period steps as they
+    # were (the ramps of _ramp), whatever the command rate, and each preview is exactly the
+    # output of the tick that follows it (same target, same memory, dt = one period)
+    for rate in (10.0, 200.0):
+        outputs, previews = _ramp_with_previews(rate)
+        assert outputs == _ramp(10.0)
+        for now, value in previews:
+            if value is None:
+                continue
+            following = outputs[now // (10 * MS) + 1]
+            assert value == following
+        # only commands before the first step of dt > 0 (the tick at 10 ms) have none
+        assert [now for now, v in previews if v is None] == [now for now, _ in previews
+                                                             if now < 10 * MS]
+
+
+def test_no_preview_while_the_clock_stands_still_or_before_a_step():
+    gate = CommandGate(AxisLimits(max_acceleration=1.0), AxisLimits(), 0.5)
+    gate.submit(1.0, 0.0, 0, 0)
+    assert gate.preview(0.01) is None           # no step yet: no time base
+    gate.update(0)
+    gate.update(10 * MS)                         # a real step: previews from here
+    gate.submit(1.0, 0.0, 10 * MS, 10 * MS)
+    preview = gate.preview(0.01)
+    assert preview.linear == pytest.approx(0.02) and preview.source_stamp_ns == 10 * MS
+    gate.update(10 * MS)                         # use_sim_time, /clock paused: dt = 0
+    gate.submit(1.0, 0.0, 10 * MS, 10 * MS)
+    assert gate.preview(0.01) is None           # a stopped clock must not move the command
+    gate.reset()
+    gate.submit(1.0, 0.0, 20 * MS, 20 * MS)
+    assert gate.preview(0.01) is None
+
+
 def _gate(timeout=0.3):
     return CommandGate(AxisLimits(), AxisLimits(), timeout)
 
@@ -213,6 +263,20 @@ def test_twist_type_warning_once_naming_both_types_and_the_parameter():
     assert watch.check(publishers) == []
     assert TwistTypeWatch('/cmd_vel', False).check(publishers[1:])[0].count(
         'use_stamped_vel: true') == 1
+
+
+def test_best_effort_publisher_warning_once_per_node():
+    Reliability = namedtuple('Reliability', 'name')
+    Qos = namedtuple('Qos', 'reliability')
+    Publisher = namedtuple('Publisher', 'node_name node_namespace topic_type qos_profile')
+    stamped = 'geometry_msgs/msg/TwistStamped'
+    publishers = [Publisher('joy', '/', stamped, Qos(Reliability('BEST_EFFORT'))),
+                  Publisher('nav', '/', stamped, Qos(Reliability('RELIABLE'))),
+                  Publisher('_NODE_NAME_UNKNOWN_', '/', stamped, Qos(Reliability('BEST_EFFORT')))]
+    watch = TwistTypeWatch('/cmd_vel', use_stamped_vel=True)
+    (warning,) = watch.check(publishers)
+    assert '/joy' in warning and 'best-effort' in warning and '/nav' not in warning
+    assert watch.check(publishers) == []
 
 
 def test_clock_report():

@@ -165,3 +165,38 @@ def test_histogram_percentiles():
         histogram.add(i * 1e-5)
     assert histogram.percentile(0.5) == pytest.approx(5e-4, abs=2e-5)
     assert histogram.percentile(0.99) == pytest.approx(1e-3, abs=2e-5)
+
+
+def test_periodic_thread_names_itself_for_the_os_reports_lateness_and_survives_errors():
+    import sys
+    import threading
+    import time
+    from ddmr_twin.control.periodic import PeriodicThread
+    calls, lateness, errors = [], [], []
+    started = threading.Event()
+
+    def tick():
+        calls.append(time.monotonic())
+        started.set()
+        if len(calls) == 3:
+            raise RuntimeError('one bad tick')
+        if len(calls) == 5:
+            time.sleep(0.05)        # five periods late: the missed ones are skipped
+    thread = PeriodicThread('ddmr_twin_test', 100.0, tick, on_error=lambda n, e: errors.append(
+        (n, str(e))), on_lateness=lateness.append)
+    try:
+        assert started.wait(2.0)
+        deadline = time.monotonic() + 3.0
+        while len(calls) < 10 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert len(calls) >= 10
+        if sys.platform.startswith('linux'):
+            with open(f'/proc/self/task/{thread.native_id}/comm') as stream:
+                assert stream.read().strip() == 'ddmr_twin_test'
+    finally:
+        thread.stop()
+    assert errors == [('ddmr_twin_test', 'one bad tick')]
+    assert len(lateness) == len(calls) and min(lateness) >= 0.0
+    # after the 50 ms tick: no burst of catch-up calls (the next one is a period later)
+    assert calls[5] - calls[4] >= 0.05
+    assert calls[6] - calls[5] > 0.005

@@ -152,3 +152,22 @@ def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
         rclpy.try_shutdown(context=context)
     assert code == 0, err
     assert "'configure' refused" in err and 'autostart: false' in err, err
+
+
+def test_a_failure_half_way_through_activation_fails_the_transition(monkeypatch):
+    # an exception after the drive started (here: the recorder's) used to leave the node
+    # "active" with no thread running; now the transition fails, the drive stops, and
+    # startup() reports it (run_node: one error line, exit 2)
+    from ddmr_twin.ros.recorder import NodeRecorder
+
+    def broken(self):
+        raise RuntimeError('recorder broke')
+    monkeypatch.setattr(NodeRecorder, 'activate', broken)
+    h = Harness(overrides(enable_odom_tf=False))
+    try:
+        assert not h.started
+        assert 'activation failed: RuntimeError: recorder broke' in str(h.node.configure_error)
+        assert not h.node._active and h.node._threads == []
+        assert not h.node.drive._running
+    finally:
+        h.close()

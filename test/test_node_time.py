@@ -22,8 +22,10 @@ does not depend on the cmd_vel rate), 11 (Twist on a TwistStamped cmd_vel: one W
 under its control; robot nico_bot (86 kg, quick to settle).
 """
 
+import math
 import time
 
+from ddmr_twin.config import load_robot
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -240,6 +242,41 @@ def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
     assert 0.3 < slow_odom < 1.0 and 0.3 < fast_odom < 1.0
 
 
+def test_best_effort_cmd_vel_publisher_gives_one_warning_and_reliable_ones_work(capfd):
+    # the cmd_vel subscription has no QoS event handlers (they woke the executor on every
+    # message): the graph check names a best-effort publisher instead, once
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    h = Harness(overrides(**BASE))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    other = rclpy.create_node('lossy_teleop', context=context)
+    log = []
+    try:
+        assert h.started, h.node.configure_error
+        lossy = other.create_publisher(TwistStamped, 'cmd_vel', QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        lossy.publish(TwistStamped())
+
+        def warnings():
+            log.append(capfd.readouterr().err)
+            return [line for line in ''.join(log).splitlines()
+                    if '[ddmr_twin]' in line and 'best-effort' in line]
+        assert h.spin_until(lambda: warnings(), 20.0)
+        h.spin_for(0.5)         # more checks at diagnostics_rate: no repetition
+        (warning,) = warnings()
+        assert warning.startswith('[WARN]') and '/lossy_teleop' in warning
+        assert h.node.gate.statistics.accepted == 0          # DDS did not match it
+        # a reliable publisher (the harness's) reaches the node's own input thread
+        assert h.wait_for_subscriber()
+        h.drive(0.1, 0.0, 0.5)
+        assert h.node.gate.statistics.accepted > 0
+        assert h.node._subscription.taken == h.node.gate.statistics.accepted
+    finally:
+        other.destroy_node()
+        rclpy.try_shutdown(context=context)
+        h.close()
+
+
 def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning(capfd):
     # the node's log as the user sees it (the console; /rosout depends on rclpy's process-wide
     # logging state, which earlier in-process rclpy.init calls of a test session may change)
@@ -273,3 +310,44 @@ def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning(capfd):
         teleop_node.destroy_node()
         rclpy.try_shutdown(context=context)
         h.close()
+
+
+def _first_setpoint_sender(apply_on_arrival: bool) -> tuple:
+    """Thread that sent the first Set_Input_Vel frame of a new command, and that frame."""
+    import struct
+    import threading
+    h = Harness(overrides(**BASE, mode='hardware', can__emulator=True, enable_odom_tf=False,
+                          apply_cmd_vel_on_arrival=apply_on_arrival))
+    sent = []
+    try:
+        assert h.started, h.node.configure_error
+        drive = h.node.drive
+        drive.add_frame_tap(lambda direction, frame: direction == 'tx' and
+                            frame.arbitration_id == 0x0D and sent.append(
+                                (threading.current_thread().name,
+                                 struct.unpack_from('<f', frame.data)[0])))
+        assert h.wait_for_subscriber()
+        assert h.spin_until(lambda: all(m.arming == 'armed' for m in drive._motors), 10.0)
+        h.spin_for(0.2)                  # the control thread has stepped (dt > 0)
+        sent.clear()
+        h.send(0.05, 0.0)
+        assert h.spin_until(lambda: any(v > 0.0 for _, v in sent), 5.0)
+        return next((name, v) for name, v in sent if v > 0.0)
+    finally:
+        h.close()
+
+
+def test_a_new_command_goes_to_the_motors_from_the_cmd_vel_thread_or_on_the_next_tick():
+    # apply_cmd_vel_on_arrival (default): the command's first set-point is sent when it
+    # arrives, by the cmd_vel thread (CommandGate.preview: the next step of exactly one
+    # period, 0.5 m/s^2 x 10 ms = 5 mm/s at the wheel, G / (2 pi r) at the motor); false:
+    # diff_drive_controller's behaviour, the command thread's next tick sends it
+    robot = load_robot('nico_bot')
+    first_step = 0.5 * 0.01 * robot.motor.gear_ratio / (2 * math.pi * robot.drive_wheels.radius)
+    thread, value = _first_setpoint_sender(True)
+    assert thread == 'ddmr_twin_cmd_vel'
+    assert value == pytest.approx(first_step, rel=1e-5)     # float32 frames
+    thread, value = _first_setpoint_sender(False)
+    assert thread == 'ddmr_twin_command'
+    # a tick's step lasts the time since the last tick (a late thread: more than 10 ms)
+    assert 0.5 * first_step < value < 3.0 * first_step

@@ -36,6 +36,15 @@ last command (the limiter brakes), and one that jumps forward by more than ``MAX
 (the first ``/clock`` taking ROS time from 0 to the simulator's time, a bag's clock
 skipping) is a step of dt = 0: the output holds instead of taking the whole gap's change.
 
+One addition, for latency (``apply_cmd_vel_on_arrival``): :meth:`CommandGate.preview`
+returns, for a command just accepted, the output the next step will have (one control
+period of the limits from the last step, towards the new target) without taking that step,
+and the node sends it to the drive at once. The limiter still steps once per control period
+with that period's length, so the limits and the ramps do not depend on the input rate;
+the drive only sees a new command's first step up to one period early instead of waiting
+for the next tick. No preview is made before the first step, after a step of dt = 0 (a
+clock that stands still must not move the command).
+
 For drives that run on the wall clock whatever the ROS clock does (hardware), the node also
 passes a steady clock (``steady_ns``): a command then times out after ``cmd_vel_timeout`` of
 steady time too, so a stalled ``/clock`` cannot keep real motors running.
@@ -91,6 +100,7 @@ class CommandGate:
         self.absurd_angular = float(absurd_angular)
         self.statistics = CommandStatistics()
         self._last_update_ns = None
+        self._last_dt = 0.0          # [s] the last step's length (0: none, or the clock stood)
         self._forget()
 
     def _forget(self) -> None:
@@ -161,6 +171,7 @@ class CommandGate:
         if dt > self.MAX_STEP:
             dt = 0.0
         self._last_update_ns = now_ns
+        self._last_dt = dt
         fresh = self._stamp_ns is not None and not self._too_old(now_ns - self._stamp_ns)
         if fresh and steady_ns is not None and self._steady_ns is not None:
             fresh = not self._too_old(steady_ns - self._steady_ns)
@@ -173,10 +184,25 @@ class CommandGate:
         return VelocityCommand(linear, angular, self._source_stamp_ns if fresh else 0,
                                not fresh)
 
+    def preview(self, period: float) -> VelocityCommand | None:
+        """
+        Return the next step's output for the command just accepted, or None (see module).
+
+        ``period`` [s] is the control period, the length of the step to come. Nothing is
+        stepped: the next :meth:`update` computes the step itself (the same value when it
+        comes on time).
+        """
+        if self._stamp_ns is None or not self._last_dt > 0.0:
+            return None
+        linear = self.linear_limiter.peek(self._target[0], period)
+        angular = self.angular_limiter.peek(self._target[1], period)
+        return VelocityCommand(linear, angular, self._source_stamp_ns, False)
+
     def reset(self) -> None:
         """Forget the last command and the limiter memory (drive fault, (de)activation)."""
         self._forget()
         self._last_update_ns = None
+        self._last_dt = 0.0
         self.linear_limiter.reset()
         self.angular_limiter.reset()
 

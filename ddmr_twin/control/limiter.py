@@ -139,9 +139,15 @@ class SpeedLimiter:
         """
         if not dt > 0.0:
             return self.limit_velocity(self.previous)
-        value = self.limit_jerk(float(target), dt)
-        value = self.limit_acceleration(value, dt)
-        value = self.limit_velocity(value)
+        value = self.peek(target, dt)
         self.before_previous, self.previous = self.previous, value
         self.previous_dt = dt
         return value
+
+    def peek(self, target: float, dt: float) -> float:
+        """Return what :meth:`step` would return, without stepping (the memory stays)."""
+        if not dt > 0.0:
+            return self.limit_velocity(self.previous)
+        value = self.limit_jerk(float(target), dt)
+        value = self.limit_acceleration(value, dt)
+        return self.limit_velocity(value)

@@ -53,6 +53,7 @@ import time
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.control.filters import Histogram
+from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.drive.base import DriveInterface, LoopTiming, WheelStates
 from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, MalformedFrame, STATUS, \
     UnexpectedFrame
@@ -118,8 +119,10 @@ class CanDrive(DriveInterface):
             else self.settings.channel
         from ddmr_twin.drive.can.transport import CanTransport
         options = {} if self.settings.emulator else self.settings.bus_options()
+        # the reader's batches: at most 0.4 control periods apart (see drive.can.transport)
         self.transport = CanTransport(self.interface, self.channel, self._on_frame,
-                                      self.codec.filters(), **options)
+                                      self.codec.filters(), coalesce=0.4 * self.period,
+                                      **options)
         self.emulator = None
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
@@ -177,16 +180,15 @@ class CanDrive(DriveInterface):
         if sys.getswitchinterval() > GIL_SWITCH_INTERVAL:
             sys.setswitchinterval(GIL_SWITCH_INTERVAL)    # the reader gets the GIL promptly
         self._running = True
-        self._thread = threading.Thread(target=self._service_loop, name='ddmr_twin_can',
-                                        daemon=True)
-        self._thread.start()
+        self._thread = PeriodicThread('ddmr_twin_can', 1.0 / self.period, self._on_service_tick,
+                                      on_lateness=self._on_lateness)
 
     def stop(self) -> None:
         """Zero velocity, then disarm (ODrive: IDLE); the bus stays open."""
         self._running = False
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
-        self._thread = None
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            thread.stop()
         with self._lock:
             self._setpoint = (0.0, 0.0)
             for motor in self._motors:
@@ -310,16 +312,17 @@ class CanDrive(DriveInterface):
             motor.bus_current = feedback.current
 
     # set-points ------------------------------------------------------------------------
-    def _targets(self) -> tuple:
-        if self._fault is not None or not all(m.arming == 'armed' for m in self._motors):
-            return (0.0, 0.0)
-        return self._setpoint
+    def _holding_zero(self) -> bool:
+        """Return True while the motors are held at zero whatever the set-point (safe state)."""
+        return self._fault is not None or not all(m.arming == 'armed' for m in self._motors)
 
     def _send_setpoints(self) -> bool:
         with self._send_lock:
             with self._lock:
-                targets = self._targets()
-                stamp = self._setpoint_stamp
+                holding = self._holding_zero()
+                targets = (0.0, 0.0) if holding else self._setpoint
+                # the latency of applied commands: none while held at zero
+                stamp = 0 if holding else self._setpoint_stamp
             ok = True
             for side in (0, 1):
                 revolutions = motor_revolutions(targets[side], self.gear_ratio,
@@ -336,30 +339,19 @@ class CanDrive(DriveInterface):
             return ok
 
     # the service loop ------------------------------------------------------------------
-    def _service_loop(self) -> None:
-        period = self.period
-        next_time = time.monotonic() + period
-        while self._running:
-            delay = next_time - time.monotonic()
-            if delay > 0.0:
-                time.sleep(delay)
-            now = time.monotonic()
-            late = now - next_time
-            with self._lock:
-                self._lateness.add(max(late, 0.0))
-                if late > self.lateness_limit:
-                    self._overruns += 1
-            if not self._running:
-                break
-            try:
-                self._service(now)
-            except Exception as err:  # noqa: B902 - the safe-state loop must survive
-                self.counters['service_errors'] += 1
-                with self._lock:
-                    self._fault = f'CAN drive service error: {type(err).__name__}: {err}'
-            next_time += period
-            if next_time <= now:
-                next_time = now + period
+    def _on_lateness(self, late: float) -> None:
+        with self._lock:
+            self._lateness.add(late)
+            if late > self.lateness_limit:
+                self._overruns += 1
+
+    def _on_service_tick(self) -> None:
+        try:
+            self._service(time.monotonic())
+        except Exception as err:  # noqa: B902 - the safe-state loop must survive
+            self.counters['service_errors'] += 1
+            with self._lock:    # a fault (motors held at zero) until a tick passes again
+                self._fault = f'CAN drive service error: {type(err).__name__}: {err}'
 
     def _service(self, now: float) -> None:
         codec = self.codec

@@ -14,7 +14,7 @@
 
 
 """
-The ``cmd_vel`` type check: one WARN when a publisher sends the other twist type.
+The ``cmd_vel`` publisher check: one WARN when a publisher cannot reach the node.
 
 A ``geometry_msgs/msg/Twist`` publisher (teleop_twist_keyboard's default) on a
 ``TwistStamped`` ``cmd_vel`` (or the reverse) is not matched by DDS: its commands never
@@ -23,6 +23,11 @@ in the ROS graph (``Node.get_publishers_info_by_topic``) and returns one warning
 foreign type, naming both types, the publishing nodes and the parameter that changes ours.
 Discovery may show a publisher before its node's name (``_NODE_NAME_UNKNOWN_``): the warning
 then waits up to ``NAME_WAIT`` checks for the name.
+
+The same check warns once per node about a best-effort publisher: the node's subscription
+is reliable, so DDS does not match them (the warning rclpy's default QoS event handler would
+give; the node's cmd_vel subscription has none, see
+:mod:`ddmr_twin.ros.subscription_thread`).
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ class TwistTypeWatch:
         self.expected = TWIST_STAMPED if use_stamped_vel else TWIST
         self.reported: set = set()
         self._waited: dict = {}     # type -> checks that saw only unnamed publishers
+        self.reported_best_effort: set = set()     # node names
 
     def check(self, publishers: Iterable) -> list:
         """Return the new warnings for ``publishers`` (objects with topic_type, node_name)."""
@@ -55,6 +61,19 @@ class TwistTypeWatch:
                     if info.node_name != UNKNOWN else ''
                 foreign.setdefault(info.topic_type, []).append(name)
         warnings = []
+        for info in publishers:
+            reliability = getattr(getattr(info, 'qos_profile', None), 'reliability', None)
+            if getattr(reliability, 'name', str(reliability)).upper() != 'BEST_EFFORT' or \
+                    info.node_name == UNKNOWN or info.topic_type != self.expected:
+                continue
+            namespace = getattr(info, 'node_namespace', '') or ''
+            name = f"{namespace.rstrip('/')}/{info.node_name}"
+            if name not in self.reported_best_effort:
+                self.reported_best_effort.add(name)
+                warnings.append(
+                    f'{self.topic}: {name} publishes with best-effort reliability, but this '
+                    'node subscribes reliable: DDS does not match them, those commands are '
+                    'not received; publish reliable (the ROS 2 default)')
         for kind in sorted(foreign):
             names = [name for name in foreign[kind] if name]
             if not names:

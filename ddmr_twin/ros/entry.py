@@ -24,7 +24,9 @@ run. Before ``rclpy.init``:
   exit 2.
 
 rclpy is initialised without its signal handlers: Ctrl-C and SIGTERM raise
-KeyboardInterrupt in the main thread, which spins in short slices; the node is then
+KeyboardInterrupt in the main thread, which only waits; the executor spins in a thread of
+its own and wakes only for work (a ``spin_once`` every 0.1 s rebuilt the wait set over all
+of the node's entities ten times a second, about 1 % of a core at idle). The node is then
 destroyed (its threads stopped, the drive put in a safe state) *before* the context is
 shut down, so no thread ever publishes on an invalid context. A stop by signal exits 0, as
 ROS nodes do.
@@ -41,6 +43,8 @@ import signal
 import sys
 import threading
 from typing import Callable, Iterable
+
+from ddmr_twin.control.periodic import name_os_thread
 
 COMPILE_NOTICE_DELAY = 2.0      # [s] without a started node: say numba is compiling
 
@@ -241,6 +245,40 @@ def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _spin_until_done(executor, shutdown_exception: type) -> None:
+    """
+    Spin ``executor`` in a thread until the context ends; wait here, where signals arrive.
+
+    An exception of a callback ends the spin and is raised here, as a spin in this thread
+    would raise it; a context shut down from a callback (the lifecycle ``shutdown``
+    transition) ends it quietly.
+    """
+    done = threading.Event()
+    failure = []
+
+    def spin() -> None:
+        name_os_thread('ddmr_twin_exec')
+        try:
+            executor.spin()
+        except shutdown_exception:
+            pass
+        except BaseException as err:  # noqa: B902 - handed to the waiting thread
+            failure.append(err)
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=spin, name='ddmr_twin_executor', daemon=True)
+    thread.start()
+    try:
+        while not done.wait(1.0):       # a signal interrupts the wait at once
+            pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)      # wakes and ends the spin
+        thread.join(timeout=2.0)
+    if failure:
+        raise failure[0]
+
+
 def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin node') -> int:
     """
     Run the node made by ``factory()`` until Ctrl-C/SIGTERM; ``args`` is argv with argv[0].
@@ -290,8 +328,7 @@ def run_node(factory: Callable, args: list, prog: str = 'python -m ddmr_twin nod
         else:
             executor = SingleThreadedExecutor()
             executor.add_node(node)
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)     # Ctrl-C acts within 0.1 s
+            _spin_until_done(executor, ExternalShutdownException)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except DdmrError as err:            # raised outside the lifecycle callbacks

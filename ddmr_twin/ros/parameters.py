@@ -99,6 +99,10 @@ PARAMETERS = [
                   read_only=True),
     ParameterSpec('use_stamped_vel', True, 'cmd_vel is geometry_msgs/TwistStamped (false: '
                   'Twist)', read_only=True),
+    ParameterSpec('apply_cmd_vel_on_arrival', True, "send the limiter's next step for a new "
+                  'cmd_vel at once instead of at the next control tick (the limiter still '
+                  'steps at control_rate); false: as diff_drive_controller, up to one control '
+                  'period later'),
     ParameterSpec('cmd_vel_timeout', 0.5, 'after this without a fresh command the robot '
                   'brakes to zero; stamped commands older than this are dropped; 0 disables '
                   'the timeout (WARN), as in diff_drive_controller', 's', 0.0, 60.0),
@@ -285,6 +289,7 @@ class NodeSettings:
     real_time_factor: float = 1.0
     log: LogSettings = DEFAULT_LOG_SETTINGS
     can: CanSettings = CanSettings()
+    apply_cmd_vel_on_arrival: bool = True
 
     @property
     def command_timeout(self) -> float:
@@ -525,6 +530,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         physics_rate=number('physics_rate'), control_rate=number('control_rate'),
         publish_rate=number('publish_rate'), diagnostics_rate=number('diagnostics_rate'),
         use_stamped_vel=_flag(values, 'use_stamped_vel'),
+        apply_cmd_vel_on_arrival=_flag(values, 'apply_cmd_vel_on_arrival'),
         cmd_vel_timeout=number('cmd_vel_timeout'),
         linear=linear, angular=angular,
         reject_linear=number('cmd_vel_reject.linear'),

@@ -62,6 +62,7 @@ from ddmr_twin.drive.can.units import current_from_wheel_torque, motor_revolutio
 from ddmr_twin.errors import ConfigError, HardwareError
 
 TICKS_PER_WAKEUP = 2
+CATCH_UP_LIMIT = 10             # cyclic frames per kind and motor sent at most per wake-up
 STATUS_RATE = 10.0              # [Hz] DBC status message
 
 
@@ -353,16 +354,22 @@ class CanEmulator:
                 axis.input_velocity = 0.0
 
     def _feedback(self, now: float, due: dict) -> list:
+        """
+        Return the feedback frames due at ``now``: cyclic ones and answers to requests.
+
+        A wake-up that comes late (a loaded machine) sends the cyclic frames of the missed
+        periods too, up to ``CATCH_UP_LIMIT`` per kind, so the rates hold on average as a
+        controller's own timer keeps them; a longer stall is not made up.
+        """
         requested = set(self._pending)
         self._pending.clear()
-        cyclic = set()
+        repeats = {}                    # cyclic kind -> frames due since the last wake-up
         for kind, rate in self.rates.items():
             if rate > 0.0 and now >= due[kind]:
-                cyclic.add(kind)
-                due[kind] += 1.0 / rate
-                if due[kind] <= now:
-                    due[kind] = now + 1.0 / rate
-        if not cyclic and not requested:
+                missed = int((now - due[kind]) * rate) + 1
+                repeats[kind] = min(missed, CATCH_UP_LIMIT)
+                due[kind] += missed / rate
+        if not repeats and not requested:
             return []
         states = self._sim.read()
         motor = self.robot.motor
@@ -380,12 +387,12 @@ class CanEmulator:
             if self.noise > 0.0:
                 velocity += self._random.gauss(0.0, self.noise)
                 current += self._random.gauss(0.0, self.noise)
-            if self.protocol == 'odrive':
-                frames.extend(self._odrive_feedback(side, axis, cyclic, requested, position,
-                                                    velocity, current))
-            else:
-                frames.extend(self._dbc_feedback(side, axis, cyclic, requested, position,
-                                                 velocity, current))
+            feedback = self._odrive_feedback if self.protocol == 'odrive' \
+                else self._dbc_feedback
+            for repeat in range(max(repeats.values(), default=1)):
+                cyclic = {kind for kind, count in repeats.items() if count > repeat}
+                frames.extend(feedback(side, axis, cyclic, requested if repeat == 0 else (),
+                                       position, velocity, current))
         if self.drop_rate > 0.0:
             frames = [f for f in frames if self._random.random() >= self.drop_rate]
         return frames

@@ -17,10 +17,34 @@ The CAN transport: owns the python-can bus and the one thread that reads it.
 
 The bus is opened with ``ignore_config=True`` (no ``~/.canrc`` or environment variables
 choose it behind the user's back) and the codec's receive filters. The reader is a plain
-loop over ``bus.recv(timeout)``, not a ``can.Notifier`` (whose thread ends silently when a
-listener raises): an exception of the frame handler or a tap is counted and the loop goes
-on; a ``CanError`` of ``recv`` is counted and retried. Each pass stamps a monotonic
-heartbeat, so a reader that died or hangs is seen by :meth:`CanTransport.health`.
+loop, not a ``can.Notifier`` (whose thread ends silently when a listener raises): an
+exception of the frame handler or a tap is counted and the loop goes on; a ``CanError`` of
+the receive is counted and retried. Each pass stamps a monotonic heartbeat, so a reader
+that died or hangs is seen by :meth:`CanTransport.health`.
+
+Frames are read in batches: the reader waits for the first frame (``bus.recv(timeout)``),
+takes every frame already queued behind it (``bus.recv(0)``), hands them on, and then
+pauses ``coalesce`` seconds before it waits again, so at a high frame rate one wake-up
+serves several frames (as a network card's interrupt coalescing does). Each frame keeps its
+own receive timestamp, so odometry and the force estimates are unaffected; a frame reaches
+the drive at most ``coalesce`` later. The drive sets it to 0.4 control periods, at most
+``COALESCE`` (4 ms): feedback is consumed at the control and publish ticks, as
+ros2_control reads its hardware once per update. On the benchmark machine a wake-up cost
+about 75 us, twice a frame's reading and decoding: at 4,000 frames/s, 1 ms of coalescing
+took 46 us of CPU per frame, 2 ms 35 us and 4 ms 28 us (bench/bench_can.py).
+
+``udp_multicast`` (python-can's cross-process bus, used by the tests and the emulator) has
+a faster path: python-can's ``recv`` selects on the socket, reads one datagram and builds
+the message through a validating constructor, about 45 us per frame on the benchmark
+machine, more than the whole drive spends on it. :class:`UdpMulticastReader` reads the
+same socket itself (a duplicate of ``bus.fileno()``, non-blocking reads until the queue is
+empty), unpacks each datagram (python-can's msgpack layout) into a ``can.Message`` with the
+kernel's receive timestamp, as ``recv`` does, and applies the bus's filters and drops FD
+frames on a classic bus as ``BusABC.recv`` does. The message is filled slot by slot (40 %
+cheaper than the keyword constructor); the checks that matter here (id range, data length)
+are made, and the reader falls back to python-can's ``unpack_message`` if ``can.Message``
+has slots this does not know. A test checks that both paths deliver the same frames.
+Other interfaces (socketcan, vendor drivers, virtual) use ``bus.recv``.
 
 Sending never blocks: ``bus.send(message, timeout=0)``; a ``CanError`` (full TX queue,
 bus-off) is counted and reported to the caller, which retries next period.
@@ -33,15 +57,21 @@ from __future__ import annotations
 
 from collections import Counter
 import os
+import select
 import socket
+import struct
+import sys
 import threading
 import time
 from typing import Callable
 
 import can
+from ddmr_twin.control.periodic import name_os_thread
 from ddmr_twin.errors import HardwareError
 
 READ_TIMEOUT = 0.02             # [s] recv timeout: the reader's heartbeat period at idle
+COALESCE = 0.004                # [s] longest pause after a batch (see the module)
+MAX_BATCH = 256                 # frames per pass at most (the heartbeat is stamped per pass)
 STALL_LIMIT = 0.5               # [s] a reader heartbeat older than this: stalled
 # [bytes] socket receive buffer asked for (the kernel caps it at net.core.rmem_max): the
 # default (~200 kB) holds ~150 frames on udp_multicast, 40 ms of feedback at 4,000 frames/s,
@@ -56,8 +86,11 @@ class CanTransport:
     """A bus, its reader thread and the counters of what went over it."""
 
     def __init__(self, interface: str, channel: str, on_frame: Callable, filters: list | None
-                 = None, **bus_options) -> None:
+                 = None, direct_reads: bool = True, coalesce: float = COALESCE,
+                 **bus_options) -> None:
         self.interface = interface
+        self.coalesce = min(max(float(coalesce), 0.0), COALESCE)   # [s] see the module
+        self.direct_reads = direct_reads        # False: python-can's recv on every interface
         self.channel = channel
         self.on_frame = on_frame
         self.filters = filters
@@ -65,6 +98,7 @@ class CanTransport:
         self.bus = None
         self.receive_buffer = 0                 # [bytes] the socket's, 0 = not a socket
         self._taps: list = []
+        self._reader = None
         self._thread = None
         self._running = False
         self._heartbeat = time.monotonic()
@@ -84,6 +118,7 @@ class CanTransport:
             if self.filters:
                 self.bus.set_filters(self.filters)
             self.receive_buffer = enlarge_receive_buffer(self.bus)
+            self._reader = create_reader(self.bus, self.counters, self.direct_reads)
         except Exception as err:  # noqa: B902 - backends raise CanError, OSError, ImportError...
             self.bus = None
             raise HardwareError(f'cannot open the CAN bus: interface {self.interface!r}, '
@@ -101,6 +136,9 @@ class CanTransport:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
         self._thread = None
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            reader.close()
         bus, self.bus = self.bus, None
         if bus is not None:
             try:
@@ -136,45 +174,53 @@ class CanTransport:
         return True
 
     # the reader -------------------------------------------------------------------------
+    @property
+    def reader_kind(self) -> str:
+        """Return the receive path in use: 'udp_multicast' (direct reads) or 'recv'."""
+        return self._reader.kind if self._reader is not None else ''
+
     def _read_loop(self) -> None:
+        name_os_thread('ddmr_twin_can_rx')
         counts = self.rx_counts
         counters = self.counters
         taps = self._taps
         handler = self.on_frame
+        read = self._reader.read
         while self._running:
             self._heartbeat = time.monotonic()
-            bus = self.bus
-            if bus is None:
-                break
             try:
-                message = bus.recv(READ_TIMEOUT)
-            except Exception as err:  # noqa: B902 - recv must not end the reader
+                batch = read(READ_TIMEOUT)
+            except Exception as err:  # noqa: B902 - a receive error must not end the reader
                 counters['receive_errors'] += 1
                 self.last_handler_error = f'recv: {type(err).__name__}: {err}'
                 time.sleep(READ_TIMEOUT)
                 continue
-            if message is None:
+            if not batch:
                 continue
-            if message.is_remote_frame:
-                # requests (on udp_multicast our own polls come back): not feedback, so
-                # they must not make a silent controller's id look alive in rx_by_id
-                counters['rx_remote'] += 1
-            else:
-                counts[message.arbitration_id] += 1
-            if message.is_error_frame:
-                self._error_frame(message)
-            for tap in taps:
+            for message in batch:
+                if message.is_remote_frame:
+                    # requests (on udp_multicast our own polls come back): not feedback, so
+                    # they must not make a silent controller's id look alive in rx_by_id
+                    counters['rx_remote'] += 1
+                else:
+                    counts[message.arbitration_id] += 1
+                if message.is_error_frame:
+                    self._error_frame(message)
+                for tap in taps:
+                    try:
+                        tap('rx', message)
+                    except Exception:  # noqa: B902 - a tap must never break reading
+                        counters['tap_errors'] += 1
+                if message.is_error_frame:
+                    continue
                 try:
-                    tap('rx', message)
-                except Exception:  # noqa: B902 - a tap must never break reading
-                    counters['tap_errors'] += 1
-            if message.is_error_frame:
-                continue
-            try:
-                handler(message)
-            except Exception as err:  # noqa: B902 - one bad frame must not end the reader
-                counters['handler_errors'] += 1
-                self.last_handler_error = f'{type(err).__name__}: {err}'
+                    handler(message)
+                except Exception as err:  # noqa: B902 - one bad frame must not end the reader
+                    counters['handler_errors'] += 1
+                    self.last_handler_error = f'{type(err).__name__}: {err}'
+            counters['rx_batches'] += 1
+            if self._running and self.coalesce > 0.0:
+                time.sleep(self.coalesce)
 
     def _error_frame(self, message: can.Message) -> None:
         self.counters['error_frames'] += 1
@@ -221,3 +267,171 @@ def enlarge_receive_buffer(bus, size: int = RECEIVE_BUFFER) -> int:
             return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
     except OSError:
         return 0
+
+
+class BusReader:
+    """Reads batches with python-can's ``recv``: any interface."""
+
+    kind = 'recv'
+
+    def __init__(self, bus, counters: Counter) -> None:
+        self.bus = bus
+        self.counters = counters
+        self.last_error = ''
+
+    def read(self, timeout: float) -> list:
+        """
+        Wait up to ``timeout`` [s] for a frame; return it and every frame queued behind it.
+
+        An error of the first ``recv`` is raised; one while taking the queued frames is
+        counted (``receive_errors``) and ends the batch, which keeps what it has.
+        """
+        bus = self.bus
+        message = bus.recv(timeout)
+        if message is None:
+            return []
+        batch = [message]
+        while len(batch) < MAX_BATCH:
+            try:
+                message = bus.recv(0.0)
+            except Exception as err:  # noqa: B902 - as the reader loop: counted, not fatal
+                self.counters['receive_errors'] += 1
+                self.last_error = f'recv: {type(err).__name__}: {err}'
+                break
+            if message is None:
+                break
+            batch.append(message)
+        return batch
+
+    def close(self) -> None:
+        self.bus = None
+
+
+SO_TIMESTAMPNS = 35             # Linux: receive timestamps as struct timespec (python-can's too)
+_TIMESPEC = struct.Struct('@ll')
+MAX_DATAGRAM = 4096             # python-can's udp_multicast receive size
+
+
+class UdpMulticastReader:
+    """
+    Reads python-can's ``udp_multicast`` socket directly, a batch per wake-up (see the module).
+
+    The datagrams are python-can's own (msgpack of the message's fields, packed by
+    ``can.interfaces.udp_multicast.utils.pack_message``); they become the messages ``recv``
+    returns. A datagram that does not unpack, or whose id or length is impossible, is
+    counted as a receive error.
+    """
+
+    kind = 'udp_multicast'
+
+    def __init__(self, bus, counters: Counter) -> None:
+        import msgpack
+        from can.interfaces.udp_multicast.utils import unpack_message
+        self._unpackb = msgpack.unpackb
+        self._unpack_message = unpack_message
+        self.counters = counters
+        self.filters = [(f['can_id'], f['can_mask'], f.get('extended'))
+                        for f in (bus.filters or ())]
+        protocol = getattr(bus, 'protocol', None)
+        self.fd = protocol is None or protocol is not can.CanProtocol.CAN_20
+        # the slot-by-slot construction knows these; anything else: python-can's own path
+        self.slot_filling = set(getattr(can.Message, '__slots__', ())) - {'__weakref__'} \
+            == _MESSAGE_SLOTS
+        # a duplicate descriptor of the bus's socket: the same queue, closed on its own
+        self.socket = socket.socket(fileno=os.dup(bus.fileno()))
+        try:
+            self.socket.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+            self.ancillary = socket.CMSG_SPACE(_TIMESPEC.size)
+        except OSError:
+            self.ancillary = 0          # no kernel timestamps: the time of the read
+        self._poll = select.poll()
+        self._poll.register(self.socket.fileno(), select.POLLIN)
+
+    def read(self, timeout: float) -> list:
+        """Wait up to ``timeout`` [s] for a datagram; return every frame queued."""
+        if not self._poll.poll(timeout * 1e3):
+            return []
+        sock = self.socket
+        batch = []
+        while len(batch) < MAX_BATCH:
+            try:
+                data, ancillary, _, _ = sock.recvmsg(MAX_DATAGRAM, self.ancillary,
+                                                     socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                if not batch:
+                    raise               # the reader loop counts it and retries
+                self.counters['receive_errors'] += 1
+                break
+            stamp = None
+            for level, kind, payload in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and \
+                        len(payload) >= _TIMESPEC.size:
+                    seconds, nanoseconds = _TIMESPEC.unpack_from(payload)
+                    stamp = seconds + nanoseconds * 1e-9
+            try:
+                message = self.unpack(data, stamp if stamp is not None else time.time())
+            except Exception:  # noqa: B902 - msgpack and Message raise several kinds
+                self.counters['receive_errors'] += 1
+                continue
+            if message.is_fd and not self.fd:
+                continue
+            if self.filters and not self._matches(message):
+                continue
+            batch.append(message)
+        return batch
+
+    def unpack(self, data: bytes, stamp: float) -> can.Message:
+        """Return the message of one datagram, received at ``stamp`` [s]."""
+        if not self.slot_filling:
+            return self._unpack_message(data, replace={'timestamp': stamp}, check=True)
+        fields = self._unpackb(data, raw=False)
+        message = _new_message(can.Message)
+        message.timestamp = stamp
+        message.arbitration_id = arbitration_id = fields['arbitration_id']
+        message.is_extended_id = extended = bool(fields['is_extended_id'])
+        message.is_remote_frame = bool(fields['is_remote_frame'])
+        message.is_error_frame = bool(fields['is_error_frame'])
+        message.channel = fields['channel']
+        message.is_fd = is_fd = bool(fields['is_fd'])
+        message.data = payload = bytearray(fields['data'])
+        message.dlc = fields['dlc']
+        message.is_rx = True
+        message.bitrate_switch = bool(fields['bitrate_switch'])
+        message.error_state_indicator = bool(fields['error_state_indicator'])
+        if not (isinstance(arbitration_id, int) and
+                0 <= arbitration_id < (1 << 29 if extended else 1 << 11)) or \
+                len(payload) > (64 if is_fd else 8):
+            raise ValueError(f'impossible frame: id {arbitration_id!r}, {len(payload)} bytes')
+        return message
+
+    def _matches(self, message) -> bool:
+        """``BusABC._matches_filters``: any filter whose masked id (and id type) match."""
+        arbitration_id = message.arbitration_id
+        for can_id, mask, extended in self.filters:
+            if extended is not None and extended != message.is_extended_id:
+                continue
+            if (can_id ^ arbitration_id) & mask == 0:
+                return True
+        return False
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+_MESSAGE_SLOTS = {'timestamp', 'arbitration_id', 'is_extended_id', 'is_remote_frame',
+                  'is_error_frame', 'channel', 'dlc', 'data', 'is_fd', 'is_rx',
+                  'bitrate_switch', 'error_state_indicator'}
+_new_message = object.__new__
+
+
+def create_reader(bus, counters: Counter, direct: bool = True):
+    """Return the receive path for ``bus``: direct udp_multicast reads, or ``bus.recv``."""
+    if direct and sys.platform.startswith('linux') and \
+            type(bus).__name__ == 'UdpMulticastBus':
+        try:
+            return UdpMulticastReader(bus, counters)
+        except (OSError, ImportError, AttributeError, NotImplementedError):
+            pass                        # an unexpected python-can: its own recv works
+    return BusReader(bus, counters)
