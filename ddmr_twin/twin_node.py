@@ -59,8 +59,9 @@ from ddmr_twin.control.filters import percentile
 from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.control.tracking import DriveForceTracker
 from ddmr_twin.drive import create_drive
+from ddmr_twin.drive.base import WheelStates
 from ddmr_twin.errors import ConfigError, DdmrError, ModelError
-from ddmr_twin.model import InverseDynamicsTracker, MotorModel
+from ddmr_twin.model import MotorModel
 from ddmr_twin.model.channels import channel_index
 from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
@@ -117,6 +118,24 @@ def _no_event_handlers() -> PublisherEventCallbacks:
     incompatible QoS still warns on its own side (RViz, Foxglove, ``ros2 topic echo``).
     """
     return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def _warm_up_force_model(robot) -> None:
+    """
+    Load the compiled force model now, at configure, not on the first publish tick.
+
+    A first ``DriveForceTracker.update`` loads (or compiles) the inverse model's numba
+    functions: 0.6 s holding the GIL on the benchmark machine, right after activation. In
+    hardware mode that stalled the cmd_vel input and the controllers' set-points (their
+    watchdog) for as long. A throwaway tracker over a few moving readings takes that here.
+    """
+    tracker = DriveForceTracker(robot)
+    radius = robot.drive_wheels.radius
+    for step, speed in enumerate((0.0, 0.05, 0.1, 0.15)):
+        t = 0.02 * step
+        angle = speed * t / radius
+        tracker.update(WheelStates(int(t * 1e9), (angle, angle), (speed / radius,) * 2,
+                                   (1.0, 1.0), (0.5, 0.5), 0, None))
 
 
 class TwinNode(LifecycleNode):
@@ -344,7 +363,7 @@ class TwinNode(LifecycleNode):
                                       rolling_window=settings.odometry.rolling_window)
         self._apply_odometry_geometry(settings)
         self.force_tracker = DriveForceTracker(self.robot, settings.initial_heading)
-        InverseDynamicsTracker(self.robot).update(1e-3, 0.1, 0.0, 0.0, 0.0)  # compile now
+        _warm_up_force_model(self.robot)
         self.caster_wheels = msgs.CasterWheelIntegrator(
             self.robot.casters.wheel_base, self.robot.casters.half_track,
             caster_wheel_radius(self.robot))
