@@ -209,6 +209,39 @@ def test_cyclic_iq_needs_no_polling(rig):
     assert all(m.polls['current'] - b <= 3 for m, b in zip(r.drive._motors, before))
 
 
+def test_late_answers_arriving_together_do_not_stop_the_polling():
+    # the service step driven by hand (no thread) at 100 Hz: Iq answers come two at a time
+    # every other period (a slow controller or a loaded machine). Comparing with the last
+    # request only took two frames for a cyclic Iq and stopped polling for a second; frames
+    # against requests since the polling began keep it going. A cyclic Iq (frames without
+    # requests) still stops it.
+    from ddmr_twin.drive.can.codec import CURRENT
+    drive = CanDrive(ROBOT, CanSettings(interface='virtual', channel=channel(),
+                                        feedback_timeout=10.0))
+    drive.open()
+    try:
+        motor = drive._motors[0]
+        for step in range(40):
+            now = 100.0 + 0.01 * step
+            with drive._lock:
+                motor.received['encoder'] = now
+                if step % 2 == 1 and motor.polls[CURRENT] >= 2:
+                    motor.counts[CURRENT] += 2          # two late answers at once
+                    motor.received[CURRENT] = now
+            drive._service(now)
+        assert motor.polls[CURRENT] >= 38               # one request per period
+        polls = motor.polls[CURRENT]
+        for step in range(40, 60):                      # now Iq arrives by itself, 3/period
+            now = 100.0 + 0.01 * step
+            with drive._lock:
+                motor.received['encoder'] = motor.received[CURRENT] = now
+                motor.counts[CURRENT] += 3
+            drive._service(now)
+        assert motor.polls[CURRENT] - polls <= 2
+    finally:
+        drive.close()
+
+
 def test_feedback_timeout_zeroes_both_motors_and_recovers_by_itself(rig):
     r = rig()
     assert wait_for(r.armed, 2.0)

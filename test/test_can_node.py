@@ -124,10 +124,14 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         assert h.node.drive.transport.receive_buffer > 0
         assert h.wait_for_subscriber()
         # drive an arc through cmd_vel, stop, compare with the emulator's ground truth
-        h.drive(0.5, 0.4, 1.5)
-        moving = emulator.ask('truth')
+        h.drive(0.5, 0.4, 1.5)          # up to speed (0.5 s at 1 m/s^2) and settled
+        first = len(h.recorder.messages.get('joint_states', []))
+        applied = []                    # the emulator's wheel torques while cruising
+        for _ in range(5):
+            h.drive(0.5, 0.4, 0.1)
+            applied.append(emulator.ask('truth')['wheel_torques'])
         h.spin_for(0.05)
-        joints = h.recorder.last('joint_states')
+        cruising = h.recorder.messages['joint_states'][first:]
         h.drive(0.0, 0.0, 1.0)          # brake to rest (limits: 1 m/s^2, 2 rad/s^2)
         truth = emulator.ask('truth')
         h.spin_for(0.1)
@@ -141,11 +145,14 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         assert pose_error(odom, truth) < 0.02 * travelled + 0.005
         assert yaw_of(odom.pose.pose.orientation) == pytest.approx(truth['yaw'], abs=0.02)
         # measured wheel torque (Iq through tau = G eta k_t (I - I0 sgn w)) vs the
-        # emulator's applied torque while cruising: the frames lag the model by up to one
-        # control period, in which the torque changes by little at constant set-points
+        # emulator's applied torque while cruising, both averaged over the same half second:
+        # single samples carry the PI loops' torque ripple, which a loaded machine (late
+        # emulator ticks) makes large enough to fail a 15 % comparison now and then
+        assert len(cruising) > 10
         for side in (0, 1):
-            assert joints.effort[side] == pytest.approx(moving['wheel_torques'][side],
-                                                        rel=0.15, abs=0.5)
+            measured = sum(m.effort[side] for m in cruising) / len(cruising)
+            true = sum(torques[side] for torques in applied) / len(applied)
+            assert measured == pytest.approx(true, rel=0.15, abs=0.5)
         status = statuses(h)
         assert status['left motor'].level == b'\x00', status['left motor'].message
         assert status['CAN bus'].level == b'\x00', status['CAN bus'].message

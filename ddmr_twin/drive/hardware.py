@@ -87,7 +87,7 @@ class _Motor:
         self.polled = {}            # kind -> monotonic time of the last poll
         self.polls = Counter()      # kind -> RTR requests sent
         self.counts = Counter()     # kind -> frames received
-        self.counted_at_poll = {}   # kind -> frames received when it was last polled
+        self.poll_base = {}         # kind -> (polls, frames) when its polling began
         self.state = 'UNKNOWN'
         self.running = False
         self.errors = ()
@@ -375,20 +375,31 @@ class CanDrive(DriveInterface):
                     period = BUS_POLL_PERIOD if kind == BUS else self.period
                     seen = motor.received.get(kind, -math.inf)
                     asked = motor.polled.get(kind, -math.inf)
-                    # polling (asked within the last second): ask every period unless
-                    # frames came in between by themselves (cyclic after all); else start
-                    # when the kind has not arrived for POLL_AFTER periods
-                    if now - asked < 1.0 + period:
-                        arrived = motor.counts[kind] - motor.counted_at_poll.get(kind, 0)
-                        due = now - asked >= period and arrived <= 1
+                    # polling (asked within the last second): ask every period unless the
+                    # kind turned out to be cyclic; else start when it has not arrived for
+                    # POLL_AFTER periods. Cyclic means more frames than requests since the
+                    # polling began (answers that come late, several at once on a loaded
+                    # machine, are not; comparing with the last request only took them
+                    # for cyclic frames and stopped the polling for a second). Half a
+                    # period since the last request, not a whole one: after a late tick the
+                    # next comes less than a period later, and a whole period skipped it
+                    # (about 60 instead of 100 polls/s, 30 on a loaded machine).
+                    polling = now - asked < 1.0 + period
+                    if polling:
+                        base_polls, base_counts = motor.poll_base.get(kind, (0, 0))
+                        cyclic = motor.counts[kind] - base_counts > \
+                            motor.polls[kind] - base_polls + 1
+                        gap = period if kind == BUS else 0.5 * period
+                        due = now - asked >= gap and not cyclic
                     else:
                         due = now - seen > POLL_AFTER * period
                     if due:
                         message = codec.poll(side, kind)
                         if message is not None:
+                            if not polling:
+                                motor.poll_base[kind] = (motor.polls[kind], motor.counts[kind])
                             motor.polled[kind] = now
                             motor.polls[kind] += 1
-                            motor.counted_at_poll[kind] = motor.counts[kind]
                             polls.append(message)
                 faults.extend(self._arming(side, motor, name, now, polls))
             if self._send_failures >= SEND_FAILURE_LIMIT:
