@@ -242,28 +242,49 @@ def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
     assert 0.3 < slow_odom < 1.0 and 0.3 < fast_odom < 1.0
 
 
+class _ForeignPublisher:
+    """
+    A TwinNode in the harness and a publisher node in a DDS participant of its own.
+
+    One participant cannot hold both twist types on one topic, and the node's log is read
+    as the user sees it (the console; /rosout depends on rclpy's process-wide logging
+    state, which earlier in-process rclpy.init calls of a test session may change).
+    """
+
+    def __init__(self, capfd, node_name: str) -> None:
+        self.capfd = capfd
+        self.h = Harness(overrides(**BASE))
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.other = rclpy.create_node(node_name, context=self.context)
+        self.log = []
+
+    def warnings(self, marker: str) -> list:
+        """Return the node's log lines that contain ``marker`` (all of the test so far)."""
+        self.log.append(self.capfd.readouterr().err)
+        return [line for line in ''.join(self.log).splitlines()
+                if '[ddmr_twin]' in line and marker in line]
+
+    def close(self) -> None:
+        self.other.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self.h.close()
+
+
 def test_best_effort_cmd_vel_publisher_gives_one_warning_and_reliable_ones_work(capfd):
     # the cmd_vel subscription has no QoS event handlers (they woke the executor on every
     # message): the graph check names a best-effort publisher instead, once
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    h = Harness(overrides(**BASE))
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    other = rclpy.create_node('lossy_teleop', context=context)
-    log = []
+    rig = _ForeignPublisher(capfd, 'lossy_teleop')
+    h = rig.h
     try:
         assert h.started, h.node.configure_error
-        lossy = other.create_publisher(TwistStamped, 'cmd_vel', QoSProfile(
+        lossy = rig.other.create_publisher(TwistStamped, 'cmd_vel', QoSProfile(
             depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         lossy.publish(TwistStamped())
-
-        def warnings():
-            log.append(capfd.readouterr().err)
-            return [line for line in ''.join(log).splitlines()
-                    if '[ddmr_twin]' in line and 'best-effort' in line]
-        assert h.spin_until(lambda: warnings(), 20.0)
+        assert h.spin_until(lambda: rig.warnings('best-effort'), 20.0)
         h.spin_for(0.5)         # more checks at diagnostics_rate: no repetition
-        (warning,) = warnings()
+        (warning,) = rig.warnings('best-effort')
         assert warning.startswith('[WARN]') and '/lossy_teleop' in warning
         assert h.node.gate.statistics.accepted == 0          # DDS did not match it
         # a reliable publisher (the harness's) reaches the node's own input thread
@@ -272,44 +293,30 @@ def test_best_effort_cmd_vel_publisher_gives_one_warning_and_reliable_ones_work(
         assert h.node.gate.statistics.accepted > 0
         assert h.node._subscription.taken == h.node.gate.statistics.accepted
     finally:
-        other.destroy_node()
-        rclpy.try_shutdown(context=context)
-        h.close()
+        rig.close()
 
 
 def test_twist_publisher_on_twist_stamped_cmd_vel_gives_one_warning(capfd):
-    # the node's log as the user sees it (the console; /rosout depends on rclpy's process-wide
-    # logging state, which earlier in-process rclpy.init calls of a test session may change)
-    h = Harness(overrides(**BASE))
-    # teleop_twist_keyboard in a process (DDS participant) of its own: one participant
-    # cannot hold both types on one topic
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    teleop_node = rclpy.create_node('teleop_twist_keyboard', context=context)
-    log = []
+    # teleop_twist_keyboard's default, Twist, on the node's TwistStamped cmd_vel
+    rig = _ForeignPublisher(capfd, 'teleop_twist_keyboard')
+    h = rig.h
     try:
         assert h.started, h.node.configure_error
-        teleop = teleop_node.create_publisher(Twist, 'cmd_vel', 10)
+        teleop = rig.other.create_publisher(Twist, 'cmd_vel', 10)
         for _ in range(3):
             teleop.publish(Twist())
-
-        def warnings():
-            log.append(capfd.readouterr().err)
-            return [line for line in ''.join(log).splitlines()
-                    if '[ddmr_twin]' in line and 'geometry_msgs/msg/Twist,' in line]
+        marker = 'geometry_msgs/msg/Twist,'
         # discovery of another participant may take a few of its announcement periods
-        assert h.spin_until(lambda: warnings(), 20.0)
+        assert h.spin_until(lambda: rig.warnings(marker), 20.0)
         h.spin_for(0.5)         # five more checks at diagnostics_rate: no repetition
-        (warning,) = warnings()
+        (warning,) = rig.warnings(marker)
         assert warning.startswith('[WARN]')
         assert 'geometry_msgs/msg/TwistStamped' in warning
         assert 'use_stamped_vel: false' in warning
         assert '/teleop_twist_keyboard' in warning
         assert h.node.gate.statistics.accepted == 0
     finally:
-        teleop_node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        h.close()
+        rig.close()
 
 
 def _first_setpoint_sender(apply_on_arrival: bool) -> tuple:

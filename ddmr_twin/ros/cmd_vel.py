@@ -40,6 +40,12 @@ UNKNOWN = '_NODE_NAME_UNKNOWN_'
 NAME_WAIT = 3
 
 
+def _node_name(info) -> str:
+    """Return the publishing node's full name (namespace/name) of a graph entry."""
+    namespace = getattr(info, 'node_namespace', '') or ''
+    return f"{namespace.rstrip('/')}/{info.node_name}"
+
+
 class TwistTypeWatch:
     """Remembers which foreign types on ``cmd_vel`` were reported (each once)."""
 
@@ -56,9 +62,7 @@ class TwistTypeWatch:
         foreign: dict = {}
         for info in publishers:
             if info.topic_type != self.expected and info.topic_type not in self.reported:
-                namespace = getattr(info, 'node_namespace', '') or ''
-                name = f"{namespace.rstrip('/')}/{info.node_name}" \
-                    if info.node_name != UNKNOWN else ''
+                name = _node_name(info) if info.node_name != UNKNOWN else ''
                 foreign.setdefault(info.topic_type, []).append(name)
         warnings = []
         for info in publishers:
@@ -66,8 +70,7 @@ class TwistTypeWatch:
             if getattr(reliability, 'name', str(reliability)).upper() != 'BEST_EFFORT' or \
                     info.node_name == UNKNOWN or info.topic_type != self.expected:
                 continue
-            namespace = getattr(info, 'node_namespace', '') or ''
-            name = f"{namespace.rstrip('/')}/{info.node_name}"
+            name = _node_name(info)
             if name not in self.reported_best_effort:
                 self.reported_best_effort.add(name)
                 warnings.append(

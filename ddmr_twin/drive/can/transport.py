@@ -218,7 +218,6 @@ class CanTransport:
                 except Exception as err:  # noqa: B902 - one bad frame must not end the reader
                     counters['handler_errors'] += 1
                     self.last_handler_error = f'{type(err).__name__}: {err}'
-            counters['rx_batches'] += 1
             if self._running and self.coalesce > 0.0:
                 time.sleep(self.coalesce)
 
@@ -277,7 +276,6 @@ class BusReader:
     def __init__(self, bus, counters: Counter) -> None:
         self.bus = bus
         self.counters = counters
-        self.last_error = ''
 
     def read(self, timeout: float) -> list:
         """
@@ -294,9 +292,8 @@ class BusReader:
         while len(batch) < MAX_BATCH:
             try:
                 message = bus.recv(0.0)
-            except Exception as err:  # noqa: B902 - as the reader loop: counted, not fatal
+            except Exception:  # noqa: B902 - as the reader loop: counted, not fatal
                 self.counters['receive_errors'] += 1
-                self.last_error = f'recv: {type(err).__name__}: {err}'
                 break
             if message is None:
                 break
