@@ -57,13 +57,18 @@ def _after(messages, t0):
 
 
 def test_drive_straight_odometry_follows_the_line(harness):
-    harness.drive(0.5, 0.0, 3.0)
+    harness.drive(0.5, 0.0, 3.5)
     odom = harness.recorder.messages['odom']
-    t_settled = stamp_seconds(odom[-1]) - 1.0
-    steady = _after(odom, t_settled)
+    # settled: from 2 s after the robot began to move (not from the end of the run: on a
+    # loaded machine the first command can arrive late, and the window would hold the
+    # start's transient)
+    t_moving = next(stamp_seconds(m) for m in odom if m.pose.pose.position.x > 0.0)
+    steady = _after(odom, t_moving + 2.0)
     assert len(steady) > 20
-    # nico_bot's wheels roll unequally (k1 0.096 / 0.172): the start turns it a little, then
-    # the PI loops hold equal wheel speeds, so the heading is constant on the settled part
+    # nico_bot's wheels roll unequally (k1 0.096 / 0.172): the start turns it a little
+    # (6 mrad), then the PI loops bring the wheel speeds together; the heading converges
+    # with a time constant of about 0.4 s, so 2 s after the start it changes by less than
+    # 0.07 mrad in the next 1.5 s
     yaws = [yaw_of(m.pose.pose.orientation) for m in steady]
     assert max(yaws) - min(yaws) < 1e-4
     assert max(abs(m.pose.pose.position.y) for m in odom) < 0.02

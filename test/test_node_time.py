@@ -134,8 +134,12 @@ def test_use_sim_time_the_node_follows_clock_or_stands_still():
         # commands stop: after cmd_vel_timeout of sim time the robot brakes to rest
         timeouts = node.gate.statistics.timeouts
         clock.run(1.0)
+        # on a loaded machine the node can still be working through the last /clock
+        # messages: with the clock standing at the end of that second, it comes to rest
+        # within it (0.3 s timeout, then about 0.2 s of braking at 1 m/s^2)
+        assert clock.settle(lambda: abs(recorder.last('odom').twist.twist.linear.x) < 0.02)
+        assert stamp_seconds(recorder.last('odom')) <= clock.now_ns / S + 1e-9
         assert node.gate.statistics.timeouts == timeouts + 1
-        assert abs(recorder.last('odom').twist.twist.linear.x) < 0.02
         # item 12: the age counts from the stamp: stamped 0.25 s ago with a 0.3 s timeout,
         # the command expires 0.05 s after it arrives (counted from receipt: 0.3 s)
         accepted = node.gate.statistics.accepted
