@@ -135,6 +135,43 @@ class Harness:
                 next_send = time.monotonic() + 1.0 / rate
             self.executor.spin_once(timeout_sec=0.005)
 
+    def drive_recorded(self, linear: float, angular: float, seconds: float,
+                       rate: float = 20.0) -> bool:
+        """Publish the command at ``rate`` until the recorded odom spans ``seconds``.
+
+        ``seconds`` count on the node's clock from the first command to the stamp of the last
+        odom message received, not in wall time: on a loaded machine the executor that records
+        can fall behind the node, and a wall-time drive would then look at older messages.
+        Returns False when that is not reached within ``3 seconds + 10 s`` of wall time.
+        """
+        target_ns = self.node.now_ns() + int(seconds * 1e9)
+        deadline = time.monotonic() + 3.0 * seconds + 10.0
+        next_send = 0.0
+
+        def covered() -> bool:
+            last = self.recorder.last('odom')
+            return last is not None and stamp_ns(last) >= target_ns
+
+        while not covered() and time.monotonic() < deadline:
+            if time.monotonic() >= next_send:
+                self.send(linear, angular)
+                next_send = time.monotonic() + 1.0 / rate
+            self.executor.spin_once(timeout_sec=0.005)
+        return covered()
+
+    def wait_recorded(self, topic: str = 'odom', timeout: float = 5.0) -> bool:
+        """Spin until ``topic`` was recorded with a stamp from 50 ms before now or later.
+
+        On a loaded machine the recording executor can fall behind the node: this waits for
+        it to catch up with what the node publishes now.
+        """
+        since_ns = self.node.now_ns() - 50_000_000
+
+        def caught_up() -> bool:
+            last = self.recorder.last(topic)
+            return last is not None and stamp_ns(last) >= since_ns
+        return self.spin_until(caught_up, timeout)
+
     def wait_for_subscriber(self, timeout: float = 10.0) -> bool:
         return self.spin_until(lambda: self.cmd_vel.get_subscription_count() > 0, timeout)
 
@@ -147,6 +184,10 @@ class Harness:
 
 def stamp_seconds(message) -> float:
     return message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+
+
+def stamp_ns(message) -> int:
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
 def yaw_of(orientation) -> float:

@@ -221,7 +221,7 @@ def test_dbc_controller_with_the_in_node_emulator(capfd):
         h.drive(0.6, 0.0, 2.0)
         h.drive(0.0, 0.0, 0.8)
         truth = h.node.drive.emulator.truth()
-        h.spin_for(0.1)
+        assert h.wait_recorded()        # at rest: odometry of now is that of the truth
         odom = h.recorder.last('odom')
         # the 16-bit counter holds 16 motor revolutions and the emulator's encoder starts
         # at 12.25: more than 20 revolutions wrapped it at least twice (0.6 m/s is 17 motor

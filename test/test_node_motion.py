@@ -57,7 +57,7 @@ def _after(messages, t0):
 
 
 def test_drive_straight_odometry_follows_the_line(harness):
-    harness.drive(0.5, 0.0, 3.5)
+    assert harness.drive_recorded(0.5, 0.0, 3.5)
     odom = harness.recorder.messages['odom']
     # settled: from 2 s after the robot began to move (not from the end of the run: on a
     # loaded machine the first command can arrive late, and the window would hold the
@@ -93,7 +93,7 @@ def _odometry_gap(harness):
 def test_drive_circle_odometry_lies_on_the_circle(harness):
     speed, yaw_rate = 0.4, 0.5
     radius = speed / yaw_rate
-    harness.drive(speed, yaw_rate, 4.0)
+    assert harness.drive_recorded(speed, yaw_rate, 4.0)
     odom = harness.recorder.messages['odom']
     steady = _after(odom, stamp_seconds(odom[-1]) - 1.5)
     xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in steady])
@@ -117,7 +117,7 @@ def test_drive_circle_odometry_lies_on_the_circle(harness):
 
 @pytest.mark.parametrize('speed, yaw_rate', [(0.5, 0.0), (0.4, 0.5)])
 def test_wheel_forces_match_the_inverse_model(harness, speed, yaw_rate):
-    harness.drive(speed, yaw_rate, 4.0)
+    assert harness.drive_recorded(speed, yaw_rate, 4.0)
     robot = load_robot('nico_bot')
     reference = inverse_dynamics(robot, constant_motion(speed, yaw_rate, 20.0))
     expected = (float(reference.samples.F1[-1]), float(reference.samples.F2[-1]))
@@ -201,7 +201,7 @@ def test_runtime_parameter_updates_take_effect_or_are_refused(harness):
     node = harness.node
     result = node.set_parameters([overrides(linear__x__max_velocity=0.2)[0]])[0]
     assert result.successful, result.reason
-    harness.drive(0.5, 0.0, 2.0)
+    assert harness.drive_recorded(0.5, 0.0, 2.0)
     odom = harness.recorder.last('odom')
     assert odom.twist.twist.linear.x == pytest.approx(0.2, rel=0.01)
     assert node.gate.statistics.clamped > 0
@@ -218,7 +218,7 @@ def test_runtime_parameter_updates_take_effect_or_are_refused(harness):
     assert not read_only.successful and 'read-only' in read_only.reason
     # NaN disables a limit: the robot now follows 0.5 m/s
     assert node.set_parameters([overrides(linear__x__max_velocity=math.nan)[0]])[0].successful
-    harness.drive(0.5, 0.0, 1.5)
+    assert harness.drive_recorded(0.5, 0.0, 1.5)
     assert harness.recorder.last('odom').twist.twist.linear.x == pytest.approx(0.5, rel=0.01)
 
 
