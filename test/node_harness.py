@@ -137,7 +137,8 @@ class Harness:
 
     def drive_recorded(self, linear: float, angular: float, seconds: float,
                        rate: float = 20.0) -> bool:
-        """Publish the command at ``rate`` until the recorded odom spans ``seconds``.
+        """
+        Publish the command at ``rate`` until the recorded odom spans ``seconds``.
 
         ``seconds`` count on the node's clock from the first command to the stamp of the last
         odom message received, not in wall time: on a loaded machine the executor that records
@@ -160,7 +161,8 @@ class Harness:
         return covered()
 
     def wait_recorded(self, topic: str = 'odom', timeout: float = 5.0) -> bool:
-        """Spin until ``topic`` was recorded with a stamp from 50 ms before now or later.
+        """
+        Spin until ``topic`` was recorded with a stamp from 50 ms before now or later.
 
         On a loaded machine the recording executor can fall behind the node: this waits for
         it to catch up with what the node publishes now.
