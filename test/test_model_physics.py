@@ -191,7 +191,9 @@ def test_loads_sum_to_the_weight_normal_to_the_slope(slope_deg, heading):
     robot = ARCHIE.replace(**{'terrain.slope_primary': math.radians(slope_deg)})
     p = forward.pack(robot)
     out = np.empty(k.N_CHANNELS)
-    for v3, w, v3dot, wdot in [(0, 0, 0, 0), (0.13, 0.061, 0.1, 0.01), (-1, 0.3, -0.5, 0.2)]:
+    # floats only: an int argument would compile the kernel once more (4 s, cold cache)
+    for v3, w, v3dot, wdot in [(0.0, 0.0, 0.0, 0.0), (0.13, 0.061, 0.1, 0.01),
+                               (-1.0, 0.3, -0.5, 0.2)]:
         k.resistances(heading, v3, w, 0.2, -0.3, v3dot, wdot, p, 0.0, out)
         total = out[k.C_N1:k.C_N4 + 1].sum()
         mg = robot.body.mass * robot.terrain.gravity

@@ -77,12 +77,16 @@ def physics_tick(x, p, dt, method, work, out, setpoint_left, setpoint_right, sta
     saturated = 1 if abs(request_left) >= peak or abs(request_right) >= peak else 0
     torque_left = max(-peak, min(peak, request_left))
     torque_right = max(-peak, min(peak, request_right))
-    before = x.copy()
+    n = x.shape[0]
+    before = np.empty(n)
+    for i in range(n):             # loops, not x.copy() / x[:] = ...: 3 s less to compile
+        before[i] = x[i]
     kernels.forward_step(x, torque_left, torque_right, torque_left, torque_right, torque_left,
                          torque_right, dt, method, p, work, out)
-    for i in range(x.shape[0]):
+    for i in range(n):
         if not math.isfinite(x[i]):
-            x[:] = before
+            for j in range(n):
+                x[j] = before[j]
             applied[0] = 0.0
             applied[1] = 0.0
             return -1

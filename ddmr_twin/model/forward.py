@@ -79,7 +79,7 @@ def dynamics(t: float, x: np.ndarray, u: Sequence[float], p: np.ndarray) -> np.n
     """
     xdot = np.empty(k.N_STATE)
     out = np.empty(k.N_CHANNELS)
-    k.forward_rhs(np.asarray(x, dtype=float), float(u[0]), float(u[1]), p, out, xdot)
+    k.forward_rhs(np.asarray(x, dtype=float), float(u[0]), float(u[1]), p, out, xdot, True)
     return xdot
 
 
@@ -87,7 +87,7 @@ def outputs(x: np.ndarray, u: Sequence[float], p: np.ndarray) -> Samples:
     """Every channel at state ``x`` with wheel torques ``u``."""
     xdot = np.empty(k.N_STATE)
     out = np.empty(k.N_CHANNELS)
-    k.forward_rhs(np.asarray(x, dtype=float), float(u[0]), float(u[1]), p, out, xdot)
+    k.forward_rhs(np.asarray(x, dtype=float), float(u[0]), float(u[1]), p, out, xdot, True)
     return Samples(out)
 
 

@@ -385,7 +385,19 @@ def caster_rates(v3, w, theta5, theta6, p):
 
 
 @njit
-def forward_rhs(x, torque_left, torque_right, p, out, xdot, angles=True):
+def runtime_flag(value):
+    """
+    Return ``value`` as a plain boolean, not as numba's literal ``True`` / ``False`` type.
+
+    Called from compiled code with a literal, :func:`forward_rhs` would be compiled once per
+    value and once more for Python's calls (6 s each, cold); through this it is compiled
+    once, for a boolean.
+    """
+    return bool(value)
+
+
+@njit
+def forward_rhs(x, torque_left, torque_right, p, out, xdot, angles):
     """
     Evaluate the forward model ``xdot = f(x, u, p)`` (time-invariant); fill ``out`` too.
 
@@ -423,7 +435,7 @@ def forward_step(x, tl0, tr0, tlm, trm, tl1, tr1, dt, method, p, work, out):
     samples). ``out`` holds the sample at the start of the step afterwards.
     """
     k1 = work[0]
-    forward_rhs(x, tl0, tr0, p, out, k1, True)
+    forward_rhs(x, tl0, tr0, p, out, k1, runtime_flag(True))
     if method == METHOD_EULER:
         for i in range(N_STATE):
             x[i] += dt * k1[i]
@@ -433,7 +445,7 @@ def forward_step(x, tl0, tr0, tlm, trm, tl1, tr1, dt, method, p, work, out):
     if method == METHOD_HEUN:
         for i in range(N_STATE):
             tmp[i] = x[i] + dt * k1[i]
-        forward_rhs(tmp, tl1, tr1, p, work[5], k2, False)
+        forward_rhs(tmp, tl1, tr1, p, work[5], k2, runtime_flag(False))
         for i in range(N_STATE):
             x[i] += 0.5 * dt * (k1[i] + k2[i])
         return
@@ -442,13 +454,13 @@ def forward_step(x, tl0, tr0, tlm, trm, tl1, tr1, dt, method, p, work, out):
     scratch = work[5]
     for i in range(N_STATE):
         tmp[i] = x[i] + 0.5 * dt * k1[i]
-    forward_rhs(tmp, tlm, trm, p, scratch, k2, False)
+    forward_rhs(tmp, tlm, trm, p, scratch, k2, runtime_flag(False))
     for i in range(N_STATE):
         tmp[i] = x[i] + 0.5 * dt * k2[i]
-    forward_rhs(tmp, tlm, trm, p, scratch, k3, False)
+    forward_rhs(tmp, tlm, trm, p, scratch, k3, runtime_flag(False))
     for i in range(N_STATE):
         tmp[i] = x[i] + dt * k3[i]
-    forward_rhs(tmp, tl1, tr1, p, scratch, k4, False)
+    forward_rhs(tmp, tl1, tr1, p, scratch, k4, runtime_flag(False))
     for i in range(N_STATE):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -501,7 +513,7 @@ def simulate_forward_chunk(x, torques, dt, n_steps, k_start, k_end, method, p, r
     if record_every > 0 and k_end == n_steps:
         tl = torques[n_in - 1, 0]
         tr = torques[n_in - 1, 1]
-        forward_rhs(x, tl, tr, p, out, work[0], True)
+        forward_rhs(x, tl, tr, p, out, work[0], runtime_flag(True))
         for i in range(N_STATE):
             states[rec, i] = x[i]
         for i in range(N_CHANNELS):
