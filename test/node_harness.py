@@ -20,6 +20,7 @@ Importing this module sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
 ``subprocess_env()`` passes the same to the nodes started as users start them.
 """
 
+import gc
 import math
 import os
 from pathlib import Path
@@ -86,6 +87,12 @@ class Harness:
                  start: bool = True) -> None:
         from geometry_msgs.msg import TwistStamped
         from ddmr_twin.twin_node import TwinNode
+        # the node runs in pytest's process, whose heap holds what every earlier test left:
+        # a full garbage collection there took up to 0.2 s here, with the GIL held, which
+        # stalls the node's threads as a node process of its own never is. Collect now and
+        # freeze the survivors, so that collections during the test see only its objects.
+        gc.collect()
+        gc.freeze()
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = TwinNode(namespace=namespace, context=self.context,
@@ -182,6 +189,7 @@ class Harness:
         self.node.destroy_node()
         self.client.destroy_node()
         rclpy.try_shutdown(context=self.context)
+        gc.unfreeze()                   # what the test left is collected again from now on
 
 
 def stamp_seconds(message) -> float:

@@ -75,27 +75,42 @@ class SimClock:
         message.clock.sec, message.clock.nanosec = divmod(self.now_ns, S)
         self.publisher.publish(message)
 
-    def run(self, seconds: float, factor: float = 2.0, command=None, rate: float = 20.0):
-        """Advance by ``seconds`` of sim time at ``factor``, sending ``command`` at ``rate``."""
+    def run(self, seconds: float, factor: float = 2.0, command=None, rate: float = 20.0,
+            period: float = 0.01):
+        """
+        Advance by ``seconds`` of sim time at ``factor``, sending ``command`` at ``rate``.
+
+        The clock steps by ``period * factor`` of sim time, published every ``period`` of
+        wall time; in between, the executor takes everything that arrives (the node's /clock,
+        the recorder). On a loaded machine a step takes longer in wall time: sim time then
+        runs slower than ``factor``, but never jumps.
+        """
         h = self.harness
         end_ns = self.now_ns + int(seconds * S)
-        last, next_command = time.monotonic(), 0.0
+        step_ns = int(period * factor * S)
+        next_command = 0.0
         while self.now_ns < end_ns:
-            now = time.monotonic()
-            self.now_ns = min(end_ns, self.now_ns + int((now - last) * factor * S))
-            last = now
+            step_start = time.monotonic()
+            self.now_ns = min(end_ns, self.now_ns + step_ns)
             self.publish()
-            if command is not None and now >= next_command:
+            if command is not None and step_start >= next_command:
                 h.send(*command, stamp_ns=self.now_ns)
-                next_command = now + 1.0 / rate
-            h.executor.spin_once(timeout_sec=0.003)
+                next_command = step_start + 1.0 / rate
+            while (remaining := step_start + period - time.monotonic()) > 0.0:
+                h.executor.spin_once(timeout_sec=remaining)
 
-    def settle(self, predicate, timeout: float = 5.0) -> bool:
-        """Spin with the clock standing still (republished) until ``predicate``."""
-        def check():
+    def settle(self, predicate, timeout: float = 5.0, period: float = 0.05) -> bool:
+        """Spin with the clock standing still (published every ``period``) until ``predicate``."""
+        h = self.harness
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
             self.publish()
-            return predicate()
-        return self.harness.spin_until(check, timeout)
+            step_end = min(end, time.monotonic() + period)
+            while (remaining := step_end - time.monotonic()) > 0.0:
+                h.executor.spin_once(timeout_sec=remaining)
+        return predicate()
 
 
 def test_use_sim_time_the_node_follows_clock_or_stands_still():
