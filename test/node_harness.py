@@ -110,9 +110,10 @@ class Harness:
         self.started = self.node.startup() if start else False
 
     def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds``, taking every callback that becomes ready meanwhile."""
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        while (remaining := end - time.monotonic()) > 0.0:
+            self.executor.spin_once(timeout_sec=min(remaining, 0.01))
 
     def spin_until(self, predicate, timeout: float) -> bool:
         end = time.monotonic() + timeout
@@ -132,15 +133,19 @@ class Harness:
         message.twist.angular.z = float(angular)
         self.cmd_vel.publish(message)
 
-    def drive(self, linear: float, angular: float, seconds: float, rate: float = 20.0) -> None:
-        """Publish the command at ``rate`` for ``seconds`` while spinning."""
-        end = time.monotonic() + seconds
+    def _drive_until(self, linear: float, angular: float, done, rate: float) -> None:
+        """Publish the command at ``rate`` while spinning, until ``done()``."""
         next_send = 0.0
-        while time.monotonic() < end:
+        while not done():
             if time.monotonic() >= next_send:
                 self.send(linear, angular)
                 next_send = time.monotonic() + 1.0 / rate
             self.executor.spin_once(timeout_sec=0.005)
+
+    def drive(self, linear: float, angular: float, seconds: float, rate: float = 20.0) -> None:
+        """Publish the command at ``rate`` for ``seconds`` while spinning."""
+        end = time.monotonic() + seconds
+        self._drive_until(linear, angular, lambda: time.monotonic() >= end, rate)
 
     def drive_recorded(self, linear: float, angular: float, seconds: float,
                        rate: float = 20.0) -> bool:
@@ -154,18 +159,14 @@ class Harness:
         """
         target_ns = self.node.now_ns() + int(seconds * 1e9)
         deadline = time.monotonic() + 3.0 * seconds + 10.0
-        next_send = 0.0
+        self._drive_until(linear, angular, lambda: self.recorded_since('odom', target_ns) or
+                          time.monotonic() >= deadline, rate)
+        return self.recorded_since('odom', target_ns)
 
-        def covered() -> bool:
-            last = self.recorder.last('odom')
-            return last is not None and stamp_ns(last) >= target_ns
-
-        while not covered() and time.monotonic() < deadline:
-            if time.monotonic() >= next_send:
-                self.send(linear, angular)
-                next_send = time.monotonic() + 1.0 / rate
-            self.executor.spin_once(timeout_sec=0.005)
-        return covered()
+    def recorded_since(self, topic: str, since_ns: int) -> bool:
+        """Return True when the last message on ``topic`` is stamped ``since_ns`` or later."""
+        last = self.recorder.last(topic)
+        return last is not None and stamp_ns(last) >= since_ns
 
     def wait_recorded(self, topic: str = 'odom', timeout: float = 5.0) -> bool:
         """
@@ -175,11 +176,7 @@ class Harness:
         it to catch up with what the node publishes now.
         """
         since_ns = self.node.now_ns() - 50_000_000
-
-        def caught_up() -> bool:
-            last = self.recorder.last(topic)
-            return last is not None and stamp_ns(last) >= since_ns
-        return self.spin_until(caught_up, timeout)
+        return self.spin_until(lambda: self.recorded_since(topic, since_ns), timeout)
 
     def wait_for_subscriber(self, timeout: float = 10.0) -> bool:
         return self.spin_until(lambda: self.cmd_vel.get_subscription_count() > 0, timeout)

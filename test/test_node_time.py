@@ -96,8 +96,7 @@ class SimClock:
             if command is not None and step_start >= next_command:
                 h.send(*command, stamp_ns=self.now_ns)
                 next_command = step_start + 1.0 / rate
-            while (remaining := step_start + period - time.monotonic()) > 0.0:
-                h.executor.spin_once(timeout_sec=remaining)
+            h.spin_for(step_start + period - time.monotonic())
 
     def settle(self, predicate, timeout: float = 5.0, period: float = 0.05) -> bool:
         """Spin with the clock standing still (published every ``period``) until ``predicate``."""
@@ -107,9 +106,7 @@ class SimClock:
             if predicate():
                 return True
             self.publish()
-            step_end = min(end, time.monotonic() + period)
-            while (remaining := step_end - time.monotonic()) > 0.0:
-                h.executor.spin_once(timeout_sec=remaining)
+            h.spin_for(min(period, end - time.monotonic()))
         return predicate()
 
 
