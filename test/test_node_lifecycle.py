@@ -35,21 +35,47 @@ TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
                'activate': Transition.TRANSITION_ACTIVATE,
                'deactivate': Transition.TRANSITION_DEACTIVATE,
                'cleanup': Transition.TRANSITION_CLEANUP}
+ATTEMPT_TIMEOUT = 10.0  # [s] one response from a node process (it answers in < 0.5 s)
 
 
 class LifecycleManager:
     """Drives ``node_name``'s transitions through its lifecycle services."""
 
-    def __init__(self, node, spin_until, node_name: str = '/ddmr_twin') -> None:
+    def __init__(self, node, spin_until, node_name: str = '/ddmr_twin',
+                 attempt_timeout: float = STARTUP_TIMEOUT) -> None:
         self.spin_until = spin_until
+        self.attempt_timeout = attempt_timeout
         self.change = node.create_client(ChangeState, f'{node_name}/change_state')
         self.get = node.create_client(GetState, f'{node_name}/get_state')
 
     def _call(self, client, request, timeout: float = STARTUP_TIMEOUT):
-        assert self.spin_until(lambda: client.service_is_ready(), timeout)
-        future = client.call_async(request)
-        assert self.spin_until(future.done, timeout), 'no response'
-        return future.result()
+        """
+        Call and wait for the response; ask again each ``attempt_timeout`` without one.
+
+        A server in another process can drop a response (rmw_fastrtps issue 842): it waits
+        the response writer's ``max_blocking_time`` for that writer to match the client's
+        reader, which the client's ``service_is_ready`` does not see, then gives up with
+        "client will not receive response". The request is repeated, as a lifecycle
+        manager that retries does, and the first response to any of the requests is taken.
+        The calls made here are idempotent or refused when repeated, except ``shutdown``
+        (its process exits). A node in this process shares the client's participant: one
+        attempt, as a transition can take long there (a cold numba cache).
+        """
+        end = time.monotonic() + timeout
+        assert self.spin_until(lambda: client.service_is_ready(), timeout), 'no service'
+        futures = []
+        try:
+            while time.monotonic() < end:
+                futures.append(client.call_async(request))
+                attempt_end = min(end, time.monotonic() + self.attempt_timeout)
+                if self.spin_until(lambda: any(f.done() for f in futures),
+                                   attempt_end - time.monotonic()):
+                    return next(f for f in futures if f.done()).result()
+                assert time.monotonic() >= attempt_end, 'the spin ended early (node exited?)'
+            raise AssertionError(f'no response in {timeout} s to {len(futures)} requests')
+        finally:
+            for future in futures:
+                client.remove_pending_request(future)
 
     def state(self) -> str:
         return self._call(self.get, GetState.Request()).current_state.label
@@ -136,13 +162,16 @@ def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
                 return True
             executor.spin_once(timeout_sec=0.02)
         return predicate()
+    failure = None
     try:
-        manager = LifecycleManager(client, spin_until, f'{namespace}/ddmr_twin')
+        manager = LifecycleManager(client, spin_until, f'{namespace}/ddmr_twin', ATTEMPT_TIMEOUT)
         assert spin_until(lambda: manager.state() == 'active', STARTUP_TIMEOUT)
         assert not manager.set('configure')
         assert manager.state() == 'active' and process.poll() is None
         assert manager.set('shutdown')
         code = process.wait(timeout=10.0)
+    except AssertionError as err:
+        failure = err
     finally:
         if process.poll() is None:
             process.kill()
@@ -150,6 +179,7 @@ def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
         executor.shutdown(timeout_sec=1.0)
         client.destroy_node()
         rclpy.try_shutdown(context=context)
+    assert failure is None, f'{failure}\nthe node said:\n{err}'
     assert code == 0, err
     assert "'configure' refused" in err and 'autostart: false' in err, err
 
