@@ -35,7 +35,7 @@ TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
                'activate': Transition.TRANSITION_ACTIVATE,
                'deactivate': Transition.TRANSITION_DEACTIVATE,
                'cleanup': Transition.TRANSITION_CLEANUP}
-ATTEMPT_TIMEOUT = 10.0  # [s] one response from a node process (it answers in < 0.5 s)
+ATTEMPT_TIMEOUT = 5.0   # [s] one response from a node process (it answers in < 0.5 s)
 
 
 class LifecycleManager:
@@ -58,8 +58,9 @@ class LifecycleManager:
         "client will not receive response". The request is repeated, as a lifecycle
         manager that retries does, and the first response to any of the requests is taken.
         The calls made here are idempotent or refused when repeated, except ``shutdown``
-        (its process exits). A node in this process shares the client's participant: one
-        attempt, as a transition can take long there (a cold numba cache).
+        (its process exits): once a response has come, the writer has matched this client's
+        reader, and no later response is dropped. A node in this process shares the client's
+        participant: one attempt, as a transition can take long there (a cold numba cache).
         """
         end = time.monotonic() + timeout
         assert self.spin_until(lambda: client.service_is_ready(), timeout), 'no service'
