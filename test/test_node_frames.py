@@ -159,10 +159,11 @@ def test_two_namespaced_robots_have_their_own_frames_joints_and_diagnostics():
                 assert set(levels.values()) == {b'\x00'}, levels
             # loop timing follows its own figures (hysteresis: one late tick is no WARN)
             loop = {v.key: v.value for v in statuses['loop timing'].values}
-            assert _windows(rig, f'{robot}/ddmr_twin: loop timing') >= 1
+            windows = _windows(rig, f'{robot}/ddmr_twin: loop timing')
+            assert windows >= 1
             if statuses['loop timing'].level != b'\x00':   # this window's, or an earlier
                 assert float(loop['late_fraction']) > 0.01 or float(loop['lateness_p99']) > \
-                    0.002 or _windows(rig, f'{robot}/ddmr_twin: loop timing') > 1, loop
+                    0.002 or windows > 1, loop
         moving = rig.last('/robot1/joint_states')
         assert abs(moving.position[2]) > 0.01          # the casters swivelled into the turn
         assert moving.velocity[4] > 0.0 and moving.position[4] > 1.0   # and rolled forward

@@ -171,8 +171,8 @@ def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
         assert manager.state() == 'active' and process.poll() is None
         assert manager.set('shutdown')
         code = process.wait(timeout=10.0)
-    except AssertionError as err:
-        failure = err
+    except AssertionError as assertion:
+        failure = assertion
     finally:
         if process.poll() is None:
             process.kill()
@@ -180,7 +180,8 @@ def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
         executor.shutdown(timeout_sec=1.0)
         client.destroy_node()
         rclpy.try_shutdown(context=context)
-    assert failure is None, f'{failure}\nthe node said:\n{err}'
+    if failure is not None:
+        raise AssertionError(f'{failure}\nthe node said:\n{err}') from failure
     assert code == 0, err
     assert "'configure' refused" in err and 'autostart: false' in err, err
 
