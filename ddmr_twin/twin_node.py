@@ -686,17 +686,24 @@ class TwinNode(LifecycleNode):
         casters = truth.caster_angles if truth is not None else \
             self.force_tracker.caster_angles
         spins = self.caster_wheels.update(dt, tracked.speed, tracked.yaw_rate, casters)
+        # the effort and currents logged are the interval's means (the drive integrates
+        # them), not one instant of the PI loops' ripple
+        torque, current = tracked.mean_torque, tracked.mean_current
         msgs.fill_joint_state(messages['joint_states'], stamp, states.position,
-                              states.velocity, states.effort, casters, spins,
+                              states.velocity, torque, casters, spins,
                               self.caster_wheels.speeds)
         margin = messages['~/traction_margin']
         margin.vector.z = min(margin.vector.x, margin.vector.y)
         measured = tracked.measured_force
         force = messages['~/drive_force_measured']
         force.vector.x, force.vector.y = measured
-        mechanical = states.effort[0] * states.velocity[0] + states.effort[1] * states.velocity[1]
+        motor_current = messages['~/motor_current']
+        motor_current.vector.x, motor_current.vector.y = current
+        motor_torque = messages['~/motor_torque']
+        motor_torque.vector.x, motor_torque.vector.y = torque
+        mechanical = torque[0] * states.velocity[0] + torque[1] * states.velocity[1]
         # from the drive's motor currents: modelled in sim, measured on hardware
-        electrical = sum(float(self.motor.power_from_current(states.current[side],
+        electrical = sum(float(self.motor.power_from_current(current[side],
                                                              states.velocity[side]))
                          for side in (0, 1))
         power = messages['~/power']
@@ -712,8 +719,8 @@ class TwinNode(LifecycleNode):
         if self.tf_broadcaster is not None:
             self._publish_tf(stamp, pose)
         model_force = (float(values[channel_index('F1')]), float(values[channel_index('F2')]))
-        above = tuple(abs(t) > self.motor.wheel_nominal_torque for t in states.effort)
-        self.window.add((margin.vector.x, margin.vector.y), model_force, states.effort,
+        above = tuple(abs(t) > self.motor.wheel_nominal_torque for t in torque)
+        self.window.add((margin.vector.x, margin.vector.y), model_force, torque,
                         tracked.residual, above, float(values[channel_index('F17')]),
                         float(values[channel_index('F18')]))
         self._last_states = states

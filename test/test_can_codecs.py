@@ -53,11 +53,13 @@ def test_codecs_and_transport_import_neither_ros_nor_the_model():
 
 
 def test_hardware_drive_imports_no_model_and_sim_drive_no_python_can():
-    # STYLE's layering: the CAN backend never imports the model's integrator (nor ROS);
-    # sim mode never imports python-can
+    # STYLE's layering: the CAN backend never imports the model's integrator (nor ROS), only
+    # the motor law; sim mode never imports python-can
     hardware = imported_modules('import ddmr_twin.drive.hardware')
     assert 'ddmr_twin.drive.hardware' in hardware and 'ddmr_twin.control.diagnostics' in hardware
-    assert not {m for m in hardware if m == 'rclpy' or m.startswith('ddmr_twin.model')}, hardware
+    assert 'ddmr_twin.model.motor' in hardware
+    assert not {m for m in hardware if m == 'rclpy' or m.startswith('ddmr_twin.model.')
+                and m != 'ddmr_twin.model.motor'}, hardware
     sim = imported_modules('import ddmr_twin.drive.sim')
     assert 'ddmr_twin.model.forward' in sim     # the sim drive does load the model
     assert not {m for m in sim if m == 'can' or m.startswith('can.')}, sim

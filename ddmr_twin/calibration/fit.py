@@ -62,6 +62,7 @@ from ddmr_twin.calibration.bag import DriveLog
 from ddmr_twin.config import parameter_range, RobotParameters
 from ddmr_twin.errors import CalibrationError, ConfigError
 from ddmr_twin.model import kernels as k
+from ddmr_twin.model.motor import motor_current, wheel_torque
 from ddmr_twin.model.parameters import pack
 import numpy as np
 
@@ -167,7 +168,7 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
     Resample, smooth and mask one log (see the module docstring).
 
     ``recorded_with`` is the robot whose motor section turned current into the logged
-    effort (the node's hardware mode: ``G eta k_t (I - I0 sgn omega)``); with
+    effort (the node's hardware mode, the motor law of :mod:`ddmr_twin.model.motor`); with
     ``torque_source = 'current'`` and no currents in the bag, the currents are recovered
     from the effort with it (default: the robot the bag's ddmr_twin metadata records, else
     ``robot``).
@@ -240,8 +241,7 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
         recorder = recorder or robot
         current = current_from_wheel_torque(recorder.motor, effort, raw)
         warnings.append('no motor currents in the bag: recovered from the JointState effort '
-                        f"with the motor section of {which or recorder.name} (the node's "
-                        'hardware mode logs G eta k_t (I - I0 sgn omega))')
+                        f"with the motor law and the motor section of {which or recorder.name}")
     measured = current if source == 'current' else effort
     finite = np.isfinite(measured).all(axis=1)
     if not finite.any():
@@ -371,29 +371,19 @@ def inverse_forces(dataset: Dataset, robot: RobotParameters) -> tuple:
     return samples[:, [k.C_F1, k.C_F2]], kin, samples
 
 
-def _sgn_wheel(speed: np.ndarray) -> np.ndarray:
-    from ddmr_twin.drive.can.units import STANDSTILL_SPEED
-    negative = np.where(speed < -STANDSTILL_SPEED, -1.0, 0.0)
-    return np.where(speed > STANDSTILL_SPEED, 1.0, negative)
-
-
 def wheel_torque_from_current(motor, current: np.ndarray, wheel_speed: np.ndarray):
     """
     Wheel torques (n, 2) [N m] from motor currents (n, 2) [A], as the hardware drive does.
 
-    ``tau_w = G eta k_t (I - I0 sgn(omega_w))`` per wheel (Sec. 4.3.1.1: the no-load current
-    subtracted; :func:`ddmr_twin.drive.can.units.wheel_torque_from_current`, vectorised).
+    The package's one motor law, :func:`ddmr_twin.model.motor.wheel_torque`
+    (``tau_w = G k_t (I - I0 sgn(omega_w)) eta^s``, Sec. 4.3.1.1), for both motors.
     """
-    gain = motor.gear_ratio * motor.drivetrain_efficiency * motor.torque_constant
-    no_load = np.array([motor.no_load_current_left, motor.no_load_current_right])
-    return gain * (current - no_load * _sgn_wheel(wheel_speed))
+    return wheel_torque(motor, (0, 1), current, wheel_speed)
 
 
 def current_from_wheel_torque(motor, torque: np.ndarray, wheel_speed: np.ndarray):
     """Invert :func:`wheel_torque_from_current`: the currents behind logged torques [A]."""
-    gain = motor.gear_ratio * motor.drivetrain_efficiency * motor.torque_constant
-    no_load = np.array([motor.no_load_current_left, motor.no_load_current_right])
-    return torque / gain + no_load * _sgn_wheel(wheel_speed)
+    return motor_current(motor, (0, 1), torque, wheel_speed)
 
 
 def measured_torque(dataset: Dataset, robot: RobotParameters, scales: tuple,

@@ -104,6 +104,7 @@ class SyntheticDrive:
     true_effort: np.ndarray         # (n, 2) applied wheel torques at the samples [N m]
     true_velocity: np.ndarray       # (n, 2) wheel speeds without noise [rad/s]
     true_caster_angles: np.ndarray  # (n, 2) theta_5, theta_6 [rad]
+    true_current: np.ndarray        # (n, 2) the motor law's currents, interval means [A]
 
 
 def synthesize(robot: RobotParameters, commands: np.ndarray, sample_rate: float = 50.0,
@@ -114,6 +115,8 @@ def synthesize(robot: RobotParameters, commands: np.ndarray, sample_rate: float 
     """
     Drive ``robot`` (the truth) with ``commands`` (at CONTROL_RATE) and sample its wheels.
 
+    The logged effort (and ``true_current``) of a sample is the mean over the interval
+    since the previous sample (the first: the instant), as the node logs it.
     ``velocity_noise`` [rad/s] and ``effort_noise`` [N m] are the standard deviations of
     the white noise added to the logged wheel speeds and torques.
     """
@@ -121,27 +124,36 @@ def synthesize(robot: RobotParameters, commands: np.ndarray, sample_rate: float 
 
     rng = np.random.default_rng(seed)
     drive = SimDrive(robot, physics_rate=physics_rate, controller_bandwidth=controller_bandwidth,
-                     initial_heading=initial_heading, threaded=False)
+                     initial_heading=initial_heading, threaded=False,
+                     setpoint_period=1.0 / CONTROL_RATE)
     drive.open()
     ticks_per_sample = int(round(physics_rate / sample_rate))
+    ticks_per_command = int(round(physics_rate / CONTROL_RATE))
     r1 = robot.drive_wheels.radius
     l2 = robot.drive_wheels.half_track
-    # set-points change every tick (commands interpolated): a step every control period
-    # would make the PI loops kick the wheels with one-tick torque spikes that 50 Hz
-    # samples of the torque cannot see
-    total_ticks = int(round(len(commands) * physics_rate / CONTROL_RATE))
-    tick_time = np.arange(total_ticks + 1) / physics_rate
-    command_time = np.arange(len(commands)) / CONTROL_RATE
-    v = np.interp(tick_time, command_time, commands[:, 0])
-    w = np.interp(tick_time, command_time, commands[:, 1])
+    # set-points step once per control period, as the node's command gate sends them (the
+    # sim drive's loops ramp each step over the period); the logged effort and current are
+    # the means over each sample interval, as the node logs them
+    v, w = commands[:, 0], commands[:, 1]
     left, right = (v - l2 * w) / r1, (v + l2 * w) / r1
+    total_ticks = len(commands) * ticks_per_command
     rows = []
+    last = None
     for tick in range(total_ticks + 1):
-        drive.set_wheel_velocities(float(left[tick]), float(right[tick]))
+        if tick % ticks_per_command == 0:
+            i = min(tick // ticks_per_command, len(commands) - 1)
+            drive.set_wheel_velocities(float(left[i]), float(right[i]))
         if tick % ticks_per_sample == 0:
             state = drive.read()
+            if last is None:
+                torque, current = state.effort, state.current
+            else:
+                span = (tick - last[0]) / physics_rate
+                torque = [(state.effort_impulse[s] - last[1][s]) / span for s in (0, 1)]
+                current = [(state.current_impulse[s] - last[2][s]) / span for s in (0, 1)]
+            last = (tick, state.effort_impulse, state.current_impulse)
             rows.append((tick / physics_rate, *state.position, *state.velocity,
-                         *state.effort, *state.ground_truth.caster_angles))
+                         *torque, *state.ground_truth.caster_angles, *current))
         drive.advance(1)
     drive.close()
     data = np.array(rows)
@@ -152,7 +164,8 @@ def synthesize(robot: RobotParameters, commands: np.ndarray, sample_rate: float 
         + effort_noise * rng.standard_normal((n, 2))
     log = DriveLog('synthetic', '/joint_states', int(start_ns), time, data[:, 1:3].copy(),
                    velocity, effort, None, None, ())
-    return SyntheticDrive(log, data[:, 5:7].copy(), data[:, 3:5].copy(), data[:, 7:9].copy())
+    return SyntheticDrive(log, data[:, 5:7].copy(), data[:, 3:5].copy(), data[:, 7:9].copy(),
+                          data[:, 9:11].copy())
 
 
 def joint_state_messages(log: DriveLog, joints: tuple = DEFAULT_JOINTS):

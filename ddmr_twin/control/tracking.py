@@ -17,7 +17,8 @@ The measured drive forces against the inverse model, one interval between readin
 
 Each drive reading closes an interval of length dt. Over it the drive force impulse is
 known exactly (the drive integrates its wheel torques; a drive that only samples them gets
-the trapezoid of two samples), and so is the momentum change: the mean acceleration is
+the trapezoid of two samples), and so is the momentum change; the interval's mean wheel
+torques and motor currents are what the node publishes as the wheels' effort and currents: the mean acceleration is
 (v3 - v3_last) / dt, the encoder increments give the exact path. The inverse model
 (3.36)/(3.37) is evaluated at the interval's middle with those means
 (:meth:`ddmr_twin.model.InverseDynamicsTracker.update_interval`), so measured and model
@@ -51,6 +52,8 @@ class TrackedInterval:
     residual: tuple | None      # measured - model [N]; None at standstill
     speed: float                # v3 at the end of the interval [m/s]
     yaw_rate: float             # theta_1 dot at the end [rad/s]
+    mean_torque: tuple = (0.0, 0.0)     # the interval's mean wheel torques [N m]
+    mean_current: tuple = (0.0, 0.0)    # the interval's mean motor currents [A]
 
 
 class DriveForceTracker:
@@ -124,19 +127,29 @@ class DriveForceTracker:
             # the first reading, or the clock went back: an instant sample, no interval
             samples = self.tracker.update(0.0, speed, yaw_rate, 0.0, 0.0)
             force = (states.effort[0] / r, states.effort[1] / r)
-            return TrackedInterval(0.0, samples.values, force, None, speed, yaw_rate)
+            return TrackedInterval(0.0, samples.values, force, None, speed, yaw_rate,
+                                   tuple(states.effort), tuple(states.current))
         d_left = r * (states.position[0] - last.position[0])
         d_right = r * (states.position[1] - last.position[1])
         samples = self.tracker.update_interval(
             dt, speed, yaw_rate, 0.5 * (d_left + d_right),
             (d_right - d_left) / (2.0 * self.half_track))
-        if states.effort_impulse is not None and last.effort_impulse is not None:
-            force = tuple((states.effort_impulse[i] - last.effort_impulse[i]) / (dt * r)
-                          for i in (0, 1))
-        else:
-            force = tuple(0.5 * (states.effort[i] + last.effort[i]) / r for i in (0, 1))
+        torque = _interval_mean(states.effort_impulse, last.effort_impulse, dt)
+        if torque is None:
+            torque = tuple(0.5 * (states.effort[i] + last.effort[i]) for i in (0, 1))
+        current = _interval_mean(states.current_impulse, last.current_impulse, dt)
+        if current is None:
+            current = tuple(states.current)
+        force = (torque[0] / r, torque[1] / r)
         values = samples.values
         residual = None
         if self._moving(states.velocity) and self._moving(last.velocity):
             residual = (force[0] - float(values[_F1]), force[1] - float(values[_F2]))
-        return TrackedInterval(dt, values, force, residual, speed, yaw_rate)
+        return TrackedInterval(dt, values, force, residual, speed, yaw_rate, torque, current)
+
+
+def _interval_mean(integral, last_integral, dt: float):
+    """Mean of a quantity over ``dt`` from its running integrals, or None without them."""
+    if integral is None or last_integral is None:
+        return None
+    return tuple((integral[i] - last_integral[i]) / dt for i in (0, 1))

@@ -57,6 +57,8 @@ class WheelStates:
     # integral of the wheel torques since open() [N m s]: the node takes the mean torque of
     # the interval between two readings from it (None: the drive only has samples)
     effort_impulse: tuple | None = None
+    # integral of the motor currents since open() [A s], likewise for the mean current
+    current_impulse: tuple | None = None
 
 
 @dataclass(frozen=True)

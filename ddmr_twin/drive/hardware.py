@@ -29,8 +29,12 @@ Wheel states (index 0 left W1, 1 right W2):
   do not start at zero); absolute, so odometry continues exactly across a feedback gap.
 * ``velocity`` [rad/s] = direction 2 pi v / G.
 * ``current`` [A] = direction Iq (the measured q-axis current in the wheel's forward sense).
-* ``effort`` [N m] = G eta k_t (I - I0 sgn(omega)) (Sec. 4.3.1.1; see
-  :mod:`ddmr_twin.drive.can.units`) with the robot file's motor section.
+* ``effort`` [N m] = the motor law ``G k_t (I - I0 sgn(omega)) eta^s`` of
+  :mod:`ddmr_twin.model.motor` (Sec. 4.3.1.1) with the robot file's motor section.
+* ``current_impulse``, ``effort_impulse``: the running integrals of the current and of
+  that torque over the current frames' bus timestamps, each frame's value held over the
+  interval since the previous one (a controller's Iq is a filtered current: the mean over
+  the interval it reports). The node logs their means over its publish interval.
 * ``stamp_ns``: the bus timestamp of the newest encoder frame.
 
 Safe state: a motor's encoder feedback older than ``can.feedback_timeout``, a controller
@@ -71,6 +75,7 @@ RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
 POLL_AFTER = 2.5               # control periods without a needed feedback: poll it (RTR)
 BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
 SIDES = ('left', 'right')
+CURRENT_HOLD_LIMIT = 0.1        # [s] longest interval one current frame stands for
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
 
 
@@ -82,6 +87,9 @@ class _Motor:
         self.velocity = 0.0         # [rev/s]
         self.origin = None          # first position [rev]
         self.current = 0.0          # Iq measured [A]
+        self.current_stamp = None   # bus timestamp of the last current frame [s]
+        self.charge = 0.0           # integral of direction Iq [A s] (wheel's forward sense)
+        self.impulse = 0.0          # integral of the motor law's wheel torque [N m s]
         self.stamp = 0.0            # bus timestamp of the last encoder frame [s]
         self.received = {}          # kind -> monotonic time of the last frame
         self.polled = {}            # kind -> monotonic time of the last poll
@@ -238,9 +246,12 @@ class CanDrive(DriveInterface):
                                                          velocity))
                 stamp = max(stamp, motor.stamp)
             fault = self._fault
+            impulse = tuple(motor.impulse for motor in self._motors)
+            charge = tuple(motor.charge for motor in self._motors)
         stamp_ns = int(round(stamp * 1e9)) if stamp > 0.0 else time.time_ns()
         return WheelStates(stamp_ns, tuple(positions), tuple(velocities), tuple(efforts),
-                           tuple(currents), 0, fault)
+                           tuple(currents), 0, fault, effort_impulse=impulse,
+                           current_impulse=charge)
 
     def timing(self) -> LoopTiming:
         with self._lock:
@@ -302,6 +313,17 @@ class CanDrive(DriveInterface):
             motor.stamp = stamp
         elif kind is CURRENT:
             motor.current = feedback.current
+            if motor.current_stamp is not None and stamp > motor.current_stamp:
+                # the frame's current over the interval since the previous one (capped: a
+                # gap in the feedback is a fault, not a torque)
+                held = min(stamp - motor.current_stamp, CURRENT_HOLD_LIMIT)
+                side = feedback.side
+                current = self.directions[side] * feedback.current
+                speed = self.directions[side] * TWO_PI * motor.velocity / self.gear_ratio
+                motor.charge += current * held
+                motor.impulse += held * wheel_torque_from_current(self.robot.motor, side,
+                                                                  current, speed)
+            motor.current_stamp = stamp
         elif kind is STATUS:
             motor.state = feedback.state
             motor.running = feedback.running

@@ -43,11 +43,13 @@ from typing import Callable
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.control.clock import ModelPacer
 from ddmr_twin.control.filters import Histogram
-from ddmr_twin.control.wheel_controller import pi_step, PIController, wheel_controller_gains
+from ddmr_twin.control.wheel_controller import pi_step, PIController, STATE_SIZE, \
+    wheel_controller_gains
 from ddmr_twin.drive.base import DriveInterface, GroundTruth, LoopTiming, WheelStates
 from ddmr_twin.errors import ConfigError, HardwareError
 from ddmr_twin.model import ForwardModel, kernels, MotorModel
 from ddmr_twin.model._jit import njit
+from ddmr_twin.model.motor import motor_current_law, STANDSTILL_SPEED
 import numpy as np
 
 TIMING_RESOLUTION = 1e-5        # [s] histogram bin width (10 us)
@@ -55,25 +57,33 @@ TIMING_LIMIT = 0.05             # [s] last histogram bin (everything above lands
 TICKS_PER_WAKEUP = 2            # physics ticks run back to back per wake-up of the thread
 GIL_SWITCH_INTERVAL = 5e-4      # [s] so the physics thread gets the GIL within 0.5 ms
 
+#: the motor law's current (:mod:`ddmr_twin.model.motor`, its one source), compiled
+motor_current_kernel = njit(motor_current_law)
+
 
 @njit
 def physics_tick(x, p, dt, method, work, out, setpoint_left, setpoint_right, state_left,
-                 state_right, gains, peak, applied):
+                 state_right, gains, peak, applied, setpoint_period, motor):
     """
-    One physics tick, compiled: PI loops, motor limit, one forward-model step.
+    One physics tick, compiled: PI loops, motor limit, motor currents, one model step.
 
-    ``gains`` is (kp, ki, J); ``state_*`` the PI states of :func:`pi_step`. The applied
-    wheel torques go to ``applied`` (2). Returns 1 when a request reached the peak torque,
-    -1 when the model diverged (``x`` is then restored and no torque applied), else 0.
+    ``gains`` is (kp, ki, J); ``state_*`` the PI states of :func:`pi_step`; ``motor`` the
+    motor law's constants (G k_t, eta, I0 left, I0 right, standstill speed) of
+    the motor law (:func:`ddmr_twin.model.motor.motor_current`). The applied wheel torques go to
+    ``applied[0:2]``, the motor currents they draw (at the wheel speeds of the tick's
+    start) to ``applied[2:4]``. Returns 1 when a request reached the peak torque, -1 when
+    the model diverged (``x`` is then restored and no torque applied), else 0.
     """
     l2 = p[kernels.P_L2]
     r1 = p[kernels.P_R1]
     v = x[kernels.X_V]
     w = x[kernels.X_W]
+    speed_left = (v - l2 * w) / r1
+    speed_right = (v + l2 * w) / r1
     request_left = pi_step(state_left, gains[0], gains[1], gains[2], peak, setpoint_left,
-                           (v - l2 * w) / r1, dt)
+                           speed_left, dt, setpoint_period)
     request_right = pi_step(state_right, gains[0], gains[1], gains[2], peak, setpoint_right,
-                            (v + l2 * w) / r1, dt)
+                            speed_right, dt, setpoint_period)
     saturated = 1 if abs(request_left) >= peak or abs(request_right) >= peak else 0
     torque_left = max(-peak, min(peak, request_left))
     torque_right = max(-peak, min(peak, request_right))
@@ -87,11 +97,15 @@ def physics_tick(x, p, dt, method, work, out, setpoint_left, setpoint_right, sta
         if not math.isfinite(x[i]):
             for j in range(n):
                 x[j] = before[j]
-            applied[0] = 0.0
-            applied[1] = 0.0
+            for j in range(4):
+                applied[j] = 0.0
             return -1
     applied[0] = torque_left
     applied[1] = torque_right
+    applied[2] = motor_current_kernel(torque_left, speed_left, motor[0], motor[1], motor[2],
+                                      motor[4])
+    applied[3] = motor_current_kernel(torque_right, speed_right, motor[0], motor[1], motor[3],
+                                      motor[4])
     return saturated
 
 
@@ -105,20 +119,28 @@ class SimDrive(DriveInterface):
                  controller_bandwidth: float = 10.0, controller_damping: float = 1.0,
                  initial_heading: float = 0.0, lateness_limit: float = 0.002,
                  threaded: bool = True, clock: Callable[[], int] | None = None,
-                 real_time_factor: float = 0.0) -> None:
+                 real_time_factor: float = 0.0, setpoint_period: float = 0.01) -> None:
         if not (math.isfinite(physics_rate) and 10.0 <= physics_rate <= 10000.0):
             raise ConfigError(f'physics_rate = {physics_rate!r}: allowed range is [10, 10000]')
         if not (math.isfinite(real_time_factor) and 0.0 <= real_time_factor <= 100.0):
             raise ConfigError(f'sim.real_time_factor = {real_time_factor!r}: allowed range is '
                               '(0, 100]')
+        if not (math.isfinite(setpoint_period) and 0.0 <= setpoint_period <= 1.0):
+            raise ConfigError(f'setpoint_period = {setpoint_period!r}: allowed range is '
+                              '[0, 1] s')
         self.robot = robot
         self.physics_rate = float(physics_rate)
         self.dt = 1.0 / self.physics_rate
+        self.setpoint_period = float(setpoint_period)
         self.initial_heading = float(initial_heading)
         self.lateness_limit = float(lateness_limit)
         self.threaded = threaded
         self.motor = MotorModel(robot.motor)
         self._peak = self.motor.wheel_peak_torque
+        m = robot.motor
+        self._motor_law = np.array([m.gear_ratio * m.torque_constant, m.drivetrain_efficiency,
+                                    m.no_load_current_left, m.no_load_current_right,
+                                    STANDSTILL_SPEED])
         self._controllers = None
         self.set_controller(controller_bandwidth, controller_damping)
         self._model = None
@@ -128,8 +150,10 @@ class SimDrive(DriveInterface):
         self._setpoint = (0.0, 0.0, 0)
         self._applied_stamp = 0
         self._torque = (0.0, 0.0)
-        self._applied = np.zeros(2)
+        self._current = (0.0, 0.0)
+        self._applied = np.zeros(4)     # wheel torques [N m], motor currents [A] of a tick
         self._impulse = [0.0, 0.0]     # integral of the applied wheel torques [N m s]
+        self._charge = [0.0, 0.0]      # integral of the motor currents [A s]
         # the clock: the node's (follow it) or the model's own (real_time_factor > 0)
         self._pacer = ModelPacer(int(round(1e9 / self.physics_rate)), clock or time.time_ns,
                                  real_time_factor, max_burst=max(50, int(
@@ -147,7 +171,8 @@ class SimDrive(DriveInterface):
         gains = wheel_controller_gains(self.robot, bandwidth, damping)
         self._gains = np.array([gains.proportional, gains.integral, gains.inertia])
         if self._controllers is None:
-            self._controllers = (PIController(gains, self._peak), PIController(gains, self._peak))
+            self._controllers = tuple(PIController(gains, self._peak, self.setpoint_period)
+                                      for _ in (0, 1))
         else:
             for controller in self._controllers:
                 controller.gains = gains
@@ -168,8 +193,9 @@ class SimDrive(DriveInterface):
         warm.step(0.0, 0.0)
         warm.sample()
         x, p, work, out, method = warm.kernel_buffers()
-        physics_tick(x, p, self.dt, method, work, out, 0.0, 0.0, np.zeros(3), np.zeros(3),
-                     self._gains, self._peak, np.zeros(2))
+        physics_tick(x, p, self.dt, method, work, out, 0.0, 0.0, np.zeros(STATE_SIZE),
+                     np.zeros(STATE_SIZE), self._gains, self._peak, np.zeros(4),
+                     self.setpoint_period, self._motor_law)
         with self._lock:
             self._model = model
 
@@ -202,6 +228,7 @@ class SimDrive(DriveInterface):
             for controller in self._controllers:
                 controller.reset()
             self._torque = (0.0, 0.0)
+            self._current = (0.0, 0.0)
             self._running_clock = False     # stopped: stamps are the node's clock again
 
     def close(self) -> None:
@@ -224,18 +251,17 @@ class SimDrive(DriveInterface):
             samples = model.sample()
             speeds = model.wheel_speeds()
             torque = self._torque
+            current = self._current
             saturated = self._saturated_steps
             fault = self._fault
             impulse = tuple(self._impulse)
+            charge = tuple(self._charge)
             stamp_ns = self._stamp_locked()
-        current = tuple(float(self.motor.current_from_wheel_torque(torque[side], side,
-                                                                   speeds[side]))
-                        for side in (0, 1))
         truth = GroundTruth(state.x, state.y, state.yaw, state.forward_speed, state.yaw_rate,
                             (state.caster_angle_left, state.caster_angle_right),
                             state.drive_energy, samples)
         return WheelStates(stamp_ns, (state.wheel_angle_left, state.wheel_angle_right),
-                           speeds, torque, current, saturated, fault, truth, impulse)
+                           speeds, torque, current, saturated, fault, truth, impulse, charge)
 
     def _stamp_locked(self) -> int:
         pacer = self._pacer
@@ -294,7 +320,7 @@ class SimDrive(DriveInterface):
             applied = self._applied
             result = physics_tick(x, p, self.dt, method, work, out, left, right,
                                   controllers[0].state, controllers[1].state, self._gains,
-                                  self._peak, applied)
+                                  self._peak, applied, self.setpoint_period, self._motor_law)
             if result > 0:
                 self._saturated_steps += 1
             elif result < 0:
@@ -302,8 +328,10 @@ class SimDrive(DriveInterface):
                 for controller in controllers:
                     controller.reset()
             self._torque = (float(applied[0]), float(applied[1]))
-            self._impulse[0] += self._torque[0] * self.dt
-            self._impulse[1] += self._torque[1] * self.dt
+            self._current = (float(applied[2]), float(applied[3]))
+            for side in (0, 1):
+                self._impulse[side] += self._torque[side] * self.dt
+                self._charge[side] += self._current[side] * self.dt
             model.record_step(*self._torque)
             self._pacer.advanced()
 

@@ -13,14 +13,35 @@
 # limitations under the License.
 
 """
-Drive motor and gearbox: torque from current, saturation, traction limit, power.
+Drive motor and gearbox: the one motor law (torque and current), limits, traction, power.
 
-Torque at the wheel from motor current (Sec. 4.3.1.1, as measured on Nico Bot: the no-load
-current is subtracted first)::
+The thesis measured the torque-current relation of Nico Bot's motors by driving them
+against a torque on the drive shafts (Sec. 4.3.1.1): motoring only, with the no-load
+currents (2.55 A left, 2.75 A right) subtracted. This package reads that as a friction
+current that opposes the motion, and a drivetrain efficiency that applies in the direction
+of the power flow::
 
-    I_eff = sgn(I) max(|I| - I0, 0)
-    tau_w = eta G k_t I_eff      while motoring (tau_w and wheel speed of one sign)
-    tau_w = G k_t I_eff / eta    while braking/regenerating
+    tau_w = G k_t (I - I0 sgn(omega_w)) eta^s,   s = +1 motoring, -1 back-driven
+    I     = tau_w / (G k_t eta^s) + I0 sgn(omega_w)
+
+with G the gear ratio, k_t the torque constant [N m/A], I the motor current in the wheel's
+forward sense [A], I0 the no-load current of that motor [A], eta the drivetrain efficiency
+and omega_w the wheel speed [rad/s]. Motoring (s = +1) means that the wheel torque and the
+wheel speed have one sign (power flows from the motor to the wheel); braking or
+regenerating (s = -1), the wheel drives the motor and the gearbox losses are on the wheel's
+side (``tau_w = G k_t (...) / eta``).
+
+Standstill: ``sgn(omega_w) = 0`` for ``|omega_w| <= STANDSTILL_SPEED`` (1e-3 rad/s at the
+wheel): a wheel at rest has no friction current in either direction (static friction takes
+whatever it is given, the same reading as the model's ``sgn(0) = 0``), and encoder noise at
+rest does not toggle +-I0; within that band the torque counts as motoring (eta).
+
+This is the only copy of the law: the sim drive (the currents it publishes), the CAN
+emulator (the Iq it reports), the hardware drive (torque from measured Iq), replay
+(electrical power) and calibration (torque from logged currents) all call
+:func:`motor_current` / :func:`wheel_torque` (arrays or scalars); the sim drive compiles
+the same function (``motor_current_law``) into its physics tick. This module imports no numba and
+no integrator, so the CAN backend can use it.
 
 Limits are the motor's nominal and peak torque through the gearbox (``eta G tau``).
 """
@@ -31,6 +52,57 @@ from dataclasses import dataclass
 
 from ddmr_twin.config import MotorParameters
 import numpy as np
+
+STANDSTILL_SPEED = 1e-3         # [rad/s] |omega_w| at or below this: sgn(omega_w) = 0
+
+
+# sgn(omega_w) with the standstill band is written out in both functions: arithmetic on
+# booleans works alike for numpy arrays, Python floats and numba scalars (one source for
+# the compiled tick and the array code), and numba cannot call a plain Python helper
+
+def motor_current_law(torque, speed, gain, efficiency, no_load, standstill):
+    """I = tau / (gain eta^s) + I0 sgn(omega): plain arithmetic, also compiled by numba."""
+    direction = (speed > standstill) * 1.0 - (speed < -standstill) * 1.0
+    motoring = (torque * direction >= 0.0) * 1.0
+    factor = motoring * efficiency + (1.0 - motoring) / efficiency
+    return torque / (gain * factor) + no_load * direction
+
+
+def wheel_torque_law(current, speed, gain, efficiency, no_load, standstill):
+    """tau = gain (I - I0 sgn(omega)) eta^s, the inverse of :func:`motor_current_law`."""
+    direction = (speed > standstill) * 1.0 - (speed < -standstill) * 1.0
+    ideal = gain * (current - no_load * direction)
+    motoring = (ideal * direction >= 0.0) * 1.0
+    factor = motoring * efficiency + (1.0 - motoring) / efficiency
+    return ideal * factor
+
+
+def _side_value(motor: MotorParameters, side):
+    left, right = motor.no_load_current_left, motor.no_load_current_right
+    if np.ndim(side) == 0:
+        return right if int(side) == 1 else left
+    return np.where(np.asarray(side) == 1, right, left)
+
+
+def motor_current(motor: MotorParameters, side, torque, wheel_speed):
+    """
+    Motor current I [A] that gives wheel torque ``torque`` [N m] at ``wheel_speed``.
+
+    ``side`` 0 (left, I0L) or 1 (right, I0R); arrays broadcast (a (n, 2) torque with
+    ``side = (0, 1)`` gives both motors). Scalars in, a float out.
+    """
+    out = motor_current_law(np.asarray(torque, dtype=float), np.asarray(wheel_speed, dtype=float),
+                       motor.gear_ratio * motor.torque_constant, motor.drivetrain_efficiency,
+                       _side_value(motor, side), STANDSTILL_SPEED)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def wheel_torque(motor: MotorParameters, side, current, wheel_speed):
+    """Wheel torque tau_w [N m] from motor current [A] at ``wheel_speed`` (the inverse)."""
+    out = wheel_torque_law(np.asarray(current, dtype=float), np.asarray(wheel_speed, dtype=float),
+                      motor.gear_ratio * motor.torque_constant, motor.drivetrain_efficiency,
+                      _side_value(motor, side), STANDSTILL_SPEED)
+    return float(out) if np.ndim(out) == 0 else out
 
 
 @dataclass(frozen=True)
@@ -47,8 +119,6 @@ class MotorModel:
 
     def __init__(self, motor: MotorParameters) -> None:
         self.motor = motor
-        self._no_load = (motor.no_load_current_left, motor.no_load_current_right)
-        self._gain = motor.gear_ratio * motor.torque_constant   # wheel torque per amp, ideal
 
     @property
     def wheel_nominal_torque(self) -> float:
@@ -58,24 +128,13 @@ class MotorModel:
     def wheel_peak_torque(self) -> float:
         return self.motor.wheel_peak_torque
 
-    def _efficiency_factor(self, torque, wheel_speed):
-        eta = self.motor.drivetrain_efficiency
-        motoring = np.asarray(torque) * np.asarray(wheel_speed) >= 0.0
-        return np.where(motoring, eta, 1.0 / eta)
-
     def wheel_torque_from_current(self, current, side: int, wheel_speed=1.0):
-        """Wheel torque [N m] for motor current [A] on ``side`` (0 left, 1 right)."""
-        current = np.asarray(current, dtype=float)
-        effective = np.sign(current) * np.maximum(np.abs(current) - self._no_load[side], 0.0)
-        ideal = self._gain * effective
-        return ideal * self._efficiency_factor(ideal, wheel_speed)
+        """Wheel torque [N m] for motor current [A] on ``side`` (:func:`wheel_torque`)."""
+        return wheel_torque(self.motor, side, current, wheel_speed)
 
     def current_from_wheel_torque(self, torque, side: int, wheel_speed=1.0):
-        """Motor current [A] that gives wheel torque [N m] (inverse of the above)."""
-        torque = np.asarray(torque, dtype=float)
-        ideal = torque / self._efficiency_factor(torque, wheel_speed)
-        effective = ideal / self._gain
-        return effective + np.sign(effective) * self._no_load[side]
+        """Motor current [A] that gives wheel torque [N m] (:func:`motor_current`)."""
+        return motor_current(self.motor, side, torque, wheel_speed)
 
     def limit(self, torque: float) -> TorqueLimitResult:
         """Clamp a wheel torque request to the peak torque; flag nominal exceedance."""

@@ -30,6 +30,7 @@ def drive_options(settings) -> dict:
             'controller_bandwidth': settings.controller_bandwidth,
             'controller_damping': settings.controller_damping,
             'initial_heading': settings.initial_heading,
+            'setpoint_period': 1.0 / settings.control_rate,
             'lateness_limit': settings.thresholds.loop_lateness_limit}
 
 

@@ -123,7 +123,9 @@ TOPICS = (
           'caster_wheel_joint_names (the joints of the generated URDF)', (
               Field('position[0..1]', 'wheel angles (encoders)', 'rad', 'theta3, theta4'),
               Field('velocity[0..1]', 'wheel speeds', 'rad/s', 'theta3dot, theta4dot'),
-              Field('effort[0..1]', 'wheel torques (measured / applied)', 'N m', 'F1 r1, F2 r1'),
+              Field('effort[0..1]', 'wheel torques, means over the publish interval (sim: '
+                    'the applied torques; hardware: the motor law on the measured Iq)', 'N m',
+                    'F1 r1, F2 r1'),
               Field('position[2..3]', 'caster swivel angles (sim: true; hardware: inverse '
                     'model), velocity and effort NaN', 'rad', 'theta5, theta6'),
               Field('position[4..5]', 'caster wheel spin angles from the king pin speed '
@@ -152,6 +154,17 @@ TOPICS = (
           'torques (sim: the applied torques), means over the publish interval', (
               Field('vector.x', 'left wheel torque / r1', 'N', 'F1 (measured)'),
               Field('vector.y', 'right wheel torque / r1', 'N', 'F2 (measured)'),
+          )),
+    Topic('~/motor_current', VECTOR, 'pub', 'motor currents, means over the publish '
+          'interval (sim: the currents the motor law draws for the applied torques; '
+          'hardware: the measured Iq); the calibration reads them', (
+              Field('vector.x', 'left motor current, forward sense', 'A', 'I_L'),
+              Field('vector.y', 'right motor current, forward sense', 'A', 'I_R'),
+          )),
+    Topic('~/motor_torque', VECTOR, 'pub', 'wheel torques of the motors over the same '
+          'intervals as ~/motor_current (the effort of joint_states)', (
+              Field('vector.x', 'left wheel torque, motor law of I_L', 'N m', 'tau3'),
+              Field('vector.y', 'right wheel torque, motor law of I_R', 'N m', 'tau4'),
           )),
     Topic('~/power', VECTOR, 'pub', 'power', (
         channel_field('vector.x', 'drive_power', note='model'),

@@ -35,6 +35,11 @@ feedback and status messages of the mapping, at ``encoder_rate`` and 10 Hz; with
 command for ``watchdog_timeout`` the controller reports fault code 5 and holds zero until
 commands return.
 
+The reported current (Iq, or the DBC current signal) is the mean of the motor law's current
+(:mod:`ddmr_twin.model.motor`) since that motor's previous current report, as a
+controller's filtered current is; the sim drive spreads a set-point step's feed-forward
+torque over ``setpoint_period`` (10 ms) as a velocity-ramp input mode would.
+
 Feedback can be degraded: ``noise`` (Gaussian, on the reported velocity [rev/s] and current
 [A]), ``drop_rate`` (probability that a feedback frame is not sent), :meth:`CanEmulator.mute`
 (a motor falls silent for a while), :meth:`CanEmulator.inject_garbage` (malformed, unknown
@@ -58,7 +63,7 @@ import time
 import can
 from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.settings import CanSettings, create_codec
-from ddmr_twin.drive.can.units import current_from_wheel_torque, motor_revolutions
+from ddmr_twin.drive.can.units import motor_revolutions
 from ddmr_twin.errors import ConfigError, HardwareError
 
 TICKS_PER_WAKEUP = 2
@@ -127,6 +132,11 @@ class CanEmulator:
         self._lock = threading.Lock()
         self._pending = []          # RTR answers: (side, kind)
         self._sim = None
+        self._ticks = 0                 # physics ticks run
+        # per motor: (charge [A s], ticks) when its current was last reported, and that
+        # current [A]: a report is the mean current since the previous one
+        self._reported = [(0.0, 0), (0.0, 0)]
+        self._reported_current = [0.0, 0.0]
         self.bus = None
         self._thread = None
         self._running = False
@@ -332,6 +342,7 @@ class CanEmulator:
                     setpoints.append(self.directions[side] * speed if active else 0.0)
                 self._sim.set_wheel_velocities(*setpoints)
                 self._sim.advance(ticks)
+                self._ticks += ticks
                 frames = self._feedback(now, due)
             for frame in frames:
                 self._send(frame)
@@ -382,8 +393,7 @@ class CanEmulator:
             position = motor_revolutions(states.position[side], motor.gear_ratio,
                                          direction) + axis.offset
             velocity = motor_revolutions(wheel_speed, motor.gear_ratio, direction)
-            current = direction * current_from_wheel_torque(motor, side, states.effort[side],
-                                                            wheel_speed)
+            current = direction * self._mean_current(side, states, repeats, requested)
             if self.noise > 0.0:
                 velocity += self._random.gauss(0.0, self.noise)
                 current += self._random.gauss(0.0, self.noise)
@@ -396,6 +406,29 @@ class CanEmulator:
         if self.drop_rate > 0.0:
             frames = [f for f in frames if self._random.random() >= self.drop_rate]
         return frames
+
+    def _mean_current(self, side: int, states, repeats: dict, requested: set) -> float:
+        """
+        The motor current to report [A], forward sense: its mean since the last report.
+
+        A controller reports a filtered Iq, not one sample of its PWM-rate current; here the
+        filter is the mean over the interval since the motor's previous current report (the
+        sim drive integrates the currents the motor law draws, tick by tick), so that the
+        torque the node rebuilds from it has the inertial torques of every tick in it.
+        """
+        if self.protocol == 'odrive':
+            reporting = 'iq' in repeats or 'bus' in repeats or (side, 'iq') in requested \
+                or (side, 'bus') in requested
+        else:
+            reporting = 'encoder' in repeats or any(s == side for s, _ in requested)
+        if not reporting or states.current_impulse is None:
+            return self._reported_current[side]
+        charge, ticks = self._reported[side]
+        if self._ticks > ticks:
+            self._reported_current[side] = (states.current_impulse[side] - charge) / (
+                (self._ticks - ticks) * self._sim.dt)
+            self._reported[side] = (states.current_impulse[side], self._ticks)
+        return self._reported_current[side]
 
     def _odrive_feedback(self, side, axis, cyclic, requested, position, velocity,
                          current) -> list:
