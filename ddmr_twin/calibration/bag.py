@@ -55,6 +55,9 @@ CURRENT_TOPIC_SUFFIX = 'motor_current'
 #: raw CAN frames the node records in hardware mode (received: ~/can/rx)
 CAN_FRAME_TYPE = 'can_msgs/msg/Frame'
 CAN_RX_SUFFIX = 'can/rx'
+#: the ``effort`` entry of a bag's ``ddmr_twin`` metadata when efforts and currents are
+#: means over the interval since the previous message (the node's recordings)
+INTERVAL_MEAN = 'interval_mean'
 
 
 @dataclass
@@ -276,6 +279,9 @@ class DriveLog:
     caster_angles: np.ndarray | None    # (n, 2) theta_5, theta_6 [rad] if logged
     warnings: tuple = ()
     metadata: dict = field(default_factory=dict)    # MCAP metadata records of the bag
+    # effort and current of a row are means over the interval since the previous row (a
+    # ddmr_twin recording says so in its metadata), not samples at the row's stamp
+    interval_means: bool = False
 
     @property
     def duration(self) -> float:
@@ -514,9 +520,10 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
         current = np.column_stack([np.interp(time, ct, c[:, 1], left=np.nan, right=np.nan),
                                    np.interp(time, ct, c[:, 2], left=np.nan, right=np.nan)])
     has_casters = np.isfinite(caster_data).all()
+    means = contents.metadata.get('ddmr_twin', {}).get('effort') == INTERVAL_MEAN
     return DriveLog(source, chosen, start, time, data[:, 1:3].copy(), data[:, 3:5].copy(),
                     data[:, 5:7].copy(), current, caster_data if has_casters else None,
-                    tuple(warnings), dict(contents.metadata))
+                    tuple(warnings), dict(contents.metadata), means)
 
 
 __all__ = ['BagContents', 'BagMessage', 'bag_files', 'can_currents', 'decode_joint_state',

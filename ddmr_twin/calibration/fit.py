@@ -203,8 +203,19 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
         speed = savgol(position, window, order, deriv=1, delta=dt)
         accel = savgol(position, window, order, deriv=2, delta=dt)
     noise = float(1.4826 * np.median(np.abs(raw - speed)[valid]))
-    effort = resample(log.effort) if log.has_effort else np.full((n, 2), np.nan)
-    current = resample(log.current) if log.current is not None else None
+    measured_time = log.time
+    if log.interval_means:
+        # a row's effort and current are means over the interval since the previous row:
+        # they belong to that interval's middle, half a sample before the stamp
+        half = 0.5 * np.diff(log.time, prepend=log.time[0] - dt)
+        measured_time = log.time - half
+
+    def resample_measured(values):
+        return np.column_stack([np.interp(time, measured_time, values[:, j])
+                                for j in (0, 1)])
+
+    effort = resample_measured(log.effort) if log.has_effort else np.full((n, 2), np.nan)
+    current = resample_measured(log.current) if log.current is not None else None
     # a gap spoils the smoothing window around it; so do the filter's edges
     valid = np.convolve((~valid).astype(float), np.ones(window), mode='same') < 0.5
     half = window // 2

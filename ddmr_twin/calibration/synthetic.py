@@ -163,7 +163,7 @@ def synthesize(robot: RobotParameters, commands: np.ndarray, sample_rate: float 
     effort = data[:, 5:7] / np.asarray(torque_scale, dtype=float) \
         + effort_noise * rng.standard_normal((n, 2))
     log = DriveLog('synthetic', '/joint_states', int(start_ns), time, data[:, 1:3].copy(),
-                   velocity, effort, None, None, ())
+                   velocity, effort, None, None, (), {}, True)
     return SyntheticDrive(log, data[:, 5:7].copy(), data[:, 3:5].copy(), data[:, 7:9].copy(),
                           data[:, 9:11].copy())
 
@@ -185,10 +185,16 @@ def joint_state_messages(log: DriveLog, joints: tuple = DEFAULT_JOINTS):
 
 def write_joint_state_bag(directory: str | Path, name: str, log: DriveLog,
                           topic: str = '/joint_states', joints: tuple = DEFAULT_JOINTS) -> Path:
-    """Write ``log`` as a rosbag2 MCAP bag ``directory/name`` (JointState only); its path."""
+    """
+    Write ``log`` as a rosbag2 MCAP bag ``directory/name`` (JointState only); its path.
+
+    A log of interval means says so in the bag's ``ddmr_twin`` metadata, as the node does.
+    """
+    from ddmr_twin.calibration.bag import INTERVAL_MEAN
     from ddmr_twin.recording import BagWriter
 
-    writer = BagWriter(directory, name)
+    metadata = {'effort': INTERVAL_MEAN} if log.interval_means else None
+    writer = BagWriter(directory, name, metadata=metadata)
     try:
         for stamp, message in joint_state_messages(log, joints):
             writer.write(topic, 'sensor_msgs/msg/JointState', message, stamp)

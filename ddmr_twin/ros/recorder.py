@@ -127,6 +127,8 @@ class NodeRecorder:
             'parameters': yaml.safe_dump(parameters, sort_keys=False),
             'node': node.get_fully_qualified_name(),
             'ddmr_twin_version': package_version,
+            # joint_states effort, ~/motor_current, ~/motor_torque: interval means
+            'effort': 'interval_mean',
         }
 
     # start and stop ----------------------------------------------------------------------
