@@ -196,7 +196,12 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
     if log.has_velocity:
         raw = resample(log.velocity)
         speed = savgol(raw, window, options.smoothing_order)
-        accel = savgol(raw, window, options.smoothing_order, deriv=1, delta=dt)
+        # the same smoothing filter as the measured torques get, applied to the central
+        # difference of the speeds: the inertial forces of model and measurement then see
+        # one filter (a Savitzky-Golay derivative filter passes more of an acceleration
+        # step than the smoothing filter does of the torque step, which biased the yaw
+        # inertia low by a few per cent)
+        accel = savgol(np.gradient(raw, dt, axis=0), window, options.smoothing_order)
     else:
         raw = np.gradient(position, dt, axis=0)
         order = max(options.smoothing_order, 3)

@@ -21,9 +21,9 @@ here on the logged JointState rows, in order: exact-arc wheel odometry, then
 :class:`ddmr_twin.drive.base.WheelStates` built from the row (the node's own code, not a
 copy): the inverse model evaluated at the middle of each interval between rows with the
 mean accelerations (v3 - v3_last) / dt, the casters following the encoder path
-increments, the measured drive force of the interval (a bag holds torque samples, no
-torque impulse: the trapezoid of the two samples, / r1) and their residual, not evaluated
-near standstill. With other robot parameters (a calibrated file) the same log gives other
+increments, the measured drive force of the interval (a ddmr_twin bag logs each
+interval's mean torque, which is taken as it is; a foreign bag's torque samples give the
+trapezoid of the two samples; / r1) and their residual, not evaluated near standstill. With other robot parameters (a calibrated file) the same log gives other
 forces: that is how a calibration is checked.
 
 :func:`replay_messages` turns the result into the node's messages (plain dicts, the types
@@ -122,13 +122,28 @@ def replay(log: DriveLog, robot: RobotParameters, initial_heading: float = 0.0) 
     channels = np.full((n, k.N_CHANNELS), math.nan)
     measured = np.full((n, 2), math.nan)
     residual = np.full((n, 2), math.nan)
+    impulse = None
+    last_ns = None
     for i in range(n):
         position = (float(log.position[i, 0]), float(log.position[i, 1]))
         speeds = (float(velocity[i, 0]), float(velocity[i, 1]))
         p = odometry.update(*position, *speeds)
         pose[i] = (p.x, p.y, p.yaw, p.linear, p.angular)
-        states = WheelStates(log.start_ns + int(round(log.time[i] * 1e9)), position, speeds,
-                             (float(effort[i, 0]), float(effort[i, 1])), (0.0, 0.0))
+        stamp_ns = log.start_ns + int(round(log.time[i] * 1e9))
+        torque = (float(effort[i, 0]), float(effort[i, 1]))
+        if log.interval_means:
+            # the row's effort is the mean over the interval since the previous row: its
+            # impulse, so the tracker takes it as the node did
+            span = 0.0 if last_ns is None else (stamp_ns - last_ns) * 1e-9
+            if not (math.isfinite(torque[0]) and math.isfinite(torque[1])):
+                impulse = None      # unknown: this interval has no force, the next restarts
+            elif impulse is None:
+                impulse = (0.0, 0.0)
+            else:
+                impulse = tuple(impulse[s] + torque[s] * span for s in (0, 1))
+        last_ns = stamp_ns
+        states = WheelStates(stamp_ns, position, speeds, torque, (0.0, 0.0),
+                             effort_impulse=impulse)
         try:
             tracked = tracker.update(states)
         except ModelError:
