@@ -55,6 +55,8 @@ CURRENT_TOPIC_SUFFIX = 'motor_current'
 #: raw CAN frames the node records in hardware mode (received: ~/can/rx)
 CAN_FRAME_TYPE = 'can_msgs/msg/Frame'
 CAN_RX_SUFFIX = 'can/rx'
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+GROUND_TRUTH_SUFFIX = 'ground_truth'
 #: the ``effort`` entry of a bag's ``ddmr_twin`` metadata when efforts and currents are
 #: means over the interval since the previous message (the node's recordings)
 INTERVAL_MEAN = 'interval_mean'
@@ -282,6 +284,8 @@ class DriveLog:
     # effort and current of a row are means over the interval since the previous row (a
     # ddmr_twin recording says so in its metadata), not samples at the row's stamp
     interval_means: bool = False
+    # true heading theta_1 [rad] at the first row (a sim-mode recording's ~/ground_truth)
+    first_heading: float | None = None
 
     @property
     def duration(self) -> float:
@@ -377,6 +381,42 @@ def recording_robot(log: 'DriveLog'):
         return None
 
 
+@dataclass(frozen=True)
+class RecordedTerrain:
+    """The slope and initial heading a ddmr_twin recording says it drove with."""
+
+    slope_primary: float | None     # theta_2p [rad]
+    slope_secondary: float | None   # theta_2s [rad]
+    initial_heading: float | None   # theta_1 at the first row [rad]
+    heading_source: str = ''        # 'ground truth' or 'sim.initial_heading'
+
+
+def recorded_terrain(log: 'DriveLog') -> RecordedTerrain | None:
+    """
+    Return the terrain and heading of a ddmr_twin recording, or None for a foreign bag.
+
+    The slopes are the recording robot's terrain (the node's, with ``sim.slope_primary`` /
+    ``sim.slope_secondary`` applied); the heading is the true heading of the first row in
+    a sim-mode bag (its ``~/ground_truth``), else the node's ``sim.initial_heading`` (the
+    heading its inverse model starts from; right when the recording began with the node).
+    """
+    robot = recording_robot(log)
+    if robot is None:
+        return None
+    heading, source = log.first_heading, 'ground truth'
+    if heading is None:
+        import yaml
+        try:
+            parameters = yaml.safe_load(log.metadata.get('ddmr_twin', {}).get(
+                'parameters') or '') or {}
+            heading = float(parameters.get('sim.initial_heading', 0.0) or 0.0)
+        except (yaml.YAMLError, AttributeError, TypeError, ValueError):
+            heading = 0.0
+        source = 'sim.initial_heading'
+    return RecordedTerrain(robot.terrain.slope_primary, robot.terrain.slope_secondary,
+                           heading, source)
+
+
 def _pick_topic(topics: dict, requested: str | None, source: str) -> str:
     if requested is not None:
         if requested not in topics:
@@ -426,15 +466,22 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
     contents = BagContents(Path(path), [])
     messages: dict = {}
 
+    truth: list = []
+
     def selected(name: str, type_name: str) -> bool:
-        if topic is not None:
-            return name == topic
-        return type_name == JOINT_STATE_TYPE or (
+        if type_name == ODOMETRY_TYPE and name.endswith(GROUND_TRUTH_SUFFIX):
+            return not truth                # the first one gives the initial heading
+        if type_name == JOINT_STATE_TYPE:
+            return topic is None or name == topic
+        return (
             type_name == CURRENT_TYPE and name.endswith(CURRENT_TOPIC_SUFFIX)) or (
             type_name == CAN_FRAME_TYPE and name.endswith(CAN_RX_SUFFIX))
 
     for item in iter_messages(path, selected, contents,
                               fast_decoders={JOINT_STATE_TYPE: decode_joint_state}):
+        if item.type_name == ODOMETRY_TYPE:
+            truth.append(item)
+            continue
         messages.setdefault(item.topic, []).append(item)
     if not contents.message_count:
         raise LogError(f'{source}: the bag holds no messages'
@@ -521,12 +568,16 @@ def read_drive_log(path: str | os.PathLike, joints: tuple = DEFAULT_JOINTS,
                                    np.interp(time, ct, c[:, 2], left=np.nan, right=np.nan)])
     has_casters = np.isfinite(caster_data).all()
     means = contents.metadata.get('ddmr_twin', {}).get('effort') == INTERVAL_MEAN
+    heading = None
+    if truth:
+        q = truth[0].message.pose.pose.orientation
+        heading = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
     return DriveLog(source, chosen, start, time, data[:, 1:3].copy(), data[:, 3:5].copy(),
                     data[:, 5:7].copy(), current, caster_data if has_casters else None,
-                    tuple(warnings), dict(contents.metadata), means)
+                    tuple(warnings), dict(contents.metadata), means, heading)
 
 
 __all__ = ['BagContents', 'BagMessage', 'bag_files', 'can_currents', 'decode_joint_state',
-           'DEFAULT_JOINTS',
-           'DEFAULT_TOPIC', 'DriveLog', 'iter_messages', 'list_topics', 'read_drive_log',
+           'DEFAULT_JOINTS', 'DEFAULT_TOPIC', 'DriveLog', 'INTERVAL_MEAN', 'iter_messages',
+           'list_topics', 'read_drive_log', 'recorded_terrain', 'RecordedTerrain',
            'recording_robot']

@@ -118,9 +118,11 @@ def replay_main(argv: Sequence[str]) -> int:
                         help='write the recomputed topics to this bag (a rosbag2 directory; '
                              'a trailing .mcap is dropped from its name)')
     parser.add_argument('--heading-deg', type=real('deg', at_least=-360.0, at_most=360.0),
-                        default=0.0, help='initial heading theta_1i on the slope [deg]')
+                        default=None, help='initial heading theta_1i on the slope [deg] '
+                                           '(default: what a ddmr_twin recording says, else 0)')
     parser.add_argument('--slope-deg', type=real('deg', at_least=-45.0, at_most=45.0),
-                        default=None, help='primary slope theta_2p [deg] (default: robot file)')
+                        default=None, help='primary slope theta_2p [deg] (default: what a '
+                                           'ddmr_twin recording says, else the robot file)')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     _add_input_options(parser)
     args = parser.parse_args(argv)
@@ -142,12 +144,20 @@ def replay_main(argv: Sequence[str]) -> int:
             parser.error('argument --robot: required (the bag does not record its robot)')
     else:
         robot, _ = _robot_source(args.robot)
-    if args.slope_deg is not None:
-        robot = robot.replace(**{'terrain.slope_primary': math.radians(args.slope_deg)})
+    from ddmr_twin.calibration.fit import resolve_terrain
+    primary, secondary, heading, terrain = resolve_terrain(
+        log, robot, None if args.slope_deg is None else math.radians(args.slope_deg), None,
+        None if args.heading_deg is None else math.radians(args.heading_deg))
+    changes = {key: value for key, value in (('terrain.slope_primary', primary),
+                                             ('terrain.slope_secondary', secondary))
+               if value is not None}
+    if changes:
+        robot = robot.replace(**changes)
     for warning in log.warnings:
         print(f'warning: {warning}', file=sys.stderr)
-    result = replay(log, robot, math.radians(args.heading_deg))
+    result = replay(log, robot, heading)
     summary = result.summary()
+    summary['terrain'] = terrain
     if out_dir is not None:
         from ddmr_twin.recording import BagWriter
         namespace = log.topic.rsplit('/joint_states', 1)[0] if log.topic.endswith(
@@ -164,7 +174,7 @@ def replay_main(argv: Sequence[str]) -> int:
         print(json.dumps(summary))
         return 0
     print(f'replay of {args.bag} with {robot.name}: {summary["samples"]} samples, '
-          f'{summary["duration"]:.1f} s')
+          f'{summary["duration"]:.1f} s; {terrain}')
     rms, mean = summary['residual_rms'], summary['residual_mean']
     print('  drive force residual (measured - model), while moving:')
     print(f'    left  RMS {rms[0]:8.2f} N   mean {mean[0]:+8.2f} N')
@@ -251,11 +261,12 @@ def calibrate_main(argv: Sequence[str]) -> int:
     parser.add_argument('--slope-deg', type=number_list('deg', at_least=-45.0, at_most=45.0),
                         default=None, metavar='DEG[,DEG...]',
                         help='primary slope theta_2p per bag (one for all, or one per bag; '
-                             'default: the robot file)')
+                             'default: what a ddmr_twin recording says, else the robot file)')
     parser.add_argument('--heading-deg', type=number_list('deg', at_least=-360.0,
                                                           at_most=360.0),
                         default=None, metavar='DEG[,DEG...]',
-                        help='initial heading theta_1i per bag [deg] (default 0)')
+                        help='initial heading theta_1i per bag [deg] (default: what a '
+                             'ddmr_twin recording says, else 0)')
     parser.add_argument('--torque-from', choices=('auto', 'effort', 'current'),
                         default='auto', help='measured torque: JointState effort or rebuilt '
                                              'from motor current (auto: current if logged)')
@@ -280,7 +291,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
         parser.error(f'argument --fit: {err}')
     slopes = [None if s is None else math.radians(s)
               for s in _per_bag(args.slope_deg, len(args.bags), '--slope-deg', parser)]
-    headings = [0.0 if h is None else math.radians(h)
+    headings = [None if h is None else math.radians(h)
                 for h in _per_bag(args.heading_deg, len(args.bags), '--heading-deg', parser)]
     options = FitOptions(method=args.method, smoothing_window=args.smoothing,
                          torque_source=args.torque_from, window=args.window)
@@ -337,6 +348,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
     if args.json:
         out = result.as_dict()
         out.update({'robot': robot.name, 'out': str(args.out), 'seconds': elapsed,
+                    'terrain': [d.terrain_source for d in datasets],
                     'read_seconds': read_time,
                     'report': str(args.report) if args.report else None})
         print(json.dumps(out))
@@ -345,6 +357,8 @@ def calibrate_main(argv: Sequence[str]) -> int:
     print(f'calibrated {robot.name} from {len(datasets)} bag(s) ({duration:.1f} s, '
           f'{result.samples} samples used), method {result.method}: {result.evaluations} '
           f'model evaluations, {elapsed:.1f} s')
+    for dataset in datasets:
+        print(f'  {dataset.source}: {dataset.terrain_source}')
     width = max(len('parameter'), *(len(p.key) for p in result.parameters))
     print(f'  {"parameter":<{width}}  {"initial":>11}  {"fitted":>11}  95 % interval')
     for p in result.parameters:

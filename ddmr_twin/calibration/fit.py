@@ -120,6 +120,43 @@ class Dataset:
     torque_source: str = 'effort'
     mask: np.ndarray = None         # (n,) bool: samples in the inverse fit
     warnings: list = field(default_factory=list)
+    terrain_source: str = ''        # where slope and heading came from (for the report)
+
+
+def resolve_terrain(log: DriveLog, robot: RobotParameters, slope_primary, slope_secondary,
+             initial_heading) -> tuple:
+    """
+    Slopes and heading of one log: the options', else what the recording says, else defaults.
+
+    A ddmr_twin recording stores its terrain (the recording robot's, with the node's
+    ``sim.slope_*``) and heading (sim: the true heading at the first row); a foreign bag
+    has the robot file's slopes and heading 0. Also returns a line saying which was used.
+    """
+    from ddmr_twin.calibration.bag import recorded_terrain
+    recorded = recorded_terrain(log)
+    parts = []
+    if slope_primary is not None:
+        parts.append(f'slope {math.degrees(slope_primary):.3g} deg (--slope-deg)')
+    elif recorded is not None:
+        slope_primary = recorded.slope_primary
+        if slope_secondary is None:
+            slope_secondary = recorded.slope_secondary
+        parts.append(f'slope {math.degrees(slope_primary):.3g} / '
+                     f'{math.degrees(slope_secondary):.3g} deg (recorded)')
+    else:
+        parts.append(f'slope {math.degrees(robot.terrain.slope_primary):.3g} / '
+                     f'{math.degrees(robot.terrain.slope_secondary):.3g} deg (robot file)')
+    if initial_heading is not None:
+        parts.append(f'initial heading {math.degrees(initial_heading):.4g} deg '
+                     '(--heading-deg)')
+    elif recorded is not None:
+        initial_heading = recorded.initial_heading
+        parts.append(f'initial heading {math.degrees(initial_heading):.4g} deg (recorded, '
+                     f'{recorded.heading_source})')
+    else:
+        initial_heading = 0.0
+        parts.append('initial heading 0 deg (default)')
+    return slope_primary, slope_secondary, initial_heading, ', '.join(parts)
 
 
 def savgol_coefficients(window: int, order: int, deriv: int = 0, delta: float = 1.0):
@@ -162,7 +199,7 @@ def _odd(n: int) -> int:
 
 def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOptions(),
             slope_primary: float | None = None, slope_secondary: float | None = None,
-            initial_heading: float = 0.0,
+            initial_heading: float | None = None,
             recorded_with: RobotParameters | None = None) -> Dataset:
     """
     Resample, smooth and mask one log (see the module docstring).
@@ -175,6 +212,8 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
     """
     if log.time.size < 10:
         raise CalibrationError(f'{log.source}: only {log.time.size} samples; need >= 10')
+    slope_primary, slope_secondary, initial_heading, terrain = resolve_terrain(
+        log, robot, slope_primary, slope_secondary, initial_heading)
     dt = log.sample_period()
     if not (math.isfinite(dt) and dt > 0.0):
         raise CalibrationError(f'{log.source}: cannot find a sample period')
@@ -268,6 +307,7 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
                       caster_start, slope_primary, slope_secondary, initial_heading, noise,
                       window, 1.0, source, warnings=warnings)
     dataset.noise_reduction = _smoothing_gain(window, options.smoothing_order)
+    dataset.terrain_source = terrain
     dataset.mask = valid & moving & settled & finite
     if robot.casters.enabled:
         # a caster far from trailing (after a reversal) swivels through its unstable
