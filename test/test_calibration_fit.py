@@ -28,6 +28,7 @@ model's exact loads): residuals at the true parameters are about 1 N RMS, which 
 limits the accuracy, well inside 10 %.
 """
 
+import dataclasses
 from pathlib import Path
 
 from ddmr_twin.calibration import fit
@@ -139,9 +140,13 @@ def test_calibrate_joint_state_bag_recovers_the_truth(truth_bag, tmp_path, run_c
     assert all(a < 0.8 * b for a, b in zip(rms_after, rms_before)), (rms_before, rms_after)
 
 
-def test_replayed_bag_has_the_node_topics_read_by_an_independent_reader(tmp_path, run_cli):
+@pytest.mark.parametrize('interval_means', [True, False])
+def test_replayed_bag_has_the_node_topics_read_by_an_independent_reader(tmp_path, run_cli,
+                                                                         interval_means):
     truth = load_robot(NOMINAL).replace(**TRUTH)
-    bag = syn.write_joint_state_bag(tmp_path, 'short', drive(truth, seed=4, duration=8).log)
+    log = dataclasses.replace(drive(truth, seed=4, duration=8).log,
+                              interval_means=interval_means)
+    bag = syn.write_joint_state_bag(tmp_path, 'short', log)
     result = run_cli('replay', bag, '--robot', NOMINAL, '--out', tmp_path / 'out.mcap')
     assert result.returncode == 0, result.stderr
     from rosbags.highlevel import AnyReader
@@ -163,11 +168,18 @@ def test_replayed_bag_has_the_node_topics_read_by_an_independent_reader(tmp_path
                 measured.append((message.vector.x, message.vector.y))
             else:
                 model.append(message.wrench.force.x)
-    # the measured drive force of each interval between rows: a bag has torque samples (no
-    # impulse), so the trapezoid of the two samples / r1; the first row has no interval
+    # the measured drive force of each interval between rows: a ddmr_twin bag (metadata
+    # effort: interval_mean) logs each interval's mean torque, taken as it is; a foreign
+    # bag's torque samples give the trapezoid of the two samples; / r1; the first row has
+    # no interval
+    assert log.interval_means == interval_means
     r1 = truth.drive_wheels.radius
-    trapezoid = np.vstack([log.effort[:1], 0.5 * (log.effort[1:] + log.effort[:-1])]) / r1
-    np.testing.assert_allclose(np.array(measured), trapezoid, rtol=1e-12)
+    if interval_means:
+        expected_force = log.effort / r1
+    else:
+        expected_force = np.vstack([log.effort[:1],
+                                    0.5 * (log.effort[1:] + log.effort[:-1])]) / r1
+    np.testing.assert_allclose(np.array(measured), expected_force, rtol=1e-12)
     np.testing.assert_allclose(np.array(model), expected.model_force[:, 0], rtol=1e-12)
 
 
