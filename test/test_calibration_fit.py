@@ -29,6 +29,7 @@ limits the accuracy, well inside 10 %.
 """
 
 import dataclasses
+import math
 from pathlib import Path
 
 from ddmr_twin.calibration import fit
@@ -237,7 +238,7 @@ def test_unidentifiable_and_correlated_parameters_are_reported(tmp_path, run_cli
     assert any('motor.torque_constant: no effect' in w for w in warnings), warnings
     # straight driving leaves the yaw inertia (nearly) undetermined: not written
     assert any(IG in w and 'not identified' in w for w in warnings), warnings
-    assert 'not identifiable' in result.stdout
+    assert 'not identified, unchanged' in result.stdout
     calibrated = load_robot(tmp_path / 'c.yaml')
     assert calibrated.motor.torque_constant == nominal.motor.torque_constant
     assert calibrated.body.yaw_inertia == nominal.body.yaw_inertia
@@ -254,7 +255,12 @@ def test_unidentifiable_and_correlated_parameters_are_reported(tmp_path, run_cli
     result = fit.calibrate([dataset, turning], nominal,
                            ['drive_wheels.scrub_torque_scale',
                             'drive_wheels.friction_coefficient'])
-    assert any('strongly correlated' in w for w in result.warnings), result.warnings
+    # they enter only as a product: neither is identified, both left unchanged
+    assert not any(p.identifiable for p in result.parameters), result.parameters
+    assert all(math.isnan(p.fitted) for p in result.parameters), result.parameters
+    assert any('cannot be told apart' in w and 'product' in w for w in result.warnings), \
+        result.warnings
+    assert result.robot.drive_wheels.scrub_torque_scale == nominal.drive_wheels.scrub_torque_scale
 
 
 @pytest.mark.parametrize('args, words', [

@@ -324,7 +324,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
             lines.append(f'  {p.key}: {_format(p.initial)} -> {_format(p.fitted)} '
                          f'(95 % [{_format(p.interval[0])}, {_format(p.interval[1])}])')
         else:
-            lines.append(f'  {p.key}: not identifiable from these logs, unchanged')
+            lines.append(f'  {p.key}: not identified by these logs, unchanged ({p.note})')
     lines.append(f'RMS residual {result.rms_before:.4g} -> {result.rms_after:.4g} '
                  f'{result.unit}')
     scales = [p for p in result.parameters if p.key.startswith('torque_scale') and
@@ -337,16 +337,35 @@ def calibrate_main(argv: Sequence[str]) -> int:
     except CalibrationError as err:
         raise CalibrationError(f'{robot_path}: {err}') from err
     calibrated = header_comment(lines) + calibrated
-    args.out.write_text(calibrated, encoding='utf-8')
+    # the file must load back like any robot file, and reproduce the RMS the report claims:
+    # replay the fit's residuals with what is written before writing it
+    from ddmr_twin.calibration.fit import residual_rms
     from ddmr_twin.config import load_robot
-    load_robot(args.out)                    # the file must load back like any robot file
+    staging = args.out.with_name(f'.{args.out.name}.{os.getpid()}.tmp')
+    staging.write_text(calibrated, encoding='utf-8')
+    try:
+        written = load_robot(staging)
+        written_rms = residual_rms(datasets, written, result.torque_scales, options)
+    except (ConfigError, CalibrationError):
+        staging.unlink()
+        raise
+    reproduced = abs(written_rms - result.rms_after) <= 1e-3 * max(result.rms_after, 1e-9) \
+        + 1e-9
+    verification = (f'the written file reproduces the RMS residual ({written_rms:.4g} '
+                    f'{result.unit})') if reproduced else (
+        f'the written file does NOT reproduce the fit: its RMS residual is {written_rms:.4g} '
+        f'{result.unit} against the {result.rms_after:.4g} {result.unit} reported')
+    os.replace(staging, args.out)
     if args.report is not None:
         from ddmr_twin.calibration.report import draw_report
         draw_report(args.report, datasets, robot, result)
     for warning in result.warnings:
         print(f'warning: {warning}', file=sys.stderr)
+    if not reproduced:
+        print(f'warning: {verification}', file=sys.stderr)
     if args.json:
         out = result.as_dict()
+        out.update({'written_rms': written_rms, 'written_reproduces_fit': reproduced})
         out.update({'robot': robot.name, 'out': str(args.out), 'seconds': elapsed,
                     'terrain': [d.terrain_source for d in datasets],
                     'read_seconds': read_time,
@@ -362,19 +381,20 @@ def calibrate_main(argv: Sequence[str]) -> int:
     width = max(len('parameter'), *(len(p.key) for p in result.parameters))
     print(f'  {"parameter":<{width}}  {"initial":>11}  {"fitted":>11}  95 % interval')
     for p in result.parameters:
-        interval = f'[{_format(p.interval[0])}, {_format(p.interval[1])}]' \
-            if math.isfinite(p.interval[0]) else 'no effect on these logs'
+        interval = f'[{_format(p.interval[0])}, {_format(p.interval[1])}]'
         if not p.identifiable:
-            interval += ': not identifiable, unchanged'
-        print(f'  {p.key:<{width}}  {_format(p.initial):>11}  {_format(p.fitted):>11}  '
-              f'{interval}')
+            interval = 'not identified, unchanged' if p.note.startswith('not identified') \
+                else 'no effect on these logs, unchanged'
+        print(f'  {p.key:<{width}}  {_format(p.initial):>11}  '
+              f'{_format(p.fitted) if p.identifiable else "-":>11}  {interval}')
     unit = result.unit
     what = 'drive force' if result.method == 'inverse' else 'wheel speed'
     b, a = result.rms_before_per_wheel, result.rms_after_per_wheel
     print(f'  RMS residual ({what}, {unit}): before {result.rms_before:.4g} (left {b[0]:.4g}, '
           f'right {b[1]:.4g}), after {result.rms_after:.4g} (left {a[0]:.4g}, right '
           f'{a[1]:.4g})')
-    print(f'wrote {args.out}' + (f' and {args.report}' if args.report else ''))
+    print(f'wrote {args.out}' + (f' and {args.report}' if args.report else '') +
+          f'; {verification}')
     return 0
 
 

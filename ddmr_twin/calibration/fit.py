@@ -70,8 +70,9 @@ TORQUE_SCALE_KEYS = ('torque_scale_left', 'torque_scale_right')
 TORQUE_SCALE_RANGE = (0.2, 5.0)
 METHODS = ('inverse', 'forward')
 CORRELATION_WARN = 0.95         # |rho| above: the pair is reported as strongly correlated
+CORRELATION_REJECT = 0.99       # |rho| above: neither is identified, both left unchanged
 RELATIVE_CI_WARN = 0.25         # 95 % half-width above this fraction: poorly identified
-RELATIVE_CI_REJECT = 0.5        # above this: not identified, the value is left unchanged
+RELATIVE_CI_REJECT = 0.5        # above this (or wider than the range): not identified
 GAP_PERIODS = 3.0               # a gap longer than this many sample periods is masked
 
 
@@ -602,9 +603,10 @@ class CalibrationResult:
             'rms_before_per_wheel': list(self.rms_before_per_wheel),
             'rms_after_per_wheel': list(self.rms_after_per_wheel),
             'samples': self.samples, 'evaluations': self.evaluations,
-            'parameters': [{'key': p.key, 'initial': p.initial, 'fitted': p.fitted,
-                            'ci95': list(p.interval), 'identifiable': p.identifiable,
-                            'note': p.note} for p in self.parameters],
+            'parameters': [{'key': p.key, 'initial': p.initial, 'fitted': _finite(p.fitted),
+                            'ci95': [_finite(v) for v in p.interval],
+                            'identifiable': p.identifiable, 'note': p.note}
+                           for p in self.parameters],
             'correlation': self.correlation.tolist(),
             'warnings': list(self.warnings),
         }
@@ -716,8 +718,6 @@ def calibrate(datasets: Sequence[Dataset], robot: RobotParameters, keys: Sequenc
 
 
 def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResult:
-    from scipy.optimize import least_squares
-
     warnings: list = []
     for dataset in datasets:
         warnings.extend(f'{dataset.source}: {w}' for w in dataset.warnings)
@@ -742,14 +742,97 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
         raise CalibrationError('none of the parameters has any effect on the residuals of '
                                'these logs: ' + '; '.join(f'{parameters[j].key}: {notes[j]}'
                                                           for j in notes))
-    index = np.flatnonzero(active)
+    sigma0 = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-12)
+    # fit, then leave out what the logs cannot determine and fit the rest again (once per
+    # round; a parameter once found not identified stays at its initial value)
+    first = solved = None
+    unidentified: dict = {}         # parameter index -> note
+    while True:
+        index = np.array([j for j in np.flatnonzero(active) if j not in unidentified],
+                         dtype=int)
+        if index.size == 0:
+            solved = None
+            break
+        solved = _solve(problem, u0, low, high, index, sigma0, options)
+        if first is None:
+            first = solved
+        found = _unidentified(parameters, solved, index, low, high, problem.scale)
+        if not found:
+            break
+        unidentified.update(found)
+    u_fit = u0.copy() if solved is None else solved.u
+    rows = []
+    values = problem.values(u_fit)
+    for j, parameter in enumerate(parameters):
+        if not active[j]:
+            rows.append(ParameterResult(parameter.key, parameter.initial, parameter.initial,
+                                        (math.nan, math.nan), False, notes[j]))
+            continue
+        if j in unidentified:
+            note = unidentified[j]
+            warnings.append(f'{parameter.key}: {note}; left unchanged')
+            rows.append(ParameterResult(parameter.key, parameter.initial, math.nan,
+                                        (math.nan, math.nan), False, note))
+            continue
+        a = int(np.flatnonzero(solved.index == j)[0])
+        half = solved.quantile * solved.sd[a] * problem.scale[j]
+        fitted = float(values[j])
+        note = ''
+        if fitted != 0.0 and half > RELATIVE_CI_WARN * abs(fitted):
+            note = 'poorly identified (95 % interval wider than +-25 %)'
+            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key, ": ")}')
+        at_bound = abs(u_fit[j] - low[j]) < 1e-9 * max(1.0, abs(low[j])) or \
+            abs(u_fit[j] - high[j]) < 1e-9 * max(1.0, abs(high[j]))
+        if at_bound:
+            note = (note + '; ' if note else '') + 'at the bound of its valid range'
+            warnings.append(f'{parameter.key}: fitted value {fitted:.6g} is at the bound of '
+                            'its valid range')
+        rows.append(ParameterResult(parameter.key, parameter.initial, fitted,
+                                    (fitted - half, fitted + half), True, note))
+    # the correlations of the first fit (all parameters), for the report and the warnings
+    correlation = first.correlation
+    first_keys = [parameters[j].key for j in first.index]
+    for a in range(first.index.size):
+        for b in range(a + 1, first.index.size):
+            rho = correlation[a, b]
+            if abs(rho) > CORRELATION_REJECT:
+                continue        # reported as not identified, with what would separate them
+            if abs(rho) > CORRELATION_WARN:
+                warnings.append(f'{first_keys[a]} and {first_keys[b]} are strongly '
+                                f'correlated (rho = {rho:+.3f}): these logs determine a '
+                                'combination of them, not each')
+    robot_fit, scales = apply(robot, parameters, values)
+    before = problem.per_dataset(u0)
+    per = problem.per_dataset(u_fit)
+    rms_before, rms_after = _rms(before), _rms(per)
+    if rms_after > 0.8 * rms_before:
+        warnings.append(f'the RMS residual fell only from {rms_before:.4g} to {rms_after:.4g}: '
+                        'the initial values were right already, or these parameters do not '
+                        'explain the mismatch (do others differ, or the slope and heading?)')
+    return CalibrationResult(
+        options.method, unit, tuple(rows), rms_before, rms_after,
+        _rms_wheels(before), _rms_wheels(per), int(sum(p.shape[0] for p in per)),
+        correlation, tuple(warnings), problem.evaluations, robot_fit, scales)
+
+
+@dataclass
+class _Solution:
+    """One least-squares fit of the parameters ``index`` (the others at their initials)."""
+
+    index: np.ndarray
+    u: np.ndarray               # all normalised parameters at the solution
+    sd: np.ndarray              # standard deviations of the fitted ones (normalised)
+    correlation: np.ndarray
+    quantile: float             # Student's t for the 95 % interval
+
+
+def _solve(problem, u0, low, high, index, sigma0, options) -> _Solution:
+    from scipy.optimize import least_squares
 
     def full(ua):
         u = u0.copy()
         u[index] = ua
         return u
-
-    sigma0 = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-12)
 
     def scaled(ua):
         return problem(full(ua)) / sigma
@@ -785,7 +868,6 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
     meat = block_scores.T @ block_scores * (labels.size / max(labels.size - 1, 1))
     bread = np.linalg.pinv(hessian)
     covariance = bread @ meat @ bread
-    per = problem.per_dataset(u_fit)
     # few blocks: Student's t with (blocks - 1) degrees of freedom instead of 1.96
     from scipy.special import stdtrit
     quantile = float(stdtrit(max(labels.size - 1, 1), 0.975))
@@ -793,55 +875,83 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
     with np.errstate(invalid='ignore', divide='ignore'):
         correlation = covariance / np.outer(sd, sd)
     correlation = np.nan_to_num(correlation)
-    values = problem.values(u_fit)
-    rows = []
-    scale_active = problem.scale[index]
-    for j, parameter in enumerate(parameters):
-        if not active[j]:
-            rows.append(ParameterResult(parameter.key, parameter.initial, parameter.initial,
-                                        (math.nan, math.nan), False, notes[j]))
-            continue
-        a = int(np.flatnonzero(index == j)[0])
-        half = quantile * sd[a] * scale_active[a]
-        note = ''
-        fitted = float(values[j])
-        identified = True
-        if fitted != 0.0 and half > RELATIVE_CI_REJECT * abs(fitted):
-            identified = False
-            note = ('not identified by these logs (95 % interval wider than +-50 %): left '
-                    'unchanged')
-            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key, "; ")}')
-        elif fitted != 0.0 and half > RELATIVE_CI_WARN * abs(fitted):
-            note = 'poorly identified (95 % interval wider than +-25 %)'
-            warnings.append(f'{parameter.key}: {note}{_weak_reason(parameter.key, ": ")}')
-        at_bound = abs(ua[a] - low[j]) < 1e-9 * max(1.0, abs(low[j])) or \
-            abs(ua[a] - high[j]) < 1e-9 * max(1.0, abs(high[j]))
-        if at_bound:
-            note = (note + '; ' if note else '') + 'at the bound of its valid range'
-            warnings.append(f'{parameter.key}: fitted value {fitted:.6g} is at the bound of '
-                            'its valid range')
-        if not identified:
-            values[j] = parameter.initial
-        rows.append(ParameterResult(parameter.key, parameter.initial, fitted,
-                                    (fitted - half, fitted + half), identified, note))
-    active_keys = [parameters[j].key for j in index]
+    # the information matrix itself: a pair the data cannot tell apart has a (nearly)
+    # singular Hessian, whatever the sandwich's meat says
+    with np.errstate(invalid='ignore', divide='ignore'):
+        h_sd = np.sqrt(np.clip(np.diag(bread), 0.0, None))
+        h_corr = np.nan_to_num(bread / np.outer(h_sd, h_sd))
+    correlation = np.where(np.abs(h_corr) > np.abs(correlation), h_corr, correlation)
+    np.fill_diagonal(correlation, 1.0)
+    return _Solution(index, u_fit, sd, correlation, quantile)
+
+
+def _unidentified(parameters, solved: _Solution, index, low, high, scale) -> dict:
+    """The parameters of one fit that the logs do not determine -> the report's note."""
+    found = {}
+    keys = [parameters[j].key for j in index]
     for a in range(index.size):
         for b in range(a + 1, index.size):
-            if abs(correlation[a, b]) > CORRELATION_WARN:
-                warnings.append(f'{active_keys[a]} and {active_keys[b]} are strongly '
-                                f'correlated (rho = {correlation[a, b]:+.3f}): these logs '
-                                'determine a combination of them, not each')
-    robot_fit, scales = apply(robot, parameters, values)
-    before = problem.per_dataset(u0)
-    rms_before, rms_after = _rms(before), _rms(per)
-    if rms_after > 0.8 * rms_before:
-        warnings.append(f'the RMS residual fell only from {rms_before:.4g} to {rms_after:.4g}: '
-                        'the initial values were right already, or these parameters do not '
-                        'explain the mismatch (do others differ, or the slope and heading?)')
-    return CalibrationResult(
-        options.method, unit, tuple(rows), rms_before, rms_after,
-        _rms_wheels(before), _rms_wheels(per), int(sum(p.shape[0] for p in per)),
-        correlation, tuple(warnings), problem.evaluations, robot_fit, scales)
+            rho = solved.correlation[a, b]
+            if abs(rho) > CORRELATION_REJECT:
+                why = (f'not identified: cannot be told apart from {{other}} in these logs '
+                       f'(rho = {rho:+.3f}); {_separating_data(keys[a], keys[b])}')
+                found.setdefault(int(index[a]), why.format(other=keys[b]))
+                found.setdefault(int(index[b]), why.format(other=keys[a]))
+    for a, j in enumerate(index):
+        j = int(j)
+        if j in found:
+            continue
+        half = solved.quantile * solved.sd[a] * scale[j]
+        fitted = float(solved.u[j] * scale[j])
+        span = (high[j] - low[j]) * scale[j]
+        if math.isfinite(span) and 2.0 * half > span:
+            found[j] = ('not identified by these logs (95 % interval wider than the valid '
+                        f'range){_weak_reason(parameters[j].key, "; ")}')
+        elif fitted != 0.0 and half > RELATIVE_CI_REJECT * abs(fitted):
+            found[j] = ('not identified by these logs (95 % interval wider than +-50 %)'
+                        f'{_weak_reason(parameters[j].key, "; ")}')
+    return found
+
+
+def _separating_data(a: str, b: str) -> str:
+    """What kind of drive would tell the parameters ``a`` and ``b`` apart."""
+    names = (a.split('.')[-1], b.split('.')[-1])
+
+    def has(word):
+        return any(word in name for name in names)
+    if has('no_load_current') and has('rolling_resistance'):
+        return ('both oppose the motion with a constant force on flat ground (I0 sgn(omega) '
+                'and k1 N sgn(v)); drives that change the normal load N separate them: '
+                'slopes driven with heading changes (up, down and across), load changes')
+    if has('torque_constant') or has('drivetrain_efficiency'):
+        return ('drives with a wide range of torques (accelerations and slopes, motoring '
+                'and braking) separate them')
+    if has('scrub_torque_scale') and has('friction_coefficient'):
+        return 'they enter only as a product (the scrub torques M1, M2): fit one of them'
+    return ('drives that excite them differently separate them (accelerations, turns and '
+            'spins, slopes with heading changes, load changes)')
+
+
+def residual_rms(datasets, robot: RobotParameters, scales: tuple,
+                 options: FitOptions = FitOptions()) -> float:
+    """
+    RMS residual of ``robot`` on the datasets, as the fit defines it (here, no workers).
+
+    The CLI evaluates it for the robot file it is about to write: it must reproduce the RMS
+    the fit reports.
+    """
+    if options.method == 'forward':
+        parts = [forward_residual(d, robot, scales, shooting_windows(d, robot, options))
+                 for d in datasets]
+    else:
+        parts = [inverse_residual(d, robot, scales) for d in datasets]
+    return _rms(parts)
+
+
+def _finite(value):
+    """A float for JSON, None where there is no value (NaN: not identified)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
 
 
 def _rms(parts) -> float:
@@ -878,4 +988,5 @@ def _weak_reason(key: str, separator: str) -> str:
 __all__ = ['calibrate', 'CalibrationResult', 'Dataset', 'FitOptions', 'FitParameter',
            'fit_parameters', 'forward_residual', 'inverse_forces', 'inverse_residual',
            'measured_torque', 'METHODS', 'motion', 'ParameterResult', 'prepare',
+           'resolve_terrain', 'residual_rms',
            'shooting_windows', 'TORQUE_SCALE_KEYS']
