@@ -337,3 +337,71 @@ def test_coarse_sampling_of_the_thesis_still_calibrates():
     assert dataset.dt == pytest.approx(0.05)
     result = fit.calibrate([dataset], nominal, list(TRUTH))
     check_recovered(result.parameters, TRUTH)
+
+
+@pytest.fixture(scope='module')
+def mixed_drive():
+    """The 60 s mixed drive of the truth as a log (no bag), for fits of variants of it."""
+    truth = load_robot(NOMINAL).replace(**TRUTH)
+    return drive(truth, seed=1), truth
+
+
+def test_non_finite_samples_are_dropped_with_their_neighbourhood(mixed_drive):
+    """
+    5 % of the rows with a NaN torque move no fitted value by more than 1 %.
+
+    Filled with zeros before smoothing (as before), 3 % NaN rows moved the rolling
+    resistance by 3 %; dropping each with its smoothing neighbourhood leaves fewer samples
+    of the same drive, so the values change by their noise only.
+    """
+    d, truth = mixed_drive
+    nominal = load_robot(NOMINAL)
+    clean = fit.calibrate([fit.prepare(d.log, nominal)], nominal, list(TRUTH))
+    effort = d.log.effort.copy()
+    rows = np.random.default_rng(5).choice(effort.shape[0], effort.shape[0] // 20,
+                                           replace=False)
+    effort[rows, rows % 2] = np.nan         # either wheel's torque
+    effort[rows[:10], :] = np.inf
+    dataset = fit.prepare(dataclasses.replace(d.log, effort=effort), nominal)
+    assert any(f'{rows.size} of {effort.shape[0]} samples have a non-finite' in w
+               for w in dataset.warnings), dataset.warnings
+    assert dataset.mask.sum() < 0.7 * fit.prepare(d.log, nominal).mask.sum()
+    holed = fit.calibrate([dataset], nominal, list(TRUTH))
+    for a, b in zip(clean.parameters, holed.parameters):
+        assert abs(b.fitted - a.fitted) < 0.01 * abs(a.fitted), (a, b)
+        assert b.interval[0] <= TRUTH[b.key] <= b.interval[1], b
+    assert any('non-finite' in w for w in holed.warnings)
+
+
+def test_no_load_current_and_rolling_resistance_on_flat_ground_are_not_identified(
+        mixed_drive):
+    """
+    I0 sgn(omega) and k1 N sgn(v) look alike on flat ground: rho = -1, both unchanged.
+
+    The torque comes from motor currents the true motors draw (the package's motor law);
+    the fit starts at the truth. Before, it walked away (k1L 0.120 -> 0.078, I0L 3.10 ->
+    4.71) and wrote both.
+    """
+    d, truth = mixed_drive
+    truth = truth.replace(**{'motor.no_load_current_left': 3.1,
+                             'motor.no_load_current_right': 2.2})
+    current = fit.current_from_wheel_torque(truth.motor, d.true_effort, d.true_velocity)
+    current += 0.05 * np.random.default_rng(7).standard_normal(current.shape)
+    log = dataclasses.replace(d.log, current=current)
+    dataset = fit.prepare(log, truth, fit.FitOptions(torque_source='current'))
+    keys = [K1L, 'motor.no_load_current_left', K1R, 'motor.no_load_current_right', IG]
+    result = fit.calibrate([dataset], truth, keys)
+    rows = {p.key: p for p in result.parameters}
+    for key in keys[:4]:
+        assert not rows[key].identifiable, rows[key]
+        assert math.isnan(rows[key].fitted) and math.isnan(rows[key].interval[0])
+        assert 'cannot be told apart' in rows[key].note
+        group, name = key.split('.')
+        assert getattr(getattr(result.robot, group), name) == getattr(getattr(truth, group),
+                                                                      name)
+    assert any('no_load_current_left' in w and 'slopes driven with heading changes' in w
+               for w in result.warnings), result.warnings
+    # the yaw inertia is still fitted, with the others left at their (true) values
+    assert rows[IG].identifiable
+    assert rows[IG].interval[0] <= TRUTH[IG] <= rows[IG].interval[1], rows[IG]
+    assert result.fitted_values() == {IG: rows[IG].fitted}

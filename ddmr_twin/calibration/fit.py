@@ -300,6 +300,18 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
                         f"with the motor law and the motor section of {which or recorder.name}")
     measured = current if source == 'current' else effort
     finite = np.isfinite(measured).all(axis=1)
+    raw_measured = log.current if source == 'current' and log.current is not None \
+        else log.effort
+    non_finite = int((~np.isfinite(raw_measured).all(axis=1)).sum())
+    if non_finite and finite.any():
+        # the smoothing filter of the torques reaches half a window either side: drop the
+        # neighbourhood of every non-finite sample too, so no filled value biases the fit
+        spoiled = np.convolve((~finite).astype(float), np.ones(window), mode='same') > 0.5
+        lost = int((spoiled & finite & valid).sum())
+        finite &= ~spoiled
+        warnings.append(f'{non_finite} of {log.time.size} samples have a non-finite measured '
+                        f'torque ({source}): dropped, with {lost} grid samples of their '
+                        'smoothing neighbourhood')
     if not finite.any():
         raise CalibrationError(f'{log.source}: the bag has no measured wheel torques '
                                '(JointState effort or motor currents); calibration compares '
@@ -453,6 +465,8 @@ def measured_torque(dataset: Dataset, robot: RobotParameters, scales: tuple,
         torque = dataset.effort
     torque = torque * np.asarray(scales)
     if smooth:
+        # non-finite samples and their smoothing neighbourhood are masked (prepare): the
+        # filling only keeps the filter's arithmetic finite
         filled = np.where(np.isfinite(torque), torque, 0.0)
         torque = savgol(filled, dataset.smoothing_samples,
                         3 if dataset.smoothing_samples > 4 else 1)
