@@ -13,37 +13,52 @@
 # limitations under the License.
 
 """
-End to end: record the node in hardware mode against the CAN emulator, then calibrate.
+End to end: record the node (sim mode, and hardware mode against the CAN emulator), calibrate.
 
-The node (nominal Nico Bot) drives over python-can's virtual bus; the emulator on that bus
-is a "true" Nico Bot with other drive rolling resistances, and it adds Gaussian noise to
-the encoder speeds and currents it reports. The node records its own topics (MCAP, the
-recording of the node) while a test client drives it through cmd_vel: standstill,
-straight runs, an arc, a spin, reverse. ``calibrate`` from the nominal file must recover
-the emulator's rolling resistances within 10 % with the 95 % intervals covering them, and
-``replay`` with the calibrated file must lower the node's residual, and ``replay`` with the
-recording robot must reproduce what the node published, row by row.
+The "true" robot differs from the nominal Nico Bot in the drive rolling resistances and the
+yaw inertia, and drives on a 12 deg slope: in sim mode it is the node's own robot (the
+nominal file is what calibration starts from); in hardware mode it is the emulator's, on
+python-can's virtual bus, with Gaussian noise on the encoder speeds and currents it
+reports, while the node runs the nominal robot (with the slope). The node records its own
+topics (MCAP) while a test client drives it through cmd_vel: accelerations up and across
+the slope, spins (yaw accelerations of 1 and 2 rad/s^2), arcs, braking to standstill,
+reverse. One bag per mode (a module fixture, about 17 s each) serves every test.
+
+``calibrate`` from the nominal file, with the terrain and heading the bag records, must
+recover the rolling resistances within 5 % and the yaw inertia within 15 % with the 95 %
+intervals covering the truth, from the logged torque (effort) and from the logged motor
+currents; ``replay`` with the recording robot must reproduce what the node published, row
+by row. Before the logged torque was the interval mean (one 1 ms tick of the PI loops, which
+put a set-point step's whole feed-forward torque into one tick), the yaw inertia came out
+3.0 against 16.0.
 """
 
 import json
+import math
 
-from ddmr_twin.calibration.bag import read_drive_log, recording_robot
+from ddmr_twin.calibration.bag import can_currents, read_drive_log, recording_robot
 from ddmr_twin.calibration.fit import wheel_torque_from_current
 from ddmr_twin.calibration.replay import replay, resolve_topic
 from ddmr_twin.cli import main as ddmr_twin_main
-from ddmr_twin.config import load_robot
+from ddmr_twin.config import load_robot, robot_to_mapping
 from ddmr_twin.drive.can.emulator import CanEmulator
 from ddmr_twin.drive.can.settings import CanSettings
 from node_harness import Harness, overrides
 import numpy as np
 import pytest
+import yaml
 
 K1L, K1R = 'drive_wheels.rolling_resistance_left', 'drive_wheels.rolling_resistance_right'
-TRUTH = {K1L: 0.13, K1R: 0.14}          # nominal 0.096, 0.172
+IG = 'body.yaw_inertia'
+TRUTH = {K1L: 0.13, K1R: 0.14, IG: 16.0}          # nominal 0.096, 0.172, 13.1
+TOLERANCE = {K1L: 0.05, K1R: 0.05, IG: 0.15}      # the issue's 5 % and 15 %
+SLOPE = math.radians(12.0)
 CHANNEL = 'test_calibration_node'
 # [s], forward speed [m/s], yaw rate [rad/s]; the node's limiter ramps between them
-PROFILE = ((0.5, 0.0, 0.0), (2.5, 0.5, 0.0), (0.5, 0.0, 0.0), (2.0, 0.3, 0.6),
-           (1.5, 0.0, -0.8), (0.5, 0.0, 0.0), (2.0, -0.35, 0.0), (0.5, 0.0, 0.0))
+# (0.5 m/s^2 and 1 rad/s^2 up, 1 m/s^2 and 2 rad/s^2 down)
+PROFILE = ((0.5, 0.0, 0.0), (2.0, 0.6, 0.0), (1.2, 0.0, 0.0), (2.0, 0.0, 1.0),
+           (2.0, 0.5, 0.5), (1.0, 0.0, 0.0), (2.0, 0.0, -1.0), (1.5, -0.4, 0.0),
+           (2.0, 0.5, -0.6), (0.8, 0.0, 0.0))
 
 
 def run_cli(capsys, *args):
@@ -53,72 +68,177 @@ def run_cli(capsys, *args):
     return code, out, err
 
 
-@pytest.fixture(scope='module')
-def recorded_bag(tmp_path_factory):
-    directory = tmp_path_factory.mktemp('node_bags')
-    truth = load_robot('nico_bot').replace(**TRUTH)
-    settings = CanSettings(interface='virtual', channel=CHANNEL)
-    # noise on the reported motor speeds [rev/s] (0.05 rev/s = 0.01 rad/s at the wheel)
-    # and currents [A]
-    emulator = CanEmulator(truth, 'virtual', CHANNEL, settings, noise=0.05, iq_rate=100.0,
-                           seed=3)
-    emulator.start()
+def _robot_file(path, robot):
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'robot': robot_to_mapping(robot)}}}))
+    return path
+
+
+def _record(directory, parameters, emulator=None):
     harness = None
     try:
-        harness = Harness(overrides(robot_preset='nico_bot', mode='hardware',
-                                    can__interface='virtual', can__channel=CHANNEL,
-                                    log__enabled=True, log__directory=str(directory),
-                                    log__flush_period=0.5))
+        if emulator is not None:
+            emulator.start()
+        harness = Harness(overrides(**parameters, log__enabled=True,
+                                    log__directory=str(directory), log__flush_period=0.5))
         assert harness.started, harness.node.configure_error
         assert harness.wait_for_subscriber()
         for seconds, linear, angular in PROFILE:
             harness.drive(linear, angular, seconds)
-        bag = harness.node.recorder.bag_path
+        return harness.node.recorder.bag_path
     finally:
         if harness is not None:
             harness.close()
-        emulator.stop()
-    return bag
+        if emulator is not None:
+            emulator.stop()
 
 
-def test_node_recording_calibrates_the_emulated_robot(recorded_bag, tmp_path, capsys):
+@pytest.fixture(scope='module')
+def node_bags(tmp_path_factory):
+    """{'sim': bag, 'hardware': bag}: the profile on the slope, recorded by the node."""
+    directory = tmp_path_factory.mktemp('node_bags')
+    nominal = load_robot('nico_bot')
+    truth = nominal.replace(**TRUTH, **{'terrain.slope_primary': SLOPE})
+    bags = {}
+    # sim: the node's robot is the truth, facing uphill at the start
+    bags['sim'] = _record(directory / 'sim', dict(
+        robot_preset=str(_robot_file(directory / 'truth.yaml', truth)), mode='sim',
+        sim__initial_heading=math.pi / 2))
+    # hardware: the emulator is the truth; the node has the nominal robot on the slope.
+    # Noise on the reported motor speeds [rev/s] (0.05 rev/s = 0.01 rad/s at the wheel)
+    # and currents [A]
+    settings = CanSettings(interface='virtual', channel=CHANNEL)
+    emulator = CanEmulator(truth, 'virtual', CHANNEL, settings, noise=0.05, iq_rate=100.0,
+                           seed=3)
+    node_robot = nominal.replace(**{'terrain.slope_primary': SLOPE})
+    bags['hardware'] = _record(directory / 'hardware', dict(
+        robot_preset=str(_robot_file(directory / 'node.yaml', node_robot)), mode='hardware',
+        can__interface='virtual', can__channel=CHANNEL), emulator)
+    return bags
+
+
+@pytest.mark.parametrize('mode', ['sim', 'hardware'])
+@pytest.mark.parametrize('source', ['effort', 'current'])
+def test_node_bags_calibrate_to_the_truth(node_bags, mode, source, tmp_path, capsys):
     out = tmp_path / 'calibrated.yaml'
-    code, stdout, stderr = run_cli(capsys, 'calibrate', recorded_bag, '--robot', 'nico_bot',
-                                   '--fit', f'{K1L},{K1R}', '--out', out, '--json')
+    code, stdout, stderr = run_cli(capsys, 'calibrate', node_bags[mode], '--robot',
+                                   'nico_bot', '--fit', ','.join(TRUTH), '--out', out,
+                                   '--torque-from', source, '--json')
     assert code == 0, stderr
     result = json.loads(stdout)
+    # the recorded slope (12 deg) and heading were used, not the nominal file's flat ground
+    assert result['terrain'][0].startswith('slope 12 / 0 deg (recorded)'), result['terrain']
+    heading = 'ground truth' if mode == 'sim' else 'sim.initial_heading'
+    assert heading in result['terrain'][0]
+    calibrated = load_robot(out)
     for row in result['parameters']:
         true = TRUTH[row['key']]
         assert row['identifiable'], row
-        # the issue's 10 %; the interval must cover the emulator's value
-        assert abs(row['fitted'] - true) <= 0.10 * true, row
+        assert abs(row['fitted'] - true) <= TOLERANCE[row['key']] * true, row
         assert row['ci95'][0] <= true <= row['ci95'][1], row
-    assert load_robot(out).drive_wheels.rolling_resistance_left == pytest.approx(
-        result['parameters'][0]['fitted'], rel=1e-6)
+        group, name = row['key'].split('.')
+        assert getattr(getattr(calibrated, group), name) == pytest.approx(row['fitted'],
+                                                                         rel=1e-6)
+    assert result['written_reproduces_fit'], result
+    assert result['rms_after'] < 0.3 * result['rms_before'], result
+
+
+def test_replay_uses_the_recorded_terrain_and_lowers_the_residual(node_bags, tmp_path,
+                                                                  capsys):
+    bag = node_bags['sim']
     # the robot defaults to the one the node recorded with (the bag's metadata)
-    code, before, _ = run_cli(capsys, 'replay', recorded_bag, '--json')
+    code, before, _ = run_cli(capsys, 'replay', bag, '--json')
     assert code == 0 and json.loads(before)['robot'] == 'nico_bot'
-    code, after, _ = run_cli(capsys, 'replay', recorded_bag, '--robot', out, '--json')
-    assert code == 0
-    rms_before = json.loads(before)['residual_rms']
-    rms_after = json.loads(after)['residual_rms']
-    assert all(a < b for a, b in zip(rms_after, rms_before)), (rms_before, rms_after)
+    # the nominal file on flat ground: replay still takes the bag's slope and heading
+    code, nominal, _ = run_cli(capsys, 'replay', bag, '--robot', 'nico_bot', '--json')
+    nominal = json.loads(nominal)
+    assert code == 0 and 'slope 12 / 0 deg (recorded)' in nominal['terrain']
+    flat = json.loads(run_cli(capsys, 'replay', bag, '--robot', 'nico_bot', '--slope-deg', 0,
+                              '--json')[1])
+    assert '(--slope-deg)' in flat['terrain']
+    assert min(flat['residual_rms']) > 3.0 * max(nominal['residual_rms']), (flat, nominal)
+    # the recording robot is the truth: its residual is the smallest
+    assert max(json.loads(before)['residual_rms']) < min(nominal['residual_rms'])
 
 
-def test_motor_currents_are_rebuilt_from_the_recorded_can_frames(recorded_bag):
-    log = read_drive_log(recorded_bag)
+def test_logged_torque_is_the_interval_mean_with_the_inertial_force(node_bags):
+    """
+    The JointState effort of a node bag carries the inertial forces (issue: 5-7 kg per wheel).
+
+    Straight accelerations in sim mode: the drive forces (effort / r1) against the wheels'
+    acceleration, less the gravity, rolling resistance and casters the inverse model
+    gives (the model at the truth: the recording robot), leave M_eff a per wheel. Per
+    wheel that is half the body mass plus the wheel's inertia I_W / r1^2 and half the
+    casters' share: about 45 kg on Nico Bot; the one-tick effort gave 5-7 kg.
+    """
+    log = read_drive_log(node_bags['sim'])
+    assert log.interval_means
+    robot = recording_robot(log)
+    result = replay(log, robot)
+    r1 = robot.drive_wheels.radius
+    measured = log.effort / r1
+    # the effort row is the interval's mean torque: the node's measured force, exactly
+    np.testing.assert_allclose(result.measured_force[1:], measured[1:], rtol=1e-9, atol=1e-9)
+    accel = np.gradient(log.velocity.mean(axis=1), log.time) * r1
+    straight = np.abs(log.velocity[:, 0] - log.velocity[:, 1]) < 0.05
+    ramping = straight & (np.abs(accel) > 0.3) & (np.abs(log.velocity[:, 0]) * r1 > 0.05)
+    assert ramping.sum() > 30, ramping.sum()
+    # what the model says the drive forces are, less the model's inertial part: the
+    # regression of the remainder on the acceleration is the mass per wheel
+    total = measured[ramping].sum(axis=1)
+    expected_mass = robot.body.mass + 2.0 * robot.drive_wheels.inertia / r1 ** 2
+    static = result.model_force[ramping].sum(axis=1) - expected_mass * accel[ramping]
+    slope, _ = np.polyfit(accel[ramping], total - static, 1)
+    assert slope / 2.0 == pytest.approx(expected_mass / 2.0, rel=0.15), slope / 2.0
+
+
+@pytest.mark.parametrize('mode', ['sim', 'hardware'])
+def test_the_logged_currents_give_the_logged_torque_by_the_motor_law(node_bags, mode):
+    """
+    ``~/motor_current`` (both modes) through the motor law is the logged effort.
+
+    Both are means over the same publish interval; within an interval of one sign of speed
+    and of power the law is affine in the current, so they agree to rounding there (sim).
+    """
+    log = read_drive_log(node_bags[mode])
     assert log.current is not None, log.warnings
     inside = np.isfinite(log.current).all(axis=1)
-    assert inside.mean() > 0.9
-    # the node's effort is the same relation applied to the current it had at publish time:
-    # the currents decoded from the frames (100 Hz, interpolated to the JointState stamps)
-    # give the effort back to within the current's change over one feedback period
-    nominal = load_robot('nico_bot')
-    rebuilt = wheel_torque_from_current(nominal.motor, log.current[inside],
+    assert inside.mean() > 0.95
+    robot = recording_robot(log)
+    rebuilt = wheel_torque_from_current(robot.motor, log.current[inside],
                                         log.velocity[inside])
     error = np.abs(rebuilt - log.effort[inside])
-    span = np.ptp(log.effort[inside], axis=0)
-    assert np.median(error, axis=0).max() < 0.05 * span.min(), (np.median(error, axis=0), span)
+    if mode == 'sim':
+        assert np.quantile(error, 0.9) < 1e-6, np.quantile(error, 0.9)
+        assert np.median(error) < 1e-9
+    else:
+        # hardware: the torque integral holds each Iq frame over the time since the one
+        # before, the node divides by its encoder interval: the I0 sgn(omega) term differs
+        # by the frames' share of the interval (a few mN m against tens of N m)
+        assert np.quantile(error, 0.9) < 0.02, np.quantile(error, 0.9)
+
+
+def test_motor_currents_are_rebuilt_from_the_recorded_can_frames(node_bags):
+    """The raw ~/can/rx frames still decode to the motor currents (the Iq feedback)."""
+    from ddmr_twin.calibration.bag import iter_messages
+    bag = node_bags['hardware']
+    log = read_drive_log(bag)
+    frames = [m for m in iter_messages(bag, lambda t, ty: t.endswith('can/rx'))]
+    warnings: list = []
+    per_side = can_currents(frames, log.metadata.get('ddmr_twin', {}), warnings)
+    assert per_side is not None, warnings
+    for side in (0, 1):
+        stamps = (np.array([c[0] for c in per_side[side]]) - log.start_ns) * 1e-9
+        values = np.array([c[1] for c in per_side[side]])
+        assert values.size > 0.9 * 100.0 * log.duration      # Iq at 100 Hz
+        # each frame is the mean over the 10 ms before it; the topic's rows are means over
+        # 20 ms: compare the frames' 20 ms means with the topic
+        order = np.argsort(stamps)
+        interpolated = np.interp(log.time, stamps[order], values[order])
+        inside = (log.time > stamps.min() + 0.05) & (log.time < stamps.max())
+        error = np.abs(interpolated[inside] - log.current[inside, side])
+        span = np.ptp(log.current[inside, side])
+        assert np.median(error) < 0.05 * span, (np.median(error), span)
 
 
 def _field(message, path: str) -> float:
@@ -127,13 +247,16 @@ def _field(message, path: str) -> float:
     return float(message)
 
 
-def test_replay_reproduces_what_the_node_published(recorded_bag):
+def test_replay_reproduces_what_the_node_published(node_bags):
     """
     Every model field the node published, and its drive force residual, from ``replay``.
 
     The bag holds the node's own inputs to its force chain: the JointState rows (float64
-    wheel angles, speeds, torques and the integer-ns stamps of the drive readings) and the
-    robot it ran with (the bag's metadata); replay runs the same DriveForceTracker on them.
+    wheel angles, speeds, interval-mean torques and the integer-ns stamps of the drive
+    readings), its tracker's caster angles and the robot it ran with (the bag's metadata);
+    replay runs the same DriveForceTracker on them. (Hardware mode: in sim mode the
+    JointState caster angles are the model's true ones, not the tracker's, so replay starts
+    its casters where the truth was and agrees only once they have settled.)
     The same arithmetic on the same float64 inputs: the values agree bit for bit (seen:
     difference 0). The tolerance, rtol 1e-9 and atol 1e-9 in the field's unit (for values
     that are zero up to rounding, lateral forces when driving straight), only leaves room
@@ -146,6 +269,7 @@ def test_replay_reproduces_what_the_node_published(recorded_bag):
     from ddmr_twin.model.channels import channel_index
     from ddmr_twin.ros.interface import TOPICS
 
+    recorded_bag = node_bags['hardware']
     log = read_drive_log(recorded_bag)
     robot = recording_robot(log)
     assert robot is not None and robot.name == 'nico_bot'
