@@ -214,3 +214,125 @@ def test_fast_joint_state_decoder_matches_the_generic_one(tmp_path):
                 count += 1
     assert count == 31
     assert decode_joint_state(b'\x01\x00\x00\x00' + bytes(20)) is None     # big endian
+
+
+# --- other storages, clock steps, topic choice (issue 16, item 6) --------------------------
+
+def _write_rosbags(path, log, storage, joints=('wheel_left_joint', 'wheel_right_joint'),
+                   topic='/joint_states'):
+    """Write ``log``'s JointState rows with rosbags: rosbag2 sqlite3 or ROS 1."""
+    from rosbags.typesys import get_typestore, Stores
+    if storage == 'sqlite3':
+        from rosbags.rosbag2 import Writer
+        store = get_typestore(Stores.ROS2_JAZZY)
+        writer = Writer(path, version=9)
+        msgtype = 'sensor_msgs/msg/JointState'
+    else:
+        from rosbags.rosbag1 import Writer
+        store = get_typestore(Stores.ROS1_NOETIC)
+        writer = Writer(path)
+        msgtype = 'sensor_msgs/msg/JointState'
+    JointState = store.types['sensor_msgs/msg/JointState']
+    Header = store.types['std_msgs/msg/Header']
+    Time = store.types['builtin_interfaces/msg/Time']
+    with writer:
+        connection = writer.add_connection(topic, msgtype, typestore=store)
+        for i in range(log.time.size):
+            stamp = log.start_ns + int(round(log.time[i] * 1e9))
+            time_ = Time(sec=stamp // 10**9, nanosec=stamp % 10**9)
+            header = Header(stamp=time_, frame_id='') if storage == 'sqlite3' else \
+                Header(seq=i, stamp=time_, frame_id='')
+            message = JointState(header=header, name=list(joints),
+                                 position=np.array(log.position[i], dtype=float),
+                                 velocity=np.array(log.velocity[i], dtype=float),
+                                 effort=np.array(log.effort[i], dtype=float))
+            data = store.serialize_cdr(message, msgtype) if storage == 'sqlite3' else \
+                store.serialize_ros1(message, msgtype)
+            writer.write(connection, stamp + 1_000_000, data)
+    return path
+
+
+def test_sqlite3_ros1_and_mcap_bags_of_one_drive_give_the_same_fit(tmp_path):
+    import dataclasses
+    from ddmr_twin.calibration import fit, synthetic as syn
+    nominal = load_robot('nico_bot')
+    truth = nominal.replace(**{'drive_wheels.rolling_resistance_left': 0.12,
+                               'drive_wheels.rolling_resistance_right': 0.15})
+    commands = syn.command_series(syn.mixed_profile(seed=6, duration=20.0))
+    drive = syn.synthesize(truth, commands, velocity_noise=0.01, effort_noise=0.5, seed=9)
+    log = dataclasses.replace(drive.log, interval_means=False)   # a foreign driver's bag
+    bags = {'mcap': syn.write_joint_state_bag(tmp_path, 'mcap', log),
+            'sqlite3': _write_rosbags(tmp_path / 'sqlite3', log, 'sqlite3'),
+            'rosbag1': _write_rosbags(tmp_path / 'drive.bag', log, 'rosbag1')}
+    assert next(bags['sqlite3'].glob('*.db3')).read_bytes()[:6] == b'SQLite'
+    keys = ['drive_wheels.rolling_resistance_left', 'drive_wheels.rolling_resistance_right']
+    fitted = {}
+    for storage, bag in bags.items():
+        read = read_drive_log(bag)
+        assert read.storage == storage and read.time.size == log.time.size
+        assert_array_equal(read.position, log.position)
+        assert_array_equal(read.effort, log.effort)
+        assert_allclose(read.time, log.time, atol=1e-9)
+        result = fit.calibrate([fit.prepare(read, nominal)], nominal, keys)
+        fitted[storage] = [p.fitted for p in result.parameters]
+    assert fitted['sqlite3'] == pytest.approx(fitted['mcap'], rel=1e-9)
+    assert fitted['rosbag1'] == pytest.approx(fitted['mcap'], rel=1e-9)
+    assert fitted['mcap'] == pytest.approx([0.12, 0.15], rel=0.05)
+    # anything else: one error naming what this reads
+    other = tmp_path / 'notes.bag'
+    other.write_text('not a bag at all')
+    with pytest.raises(LogError, match='not a bag this package reads .MCAP, rosbag2 sqlite3 '
+                                       'or ROS 1 bag'):
+        read_drive_log(other)
+
+
+def test_a_backward_clock_step_splits_the_log_into_monotonic_segments(tmp_path):
+    """A -30 s clock step interleaved two parts of a drive when the rows were sorted."""
+    t, position, velocity, effort = rows(300)
+    writer = BagWriter(tmp_path, 'step')
+    step = -30_013_000_000
+    log_ns = START
+    for i in range(300):
+        stamp = START + int(round(t[i] * 1e9)) + (step if i >= 150 else 0)
+        log_ns += 20_000_000                            # the recorder's clock runs on
+        writer.write('/joint_states', JOINT_STATE, joint_state(
+            stamp, ('wheel_left_joint', 'wheel_right_joint'), position[i], velocity[i],
+            effort[i]), log_ns)
+    writer.close()
+    log = read_drive_log(tmp_path / 'step')
+    # the step between two rows: -30.013 s of clock, +0.02 s of drive
+    assert any('time goes backwards 1 time' in w and '-29.993 s' in w and '2 monotonic '
+               'segments' in w for w in log.warnings), log.warnings
+    # the rows stay in their order (positions as driven), time runs on across a gap
+    assert_array_equal(log.position, position)
+    assert log.segment_starts == (150,)
+    assert np.all(np.diff(log.time) > 0)
+    assert log.time[150] - log.time[149] == pytest.approx(1.0)
+    assert log.duration == pytest.approx(t[-1] + 1.0 - 0.02, abs=1e-6)
+    # the calibration masks the gap like any gap in the log
+    from ddmr_twin.calibration import fit
+    dataset = fit.prepare(log, load_robot('nico_bot'))
+    gap = (dataset.time > log.time[149]) & (dataset.time < log.time[150])
+    assert gap.any() and not dataset.valid[gap].any()
+
+
+def test_topic_selects_the_joint_states_only_and_keeps_the_currents(tmp_path):
+    t, position, velocity, effort = rows(100)
+    writer = BagWriter(tmp_path, 'both')
+    names = ('wheel_left_joint', 'wheel_right_joint')
+    for i in range(100):
+        stamp = START + int(round(t[i] * 1e9))
+        for topic in ('/a/joint_states', '/other/joint_states'):
+            writer.write(topic, JOINT_STATE, joint_state(stamp, names, position[i],
+                                                         velocity[i], effort[i]), stamp)
+        writer.write('/ddmr_twin/motor_current', 'geometry_msgs/msg/Vector3Stamped',
+                     {'header': {'stamp': {'sec': stamp // 10**9, 'nanosec': stamp % 10**9},
+                                 'frame_id': ''}, 'vector': {'x': 1.0, 'y': 2.0, 'z': 0.0}},
+                     stamp)
+    writer.close()
+    with pytest.raises(LogError, match='several JointState topics'):
+        read_drive_log(tmp_path / 'both')
+    # before, --topic dropped the current topic too ("no motor currents in the bag")
+    log = read_drive_log(tmp_path / 'both', topic='/other/joint_states')
+    assert log.topic == '/other/joint_states' and log.current is not None
+    assert_array_equal(log.current, np.tile([1.0, 2.0], (100, 1)))

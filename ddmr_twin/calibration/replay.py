@@ -124,6 +124,7 @@ def replay(log: DriveLog, robot: RobotParameters, initial_heading: float = 0.0) 
     residual = np.full((n, 2), math.nan)
     impulse = None
     last_ns = None
+    segment_starts = set(log.segment_starts)
     for i in range(n):
         position = (float(log.position[i, 0]), float(log.position[i, 1]))
         speeds = (float(velocity[i, 0]), float(velocity[i, 1]))
@@ -150,6 +151,8 @@ def replay(log: DriveLog, robot: RobotParameters, initial_heading: float = 0.0) 
             caster_angles[i] = tracker.caster_angles
             continue
         channels[i] = tracked.values
+        if i in segment_starts:
+            continue        # the interval across a clock step's gap is not a measurement
         measured[i] = tracked.measured_force
         if tracked.residual is not None:
             residual[i] = tracked.residual

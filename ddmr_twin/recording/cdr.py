@@ -21,7 +21,8 @@ recording cost the publishing thread. These encoders write the same bytes (XCDR1
 endian with the encapsulation header, as rmw_fastrtps writes; a test compares them with
 ``serialize_message`` byte for byte) from the message's attributes. :func:`serializer`
 returns the encoder of a message class, or ``None`` for any other type (the recorder then
-uses rclpy).
+uses rclpy). :func:`decode_joint_state` is the reading side for the bag readers'
+``sensor_msgs/msg/JointState`` (:mod:`ddmr_twin.recording.drive_log`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from __future__ import annotations
 import struct
 import sys
 from typing import Callable
+
+import numpy as np
 
 _HEAD = b'\x00\x01\x00\x00'
 _U32 = struct.Struct('<I')
@@ -137,3 +140,67 @@ def serializer(type_name: str) -> Callable | None:
     if sys.byteorder != 'little':     # tobytes() of the arrays is native order
         return None
     return _ENCODERS.get(type_name)
+
+
+# --- decoding ---------------------------------------------------------------------------
+
+class _Stamp:
+    __slots__ = ('sec', 'nanosec')
+
+
+class _Header:
+    __slots__ = ('stamp', 'frame_id')
+
+
+class _JointState:
+    """A decoded sensor_msgs/msg/JointState (the fields the calibration reads)."""
+
+    __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
+
+
+def decode_joint_state(data: bytes):
+    """
+    Decode a CDR (little-endian XCDR1) sensor_msgs/msg/JointState directly; None otherwise.
+
+    The generic mcap_ros2 decoder walks the schema field by field in Python; this reads the
+    fixed layout (header, name[], position[], velocity[], effort[]) with struct and numpy,
+    about ten times faster. The tests compare both.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] != 1:
+        return None
+    buf = memoryview(data)[4:]
+    sec, nanosec = _TIME.unpack_from(buf, 0)
+    length = _U32.unpack_from(buf, 8)[0]
+    frame_id = bytes(buf[12:12 + max(length - 1, 0)]).decode('utf-8', 'replace')
+    pos = 12 + length
+    pos = (pos + 3) & ~3
+    count = _U32.unpack_from(buf, pos)[0]
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos = (pos + 3) & ~3
+        length = _U32.unpack_from(buf, pos)[0]
+        text = bytes(buf[pos + 4:pos + 4 + max(length - 1, 0)])
+        names.append(text.decode('utf-8', 'replace'))
+        pos += 4 + length
+    arrays = []
+    for _ in range(3):
+        pos = (pos + 3) & ~3
+        count = _U32.unpack_from(buf, pos)[0]
+        pos += 4
+        if count:
+            pos = (pos + 7) & ~7
+            arrays.append(np.frombuffer(buf, '<f8', count, pos))
+            pos += 8 * count
+        else:
+            arrays.append(np.empty(0))
+    if pos > len(buf):
+        return None
+    message = _JointState()
+    message.header = _Header()
+    message.header.stamp = _Stamp()
+    message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
+    message.header.frame_id = frame_id
+    message.name = names
+    message.position, message.velocity, message.effort = arrays
+    return message
