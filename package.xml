@@ -42,6 +42,9 @@
   <!-- MCAP logging. rosdistro has no python3-mcap key; its key mcap-ros2-support is a pip
        key (PyPI mcap-ros2-support, which pulls in PyPI mcap). -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- Reading rosbag2 sqlite3 and ROS 1 bags (replay, calibrate): the pip key of PyPI
+       rosbags. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
