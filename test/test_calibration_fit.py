@@ -405,3 +405,29 @@ def test_no_load_current_and_rolling_resistance_on_flat_ground_are_not_identifie
     assert rows[IG].identifiable
     assert rows[IG].interval[0] <= TRUTH[IG] <= rows[IG].interval[1], rows[IG]
     assert result.fitted_values() == {IG: rows[IG].fitted}
+
+
+def test_little_excitation_is_warned_about(mixed_drive):
+    """92 % standstill: a handful of usable samples and little yaw acceleration in them."""
+    d, truth = mixed_drive
+    nominal = load_robot(NOMINAL)
+    log = d.log
+    # keep 8 % of the drive (a run of it), the rest standing still
+    n = log.time.size
+    moving = np.zeros(n, dtype=bool)
+    speed = np.abs(log.velocity).mean(axis=1)
+    start = int(np.argmax(speed > 1.0))
+    moving[start:start + n * 8 // 100] = True
+    still = dataclasses.replace(
+        log, position=np.where(moving[:, None], log.position, log.position[start]),
+        velocity=np.where(moving[:, None], log.velocity, 0.0))
+    dataset = fit.prepare(still, nominal)
+    warnings = fit.excitation_warnings([dataset], nominal, [K1L, IG])
+    assert any(f'of {n} samples are usable' in w for w in warnings), warnings
+    # straight driving: no yaw acceleration for the yaw inertia
+    straight = fit.prepare(drive(truth, seed=2, duration=20, turning=False).log, nominal)
+    warnings = fit.excitation_warnings([straight], nominal, [K1L, IG])
+    assert len(warnings) == 1 and IG in warnings[0] and 'little yaw acceleration' in \
+        warnings[0], warnings
+    # the full drive: none
+    assert fit.excitation_warnings([fit.prepare(log, nominal)], nominal, [K1L, IG]) == []

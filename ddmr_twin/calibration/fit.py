@@ -735,6 +735,7 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
     warnings: list = []
     for dataset in datasets:
         warnings.extend(f'{dataset.source}: {w}' for w in dataset.warnings)
+    warnings.extend(excitation_warnings(datasets, robot, [p.key for p in parameters]))
     unit = 'rad/s' if options.method == 'forward' else 'N'
     u0 = np.array([p.initial for p in parameters]) / problem.scale
     low = np.array([p.low for p in parameters]) / problem.scale
@@ -827,6 +828,62 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
         options.method, unit, tuple(rows), rms_before, rms_after,
         _rms_wheels(before), _rms_wheels(per), int(sum(p.shape[0] for p in per)),
         correlation, tuple(warnings), problem.evaluations, robot_fit, scales)
+
+
+MIN_SAMPLES = 200              # fewer usable samples than this: a warning
+MIN_USED_FRACTION = 0.1         # a smaller share of the samples usable: a warning
+#: what a parameter needs to be seen: (motion, p90 threshold, unit, what to drive)
+EXCITATION = {
+    'body.yaw_inertia': ('yaw acceleration', 0.1, 'rad/s^2', 'turns and spins that start '
+                         'and stop'),
+    'body.mass': ('acceleration', 0.1, 'm/s^2', 'accelerations and braking'),
+    'drive_wheels.inertia': ('acceleration', 0.1, 'm/s^2', 'accelerations and braking'),
+    'motor.torque_constant': ('acceleration', 0.1, 'm/s^2', 'accelerations, braking and '
+                              'slopes'),
+    'motor.drivetrain_efficiency': ('acceleration', 0.1, 'm/s^2', 'accelerations, braking '
+                                    'and slopes'),
+    'drive_wheels.scrub_torque_scale': ('yaw rate', 0.1, 'rad/s', 'turns and spins'),
+    'drive_wheels.friction_coefficient': ('yaw rate', 0.1, 'rad/s', 'turns and spins'),
+    'casters.relaxation_angle': ('yaw rate', 0.1, 'rad/s', 'curvature changes'),
+}
+
+
+def excitation_warnings(datasets, robot: RobotParameters, keys) -> list:
+    """
+    Warnings when the usable samples are few, or cover little of what the keys need.
+
+    The usable samples are those of the inverse fit (moving, settled, no gaps or non-finite
+    torques); 97 % standstill leaves a handful, and an interval computed from them rests
+    on little. Per parameter the 90th percentile of the motion it needs (yaw acceleration
+    for the yaw inertia, acceleration for masses, yaw rate for scrub torques) over those
+    samples must reach a minimum.
+    """
+    out = []
+    total = sum(int(d.time.size) for d in datasets)
+    used = sum(int(d.mask.sum()) for d in datasets)
+    if used < MIN_SAMPLES or used < MIN_USED_FRACTION * total:
+        out.append(f'only {used} of {total} samples are usable (the rest at standstill, in '
+                   'gaps, settling casters or non-finite): the intervals rest on little '
+                   'data; drive more (straight runs, turns, accelerations)')
+    motions = {'acceleration': [], 'yaw acceleration': [], 'yaw rate': []}
+    for d in datasets:
+        v, w, vd, wd = motion(d, robot)
+        motions['acceleration'].append(np.abs(vd[d.mask]))
+        motions['yaw acceleration'].append(np.abs(wd[d.mask]))
+        motions['yaw rate'].append(np.abs(w[d.mask]))
+    seen = {}
+    for name, parts in motions.items():
+        values = np.concatenate(parts) if parts else np.empty(0)
+        seen[name] = float(np.quantile(values, 0.9)) if values.size else 0.0
+    for key in keys:
+        need = EXCITATION.get(key)
+        if need is None:
+            continue
+        what, threshold, unit, drive = need
+        if seen[what] < threshold:
+            out.append(f'{key}: little {what} in the usable samples (90th percentile '
+                       f'{seen[what]:.3g} {unit}, below {threshold:g}): drive {drive}')
+    return out
 
 
 @dataclass
@@ -1000,7 +1057,7 @@ def _weak_reason(key: str, separator: str) -> str:
 
 
 __all__ = ['calibrate', 'CalibrationResult', 'Dataset', 'FitOptions', 'FitParameter',
-           'fit_parameters', 'forward_residual', 'inverse_forces', 'inverse_residual',
+           'excitation_warnings', 'fit_parameters', 'forward_residual', 'inverse_forces', 'inverse_residual',
            'measured_torque', 'METHODS', 'motion', 'ParameterResult', 'prepare',
            'resolve_terrain', 'residual_rms',
            'shooting_windows', 'TORQUE_SCALE_KEYS']
