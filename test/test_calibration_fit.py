@@ -431,3 +431,37 @@ def test_little_excitation_is_warned_about(mixed_drive):
         warnings[0], warnings
     # the full drive: none
     assert fit.excitation_warnings([fit.prepare(log, nominal)], nominal, [K1L, IG]) == []
+
+
+def test_batch_progress_and_skip_bad(truth_bag, tmp_path, run_cli, monkeypatch):
+    """A non-terminal stderr gets progress lines; --skip-bad leaves out an unreadable bag."""
+    from ddmr_twin.calibration import cli
+    bag, _ = truth_bag
+    broken = tmp_path / 'broken.mcap'
+    broken.write_bytes(b'\x89MCAP0\r\n' + b'\x00' * 64)
+    missing_joints = tmp_path / 'other'
+    from ddmr_twin.recording import BagWriter
+    writer = BagWriter(tmp_path, 'other')
+    writer.write('/joint_states', 'sensor_msgs/msg/JointState', {
+        'header': {'stamp': {'sec': 1, 'nanosec': 0}, 'frame_id': ''}, 'name': ['a', 'b'],
+        'position': [0.0, 0.0], 'velocity': [0.0, 0.0], 'effort': [0.0, 0.0]}, 10**9)
+    writer.close()
+    # strict by default: the first bad bag is an error, nothing written
+    strict = run_cli('calibrate', bag, missing_joints, '--robot', NOMINAL, '--fit', K1L,
+                     '--out', tmp_path / 'a.yaml', '--quiet')
+    assert strict.returncode == 2 and strict.stderr.startswith('error: ')
+    assert 'joint names found: a, b' in strict.stderr and not (tmp_path / 'a.yaml').exists()
+    monkeypatch.setattr(cli._Progress, 'PERIOD', 0.0)      # a line at every step
+    result = run_cli('calibrate', bag, missing_joints, broken, '--robot', NOMINAL, '--fit',
+                     f'{K1L},{K1R}', '--out', tmp_path / 'b.yaml', '--skip-bad',
+                     '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.splitlines()
+    skipped = [line for line in lines if 'skipped (--skip-bad)' in line]
+    assert len(skipped) == 2 and str(missing_joints) in skipped[0], skipped
+    progress = [line for line in lines if line.startswith('progress: ')]
+    assert any('reading bags: 1/3' in line and 's left' in line for line in progress), lines
+    assert any(line.startswith('progress: fitting: ') and 'model evaluations' in line and
+               'left at most' in line for line in progress), progress
+    assert '\r' not in result.stderr            # not a terminal: plain lines
+    assert (tmp_path / 'b.yaml').exists()

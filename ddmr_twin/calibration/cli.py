@@ -75,25 +75,55 @@ def _robot_source(text: str) -> tuple:
 
 
 class _Progress:
-    """One self-overwriting status line on a terminal's stderr; silent otherwise."""
+    """
+    Progress on stderr: one self-overwriting line on a terminal, else a line every few s.
 
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled and sys.stderr.isatty()
+    A batch job's log (stderr not a terminal) gets a plain line every ``PERIOD`` seconds
+    with the total and an estimate of the remaining time, so a long run shows it is alive.
+    """
+
+    PERIOD = 5.0                # [s] between lines on a non-terminal stderr
+
+    def __init__(self, enabled: bool, stream=None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.terminal = enabled and self.stream.isatty()
         self._last = 0.0
+        self._last_line = time.monotonic()
+        self._started = time.monotonic()
+        self._phase = None
+
+    def step(self, phase: str, done: int, total: int, what: str = '') -> None:
+        """Report ``done`` of ``total`` (at most) in ``phase``; estimate the rest."""
+        now = time.monotonic()
+        if phase != self._phase:
+            self._phase, self._phase_start = phase, now
+        elapsed = now - self._phase_start
+        remaining = ''
+        if done > 0 and total > done:
+            remaining = f', about {elapsed / done * (total - done):.0f} s left at most' \
+                if phase == 'fitting' else f', about {elapsed / done * (total - done):.0f} s left'
+        self.show(f'{phase}: {done}/{total}{" " + what if what else ""} '
+                  f'({elapsed:.0f} s{remaining})')
 
     def show(self, text: str, force: bool = False) -> None:
         if not self.enabled:
             return
         now = time.monotonic()
-        if force or now - self._last > 0.1:
-            self._last = now
-            sys.stderr.write(f'\r\033[K{text}')
-            sys.stderr.flush()
+        if self.terminal:
+            if force or now - self._last > 0.1:
+                self._last = now
+                self.stream.write(f'\r\033[K{text}')
+                self.stream.flush()
+        elif now - self._last_line >= self.PERIOD:
+            self._last_line = now
+            self.stream.write(f'progress: {text}\n')
+            self.stream.flush()
 
     def done(self) -> None:
-        if self.enabled:
-            sys.stderr.write('\r\033[K')
-            sys.stderr.flush()
+        if self.terminal:
+            self.stream.write('\r\033[K')
+            self.stream.flush()
 
 
 # --- replay ---------------------------------------------------------------------------
@@ -202,20 +232,35 @@ def _per_bag(values, count: int, option: str, parser) -> list:
 
 
 def load_datasets(paths, joints, topic, robot, options, slopes, headings, pool,
-                  progress: _Progress, recorded_with=None) -> list:
-    """Read and prepare every bag: here, or in the workers of ``pool`` (which keep them)."""
+                  progress: _Progress, recorded_with=None, skip_bad: bool = False,
+                  skipped: list | None = None) -> list:
+    """
+    Read and prepare every bag: here, or in the workers of ``pool`` (which keep them).
+
+    ``skip_bad``: a bag that cannot be read or prepared is left out with its reason added
+    to ``skipped`` (read here, one by one, so that one bad bag costs only itself); without
+    it the first bad bag stops the run (the default: strict).
+    """
     from ddmr_twin.calibration.bag import read_drive_log
     from ddmr_twin.calibration.fit import prepare
+    from ddmr_twin.errors import LogError
     jobs = [(str(p), joints, topic, robot, options, s, h, recorded_with)
             for p, s, h in zip(paths, slopes, headings)]
-    if pool is not None:
+    if pool is not None and not skip_bad:
         progress.show(f'reading {len(jobs)} bags in {pool.workers} processes', force=True)
         return pool.load(jobs)
     out = []
     for i, (path, joints, topic, robot, options, slope, heading, recorder) in enumerate(jobs):
-        progress.show(f'reading bag {i + 1}/{len(jobs)}: {path}', force=True)
-        log = read_drive_log(path, joints, topic)
-        dataset = prepare(log, robot, options, slope, None, heading, recorder)
+        progress.step('reading bags', i, len(jobs), path)
+        try:
+            log = read_drive_log(path, joints, topic)
+            dataset = prepare(log, robot, options, slope, None, heading, recorder)
+        except (LogError, CalibrationError) as err:
+            if not skip_bad:
+                raise
+            if skipped is not None:
+                skipped.append(f'{path}: skipped (--skip-bad): {err}')
+            continue
         dataset.warnings.extend(log.warnings)
         out.append(dataset)
     return out
@@ -279,7 +324,12 @@ def calibrate_main(argv: Sequence[str]) -> int:
                         help='Savitzky-Golay window [s] (default 0.3)')
     parser.add_argument('--window', type=real('s', above=0.0, at_most=60.0), default=2.0,
                         help='forward method: shooting window [s] (default 2)')
-    parser.add_argument('--quiet', action='store_true', help='no progress line')
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress (a line that overwrites itself on a terminal, else '
+                             'a line every 5 s on stderr)')
+    parser.add_argument('--skip-bad', action='store_true',
+                        help='leave out a bag that cannot be read or used, with a warning '
+                             '(default: the first bad bag is an error)')
     _add_input_options(parser)
     args = parser.parse_args(argv)
     robot, robot_path = _robot_source(args.robot)
@@ -295,18 +345,28 @@ def calibrate_main(argv: Sequence[str]) -> int:
                 for h in _per_bag(args.heading_deg, len(args.bags), '--heading-deg', parser)]
     options = FitOptions(method=args.method, smoothing_window=args.smoothing,
                          torque_source=args.torque_from, window=args.window)
-    progress = _Progress(not args.quiet and not args.json)
+    progress = _Progress(not args.quiet)
     start = time.monotonic()
     pool = None
     if args.workers > 1 and (len(args.bags) > 1 or args.method == 'forward'):
         from ddmr_twin.calibration.workers import WorkerPool
         pool = WorkerPool(args.workers)
+    skipped: list = []
+    # at most: two passes of least squares, each with its Jacobian, per round of leaving out
+    # what is not identified (usually one round, and far fewer evaluations)
+    most = 2 * (options.max_evaluations + 2 * (len(keys) + 1))
     try:
         datasets = load_datasets(args.bags, args.joints, args.topic, robot, options, slopes,
-                                 headings, pool, progress, recorded_with)
+                                 headings, pool, progress, recorded_with, args.skip_bad,
+                                 skipped)
+        for line in skipped:
+            print(f'warning: {line}', file=sys.stderr)
+        if not datasets:
+            raise CalibrationError(f'none of the {len(args.bags)} bags could be used')
         read_time = time.monotonic() - start
         result = calibrate(datasets, robot, keys, options,
-                           progress=lambda n: progress.show(f'fitting: {n} model evaluations'),
+                           progress=lambda n: progress.step('fitting', n, max(n, most),
+                                                            'model evaluations'),
                            pool=pool)
     finally:
         progress.done()
@@ -367,7 +427,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
         out = result.as_dict()
         out.update({'written_rms': written_rms, 'written_reproduces_fit': reproduced})
         out.update({'robot': robot.name, 'out': str(args.out), 'seconds': elapsed,
-                    'terrain': [d.terrain_source for d in datasets],
+                    'terrain': [d.terrain_source for d in datasets], 'skipped': skipped,
                     'read_seconds': read_time,
                     'report': str(args.report) if args.report else None})
         print(json.dumps(out))
