@@ -142,8 +142,8 @@ def test_calibrate_joint_state_bag_recovers_the_truth(truth_bag, tmp_path, run_c
 
 
 @pytest.mark.parametrize('interval_means', [True, False])
-def test_replayed_bag_has_the_node_topics_read_by_an_independent_reader(tmp_path, run_cli,
-                                                                         interval_means):
+def test_replayed_bag_has_the_node_topics_read_by_an_independent_reader(
+        tmp_path, run_cli, interval_means):
     truth = load_robot(NOMINAL).replace(**TRUTH)
     log = dataclasses.replace(drive(truth, seed=4, duration=8).log,
                               interval_means=interval_means)
@@ -341,7 +341,7 @@ def test_coarse_sampling_of_the_thesis_still_calibrates():
 
 @pytest.fixture(scope='module')
 def mixed_drive():
-    """The 60 s mixed drive of the truth as a log (no bag), for fits of variants of it."""
+    """Drive the 60 s mixed drive of the truth as a log (no bag), for fits of variants."""
     truth = load_robot(NOMINAL).replace(**TRUTH)
     return drive(truth, seed=1), truth
 

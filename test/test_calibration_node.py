@@ -101,9 +101,9 @@ def node_bags(tmp_path_factory):
     truth = nominal.replace(**TRUTH, **{'terrain.slope_primary': SLOPE})
     bags = {}
     # sim: the node's robot is the truth, facing uphill at the start
-    bags['sim'] = _record(directory / 'sim', dict(
-        robot_preset=str(_robot_file(directory / 'truth.yaml', truth)), mode='sim',
-        sim__initial_heading=math.pi / 2))
+    bags['sim'] = _record(directory / 'sim', {
+        'robot_preset': str(_robot_file(directory / 'truth.yaml', truth)), 'mode': 'sim',
+        'sim__initial_heading': math.pi / 2})
     # hardware: the emulator is the truth; the node has the nominal robot on the slope.
     # Noise on the reported motor speeds [rev/s] (0.05 rev/s = 0.01 rad/s at the wheel)
     # and currents [A]
@@ -111,9 +111,9 @@ def node_bags(tmp_path_factory):
     emulator = CanEmulator(truth, 'virtual', CHANNEL, settings, noise=0.05, iq_rate=100.0,
                            seed=3)
     node_robot = nominal.replace(**{'terrain.slope_primary': SLOPE})
-    bags['hardware'] = _record(directory / 'hardware', dict(
-        robot_preset=str(_robot_file(directory / 'node.yaml', node_robot)), mode='hardware',
-        can__interface='virtual', can__channel=CHANNEL), emulator)
+    bags['hardware'] = _record(directory / 'hardware', {
+        'robot_preset': str(_robot_file(directory / 'node.yaml', node_robot)),
+        'mode': 'hardware', 'can__interface': 'virtual', 'can__channel': CHANNEL}, emulator)
     return bags
 
 
@@ -137,8 +137,8 @@ def test_node_bags_calibrate_to_the_truth(node_bags, mode, source, tmp_path, cap
         assert abs(row['fitted'] - true) <= TOLERANCE[row['key']] * true, row
         assert row['ci95'][0] <= true <= row['ci95'][1], row
         group, name = row['key'].split('.')
-        assert getattr(getattr(calibrated, group), name) == pytest.approx(row['fitted'],
-                                                                         rel=1e-6)
+        value = getattr(getattr(calibrated, group), name)
+        assert value == pytest.approx(row['fitted'], rel=1e-6)
     assert result['written_reproduces_fit'], result
     assert result['rms_after'] < 0.3 * result['rms_before'], result
 
@@ -223,7 +223,7 @@ def test_motor_currents_are_rebuilt_from_the_recorded_can_frames(node_bags):
     from ddmr_twin.calibration.bag import iter_messages
     bag = node_bags['hardware']
     log = read_drive_log(bag)
-    frames = [m for m in iter_messages(bag, lambda t, ty: t.endswith('can/rx'))]
+    frames = list(iter_messages(bag, lambda t, ty: t.endswith('can/rx')))
     warnings: list = []
     per_side = can_currents(frames, log.metadata.get('ddmr_twin', {}), warnings)
     assert per_side is not None, warnings

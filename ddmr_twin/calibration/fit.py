@@ -125,7 +125,7 @@ class Dataset:
 
 
 def resolve_terrain(log: DriveLog, robot: RobotParameters, slope_primary, slope_secondary,
-             initial_heading) -> tuple:
+                    initial_heading) -> tuple:
     """
     Slopes and heading of one log: the options', else what the recording says, else defaults.
 
@@ -297,7 +297,8 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
         recorder = recorder or robot
         current = current_from_wheel_torque(recorder.motor, effort, raw)
         warnings.append('no motor currents in the bag: recovered from the JointState effort '
-                        f"with the motor law and the motor section of {which or recorder.name}")
+                        'with the motor law and the motor section of '
+                        f'{which or recorder.name}')
     measured = current if source == 'current' else effort
     finite = np.isfinite(measured).all(axis=1)
     raw_measured = log.current if source == 'current' and log.current is not None \
@@ -957,7 +958,7 @@ def _solve(problem, u0, low, high, index, sigma0, options) -> _Solution:
 
 
 def _unidentified(parameters, solved: _Solution, index, low, high, scale) -> dict:
-    """The parameters of one fit that the logs do not determine -> the report's note."""
+    """Return the parameters of one fit that the logs do not determine -> their note."""
     found = {}
     keys = [parameters[j].key for j in index]
     for a in range(index.size):
@@ -985,7 +986,7 @@ def _unidentified(parameters, solved: _Solution, index, low, high, scale) -> dic
 
 
 def _separating_data(a: str, b: str) -> str:
-    """What kind of drive would tell the parameters ``a`` and ``b`` apart."""
+    """Say what kind of drive would tell the parameters ``a`` and ``b`` apart."""
     names = (a.split('.')[-1], b.split('.')[-1])
 
     def has(word):
@@ -1020,7 +1021,7 @@ def residual_rms(datasets, robot: RobotParameters, scales: tuple,
 
 
 def _finite(value):
-    """A float for JSON, None where there is no value (NaN: not identified)."""
+    """Return a float for JSON, None where there is no value (NaN: not identified)."""
     value = float(value)
     return value if math.isfinite(value) else None
 
@@ -1056,8 +1057,7 @@ def _weak_reason(key: str, separator: str) -> str:
     return separator + hints[key] if key in hints else ''
 
 
-__all__ = ['calibrate', 'CalibrationResult', 'Dataset', 'FitOptions', 'FitParameter',
-           'excitation_warnings', 'fit_parameters', 'forward_residual', 'inverse_forces', 'inverse_residual',
-           'measured_torque', 'METHODS', 'motion', 'ParameterResult', 'prepare',
-           'resolve_terrain', 'residual_rms',
-           'shooting_windows', 'TORQUE_SCALE_KEYS']
+__all__ = ['calibrate', 'CalibrationResult', 'Dataset', 'excitation_warnings', 'fit_parameters',
+           'FitOptions', 'FitParameter', 'forward_residual', 'inverse_forces', 'inverse_residual',
+           'measured_torque', 'METHODS', 'motion', 'ParameterResult', 'prepare', 'residual_rms',
+           'resolve_terrain', 'shooting_windows', 'TORQUE_SCALE_KEYS']

@@ -22,9 +22,10 @@ here on the logged JointState rows, in order: exact-arc wheel odometry, then
 copy): the inverse model evaluated at the middle of each interval between rows with the
 mean accelerations (v3 - v3_last) / dt, the casters following the encoder path
 increments, the measured drive force of the interval (a ddmr_twin bag logs each
-interval's mean torque, which is taken as it is; a foreign bag's torque samples give the
-trapezoid of the two samples; / r1) and their residual, not evaluated near standstill. With other robot parameters (a calibrated file) the same log gives other
-forces: that is how a calibration is checked.
+interval's mean torque, taken as it is; a foreign bag's torque samples give the trapezoid
+of the two samples; / r1) and their residual, not evaluated near standstill. With other
+robot parameters (a calibrated file) the same log gives other forces: that is how a
+calibration is checked.
 
 :func:`replay_messages` turns the result into the node's messages (plain dicts, the types
 and fields of ``ddmr_twin.ros.interface.TOPICS``) for a bag writer; nothing here imports

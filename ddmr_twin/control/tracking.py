@@ -17,9 +17,10 @@ The measured drive forces against the inverse model, one interval between readin
 
 Each drive reading closes an interval of length dt. Over it the drive force impulse is
 known exactly (the drive integrates its wheel torques; a drive that only samples them gets
-the trapezoid of two samples), and so is the momentum change; the interval's mean wheel
-torques and motor currents are what the node publishes as the wheels' effort and currents: the mean acceleration is
-(v3 - v3_last) / dt, the encoder increments give the exact path. The inverse model
+the trapezoid of two samples), and so is the momentum change: the mean acceleration is
+(v3 - v3_last) / dt, the encoder increments give the exact path. The interval's mean wheel
+torques and motor currents are what the node publishes as the wheels' effort and motor
+currents. The inverse model
 (3.36)/(3.37) is evaluated at the interval's middle with those means
 (:meth:`ddmr_twin.model.InverseDynamicsTracker.update_interval`), so measured and model
 describe the same interval: no differentiation lag and no aliasing of the PI loops' torque

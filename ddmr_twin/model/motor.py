@@ -69,7 +69,7 @@ def motor_current_law(torque, speed, gain, efficiency, no_load, standstill):
 
 
 def wheel_torque_law(current, speed, gain, efficiency, no_load, standstill):
-    """tau = gain (I - I0 sgn(omega)) eta^s, the inverse of :func:`motor_current_law`."""
+    """Torque = gain (I - I0 sgn(omega)) eta^s, the inverse of :func:`motor_current_law`."""
     direction = (speed > standstill) * 1.0 - (speed < -standstill) * 1.0
     ideal = gain * (current - no_load * direction)
     motoring = (ideal * direction >= 0.0) * 1.0
@@ -91,17 +91,21 @@ def motor_current(motor: MotorParameters, side, torque, wheel_speed):
     ``side`` 0 (left, I0L) or 1 (right, I0R); arrays broadcast (a (n, 2) torque with
     ``side = (0, 1)`` gives both motors). Scalars in, a float out.
     """
-    out = motor_current_law(np.asarray(torque, dtype=float), np.asarray(wheel_speed, dtype=float),
-                       motor.gear_ratio * motor.torque_constant, motor.drivetrain_efficiency,
-                       _side_value(motor, side), STANDSTILL_SPEED)
+    out = motor_current_law(np.asarray(torque, dtype=float),
+                            np.asarray(wheel_speed, dtype=float),
+                            motor.gear_ratio * motor.torque_constant,
+                            motor.drivetrain_efficiency, _side_value(motor, side),
+                            STANDSTILL_SPEED)
     return float(out) if np.ndim(out) == 0 else out
 
 
 def wheel_torque(motor: MotorParameters, side, current, wheel_speed):
     """Wheel torque tau_w [N m] from motor current [A] at ``wheel_speed`` (the inverse)."""
-    out = wheel_torque_law(np.asarray(current, dtype=float), np.asarray(wheel_speed, dtype=float),
-                      motor.gear_ratio * motor.torque_constant, motor.drivetrain_efficiency,
-                      _side_value(motor, side), STANDSTILL_SPEED)
+    out = wheel_torque_law(np.asarray(current, dtype=float),
+                           np.asarray(wheel_speed, dtype=float),
+                           motor.gear_ratio * motor.torque_constant,
+                           motor.drivetrain_efficiency, _side_value(motor, side),
+                           STANDSTILL_SPEED)
     return float(out) if np.ndim(out) == 0 else out
 
 

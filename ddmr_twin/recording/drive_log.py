@@ -16,9 +16,10 @@
 Reading drive logs from bags (MCAP, rosbag2 sqlite3, ROS 1) into arrays, without rclpy.
 
 A bag is a rosbag2 directory (``metadata.yaml`` plus ``*.mcap`` or ``*.db3`` files), one
-``.mcap`` or ``.db3`` file, or a ROS 1 ``.bag`` file. Messages are decoded with ``mcap_ros2`` from the schemas stored in the file, so any
-robot's ``sensor_msgs/msg/JointState`` works, whatever driver recorded it. The files are
-read as a stream: a truncated file (a recorder killed mid-write, no summary section) is
+``.mcap`` or ``.db3`` file, or a ROS 1 ``.bag`` file. MCAP messages are decoded with
+``mcap_ros2`` from the schemas stored in the file, so any robot's
+``sensor_msgs/msg/JointState`` works, whatever driver recorded it. MCAP files are read as a
+stream: a truncated file (a recorder killed mid-write, no summary section) is
 read up to the damage and the loss is reported as a warning.
 
 What the calibration needs per drive wheel (index 0 left W1, 1 right W2):

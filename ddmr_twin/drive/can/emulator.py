@@ -409,7 +409,7 @@ class CanEmulator:
 
     def _mean_current(self, side: int, states, repeats: dict, requested: set) -> float:
         """
-        The motor current to report [A], forward sense: its mean since the last report.
+        Return the motor current to report [A], forward sense: its mean since the last one.
 
         A controller reports a filtered Iq, not one sample of its PWM-rate current; here the
         filter is the mean over the interval since the motor's previous current report (the
