@@ -25,6 +25,7 @@ from ddmr_twin.control import AxisLimits, CommandGate, DiagnosticLevel, Diagnost
 from ddmr_twin.control.diagnostics import command_report
 from ddmr_twin.drive import create_drive
 from ddmr_twin.errors import ConfigError
+import numpy as np
 import pytest
 
 NAN = math.nan
@@ -200,3 +201,37 @@ def test_periodic_thread_names_itself_for_the_os_reports_lateness_and_survives_e
     # after the 50 ms tick: no burst of catch-up calls (the next one is a period later)
     assert calls[5] - calls[4] >= 0.05
     assert calls[6] - calls[5] > 0.005
+
+
+@pytest.mark.parametrize('period', [0.01, 0.0])
+def test_feed_forward_of_a_set_point_step_is_spread_over_the_control_period(period):
+    """
+    A 0.5 m/s^2 ramp commanded in 10 ms steps: a steady torque, not one tick's spike.
+
+    Without the spreading (``setpoint_period = 0``) the tick after each step carried the
+    whole step's feed-forward (about 274 N of drive force on Nico Bot against 43 N in the
+    nine ticks after it); with it every tick carries a tenth.
+    """
+    from ddmr_twin.drive.sim import SimDrive
+    robot = load_robot('nico_bot')
+    r1 = robot.drive_wheels.radius
+    drive = SimDrive(robot, threaded=False, setpoint_period=period)
+    drive.open()
+    forces = []
+    for step in range(80):
+        speed = 0.5 * 0.01 * step / r1          # the node's limiter: 0.5 m/s^2 at 100 Hz
+        drive.set_wheel_velocities(speed, speed)
+        for _ in range(10):
+            drive.advance(1)
+            forces.append(drive.read().effort[0] / r1)
+    drive.close()
+    settled = np.array(forces[400:]).reshape(-1, 10)       # the last 40 control periods
+    mean = settled.mean()
+    # the inertial force of half the robot and one wheel, and rolling resistance on top
+    inertial = 0.5 * (0.5 * robot.body.mass + robot.drive_wheels.inertia / r1 ** 2)
+    assert mean > inertial
+    spread = (settled.max(axis=1) - settled.min(axis=1)).mean()
+    if period > 0.0:
+        assert spread < 0.1 * mean, (spread, mean)
+    else:
+        assert settled[:, 0].mean() > 3.0 * settled[:, 5:].mean(), settled[0]
