@@ -236,12 +236,20 @@ def prepare(log: DriveLog, robot: RobotParameters, options: FitOptions = FitOpti
     if log.has_velocity:
         raw = resample(log.velocity)
         speed = savgol(raw, window, options.smoothing_order)
-        # the same smoothing filter as the measured torques get, applied to the central
+        # the accelerations get the measured torques' smoothing filter, applied to the
         # difference of the speeds: the inertial forces of model and measurement then see
         # one filter (a Savitzky-Golay derivative filter passes more of an acceleration
         # step than the smoothing filter does of the torque step, which biased the yaw
-        # inertia low by a few per cent)
-        accel = savgol(np.gradient(raw, dt, axis=0), window, options.smoothing_order)
+        # inertia low by a few per cent). Interval-mean torques: the mean acceleration of
+        # each interval, (v_i - v_{i-1}) / dt, at the interval's middle where the torque
+        # is placed (both exact means of the same interval); samples: central differences
+        if log.interval_means:
+            middle = 0.5 * (log.time[1:] + log.time[:-1])
+            steps = np.diff(log.velocity, axis=0) / np.diff(log.time)[:, None]
+            rates = np.column_stack([np.interp(time, middle, steps[:, j]) for j in (0, 1)])
+        else:
+            rates = np.gradient(raw, dt, axis=0)
+        accel = savgol(rates, window, options.smoothing_order)
     else:
         raw = np.gradient(position, dt, axis=0)
         order = max(options.smoothing_order, 3)

@@ -246,12 +246,19 @@ class CanDrive(DriveInterface):
                                                          velocity))
                 stamp = max(stamp, motor.stamp)
             fault = self._fault
-            impulse = tuple(motor.impulse for motor in self._motors)
-            charge = tuple(motor.charge for motor in self._motors)
+            # the integrals at the encoder stamp (the reading's time), not at the last current
+            # frame's: the latest current held over the difference, either way
+            impulse, charge = [], []
+            for side, motor in enumerate(self._motors):
+                lead = motor.stamp - motor.current_stamp \
+                    if motor.current_stamp is not None and motor.stamp > 0.0 else 0.0
+                lead = max(-CURRENT_HOLD_LIMIT, min(CURRENT_HOLD_LIMIT, lead))
+                impulse.append(motor.impulse + efforts[side] * lead)
+                charge.append(motor.charge + currents[side] * lead)
         stamp_ns = int(round(stamp * 1e9)) if stamp > 0.0 else time.time_ns()
         return WheelStates(stamp_ns, tuple(positions), tuple(velocities), tuple(efforts),
-                           tuple(currents), 0, fault, effort_impulse=impulse,
-                           current_impulse=charge)
+                           tuple(currents), 0, fault, effort_impulse=tuple(impulse),
+                           current_impulse=tuple(charge))
 
     def timing(self) -> LoopTiming:
         with self._lock:

@@ -325,6 +325,7 @@ class CanEmulator:
         # wake every two physics ticks, or every tick when a feedback rate needs it
         ticks = 1 if max(self.rates.values()) > 0.5 * self.physics_rate else TICKS_PER_WAKEUP
         period = ticks / self.physics_rate
+        self._epoch = time.time() - self._ticks * self._sim.dt
         next_time = time.monotonic() + period
         due = {kind: next_time for kind in self.rates}
         while self._running:
@@ -344,11 +345,18 @@ class CanEmulator:
                 self._sim.advance(ticks)
                 self._ticks += ticks
                 frames = self._feedback(now, due)
+                # the model's clock: the time of the state the frames report (a bus that
+                # preserves timestamps, python-can's virtual with preserve_timestamps,
+                # delivers it; others stamp on receipt)
+                model_time = self._epoch + self._ticks * self._sim.dt
+                for frame in frames:
+                    frame.timestamp = model_time
             for frame in frames:
                 self._send(frame)
             next_time += period
             if next_time <= now - 0.1:
                 next_time = now + period        # a long stall: resynchronise
+                self._epoch = time.time() - self._ticks * self._sim.dt
 
     def _watchdog(self, now: float) -> None:
         if self.watchdog_timeout <= 0.0:
