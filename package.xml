@@ -20,6 +20,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
@@ -42,11 +43,16 @@
   <!-- MCAP logging. rosdistro has no python3-mcap key; its key mcap-ros2-support is a pip
        key (PyPI mcap-ros2-support, which pulls in PyPI mcap). -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- The built-in Foxglove server (foxglove.enabled): rosdistro has no key for PyPI
+       foxglove-sdk; install it with pip (requirements-noros.txt). Without it the node runs
+       and reports the missing package when foxglove.enabled is true. -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- the WebSocket client of the Foxglove server tests -->
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -65,11 +65,13 @@ from ddmr_twin.model import MotorModel
 from ddmr_twin.model.channels import channel_index
 from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
+from ddmr_twin.ros.foxglove_server import FoxgloveBridge
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
 from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, loop_rate
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
+from ddmr_twin.ros.markers import ForceMarkers
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
     PARAMETERS, settings_from_values, unknown_parameters
 from ddmr_twin.ros.recorder import NodeRecorder
@@ -89,7 +91,8 @@ from std_srvs.srv import Trigger
 NODE_NAME = 'ddmr_twin'
 MESSAGE_TYPES = {**msgs.MESSAGE_TYPES, 'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
 # published by this file (not through the channel table); /tf goes through tf2_ros
-_SPECIAL = ('cmd_vel', '/tf', '/clock', '~/cmd_vel_out')
+_SPECIAL = ('cmd_vel', '/tf', '/clock', '~/cmd_vel_out', '~/force_markers',
+            'robot_description')
 _stamp = msgs.stamp_from_ns
 
 
@@ -168,6 +171,8 @@ class TwinNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         refuse_invalid_transitions(self)
         self.recorder = NodeRecorder(self)      # MCAP (log.*): taps publish and cmd_vel
+        self.foxglove = FoxgloveBridge(self)    # foxglove.*: taps publish
+        self.markers = None                     # ~/force_markers, robot_description
 
     # parameters ------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -398,6 +403,7 @@ class TwinNode(LifecycleNode):
         self.settings = settings
         self._create_interfaces()
         self.recorder.configure(settings, TOPICS)
+        self.foxglove.configure(settings, TOPICS)
 
     def _create_interfaces(self) -> None:
         settings = self.settings
@@ -450,6 +456,7 @@ class TwinNode(LifecycleNode):
             except ImportError as err:
                 self.tf_warning = tf_unavailable_message(err, frames.odom, frames.base)
                 report_tf_unavailable(self.get_logger(), err, self.tf_warning)
+        self.markers = ForceMarkers(self, {'event_callbacks': _no_event_handlers()})
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         settings = self.settings
@@ -490,6 +497,8 @@ class TwinNode(LifecycleNode):
         self._active = True
         speed = settings.real_time_factor if settings.publish_clock else 1.0
         self.recorder.activate()            # before the first message goes out
+        self.markers.reset()
+        self.foxglove.start(self.markers.urdf)
         self._threads = [
             PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control, speed,
                            self._thread_failed),
@@ -516,6 +525,9 @@ class TwinNode(LifecycleNode):
         self._active = False        # deaf from now on
         self._stop_threads()
         self.recorder.deactivate()
+        self.foxglove.stop()
+        if self.markers is not None:
+            self.markers.clear(_stamp(self.now_ns()))
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
@@ -539,6 +551,8 @@ class TwinNode(LifecycleNode):
         self._active = False
         self._stop_threads()
         self.recorder.release()
+        self.foxglove.stop()
+        self.markers = None
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
@@ -645,6 +659,7 @@ class TwinNode(LifecycleNode):
         with self._state_lock:
             self.odometry.reset()
             self._energy = [0.0, 0.0]
+            self.markers.reset()
         response.success = True
         response.message = 'odometry and energies reset'
         return response
@@ -709,6 +724,7 @@ class TwinNode(LifecycleNode):
         energy.vector.x, energy.vector.y = self._energy
         for name, message in messages.items():
             self.publish(name, message)
+        self.markers.publish(stamp, values, casters, states.effort)
         if self.tf_broadcaster is not None:
             self._publish_tf(stamp, pose)
         model_force = (float(values[channel_index('F1')]), float(values[channel_index('F2')]))
@@ -781,6 +797,9 @@ class TwinNode(LifecycleNode):
             'drive', DiagnosticLevel.ERROR if drive_fault else DiagnosticLevel.OK,
             drive_fault or f'{settings.mode} drive running', (('mode', settings.mode),)))
         reports.append(self.recorder.report())
+        foxglove = self.foxglove.report()
+        if foxglove is not None:
+            reports.append(foxglove)
         reports.extend(self.drive.diagnostic_reports())     # hardware: the bus, each motor
         return reports
 

@@ -124,11 +124,35 @@ def _joint_state(message) -> bytes:
     return out.result()
 
 
+def _string(message) -> bytes:
+    out = _Out()
+    out.string(message.data)
+    return out.result()
+
+
+def tf_message(transforms) -> bytes:
+    """
+    CDR of a ``tf2_msgs/msg/TFMessage`` from plain tuples (no tf2_msgs needed).
+
+    Each transform: (sec, nanosec, frame_id, child_frame_id, (x, y, z), (qx, qy, qz, qw)).
+    """
+    out = _Out()
+    out.raw(_U32.pack(len(transforms)))
+    for sec, nanosec, frame_id, child, translation, rotation in transforms:
+        out.align(4)
+        out.raw(_TIME.pack(sec, nanosec))
+        out.string(frame_id)
+        out.string(child)
+        out.doubles((*translation, *rotation))
+    return out.result()
+
+
 _ENCODERS = {
     'geometry_msgs/msg/Vector3Stamped': _vector3_stamped,
     'geometry_msgs/msg/WrenchStamped': _wrench_stamped,
     'nav_msgs/msg/Odometry': _odometry,
     'sensor_msgs/msg/JointState': _joint_state,
+    'std_msgs/msg/String': _string,
 }
 
 

@@ -168,6 +168,14 @@ TOPICS = (
           'statuses <namespace/node>: traction, motors, chassis, model residual, command '
           'input, loop timing, drive (hardware: CAN bus, left motor, right motor); '
           'hardware_id <tf prefix><robot name>'),
+    Topic('~/force_markers', 'visualization_msgs/msg/MarkerArray', 'pub', 'force arrows '
+          'with the force topics (markers.enabled): namespaces wheel_left, wheel_right (id 0 '
+          'drive force, 1 lateral force, 2 normal load, at the contact point), caster_left, '
+          'caster_right (0 rolling, 1 lateral force, 2 normal load, at the caster wheel '
+          'contact, in the king pin frame), summary (0: text); markers.newtons_per_metre N '
+          'per m; colours: README, Live force monitoring'),
+    Topic('robot_description', 'std_msgs/msg/String', 'pub', 'URDF of the robot with the '
+          "node's joint and frame names (transient local, published at configure)"),
     Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
           'importable and enable_odom_tf is true'),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'simulation time, with sim.publish_clock '
@@ -201,6 +209,8 @@ DIAGNOSTICS = (
     ('drive', 'ERROR: drive fault (safe state: zero set-points)'),
     ('clock', 'WARN: ROS time stood still over the window (use_sim_time without /clock); '
      'source (system, /clock, sim), ROS time, real-time factor achieved and target'),
+    ('foxglove', 'with foxglove.enabled: address, port in use, clients; ERROR: the server '
+     'could not start (port taken, foxglove-sdk missing); the node runs on without it'),
     ('recording', 'ERROR: a bag could not be started or written (disk full, folder not '
      'writable: recording stopped) or messages were dropped because the writer fell behind'),
     ('CAN bus', 'hardware mode: frames/s per id, malformed/unexpected/dropped counts, send '

@@ -225,6 +225,21 @@ PARAMETERS = [
     ParameterSpec('log.flush_period', 1.0, 'the open chunk is written and the file flushed '
                   'this often: at most this much is lost on a crash', 's', 0.05, 60.0,
                   read_only=True),
+    # live force monitoring: ~/force_markers and the built-in Foxglove WebSocket server
+    ParameterSpec('markers.enabled', True, 'publish ~/force_markers (force arrows at the '
+                  'contact points, RViz and Foxglove)'),
+    ParameterSpec('markers.newtons_per_metre', 500.0, 'force arrow scale: this many N per m '
+                  'of arrow (500: 2 kN about one wheel base of Archie Junior; a small robot '
+                  'wants less, e.g. 100 for Nico Bot)', 'N/m', 1.0, 1.0e6),
+    ParameterSpec('foxglove.enabled', False, 'serve every topic of the node, /tf and '
+                  '/tf_static to the Foxglove app over a WebSocket (foxglove-sdk), from '
+                  'activation to deactivation', read_only=True),
+    ParameterSpec('foxglove.port', 8765, 'TCP port of the Foxglove server (0: a free port; '
+                  'the port in use is logged and on /diagnostics)', '', 0, 65535,
+                  read_only=True),
+    ParameterSpec('foxglove.address', '127.0.0.1', 'address the Foxglove server binds to '
+                  '(127.0.0.1: this machine only; 0.0.0.0 or another address lets anyone who '
+                  'reaches it watch every topic)', read_only=True),
     # hardware mode over CAN (ddmr_twin.drive.can.settings holds the table and validation)
     *(ParameterSpec(name, default, description, unit, read_only=True)
       for name, default, description, unit in CAN_PARAMETERS),
@@ -251,6 +266,30 @@ class LogSettings:
 
 
 DEFAULT_LOG_SETTINGS = LogSettings(False, 'bags', ('*',), 'zstd', 0.0, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class VisualSettings:
+    """The validated ``markers.*`` and ``foxglove.*`` parameters."""
+
+    markers_enabled: bool = True
+    newtons_per_metre: float = 500.0
+    foxglove_enabled: bool = False
+    foxglove_port: int = 8765
+    foxglove_address: str = '127.0.0.1'
+
+
+def _visual_settings(values: Mapping[str, Any]) -> VisualSettings:
+    port = values['foxglove.port']
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ConfigError(f'foxglove.port = {port!r}: expected an integer in [0, 65535] '
+                          '(0: a free port)')
+    address = _text(values, 'foxglove.address').strip()
+    if not address:
+        raise ConfigError("foxglove.address = '': expected an address such as 127.0.0.1")
+    return VisualSettings(_flag(values, 'markers.enabled'),
+                          _number(values, 'markers.newtons_per_metre'),
+                          _flag(values, 'foxglove.enabled'), port, address)
 
 
 @dataclass(frozen=True)
@@ -290,6 +329,7 @@ class NodeSettings:
     log: LogSettings = DEFAULT_LOG_SETTINGS
     can: CanSettings = CanSettings()
     apply_cmd_vel_on_arrival: bool = True
+    visual: VisualSettings = VisualSettings()
 
     @property
     def command_timeout(self) -> float:
@@ -558,4 +598,5 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         publish_clock=_flag(values, 'sim.publish_clock'),
         real_time_factor=number('sim.real_time_factor'),
         log=_log_settings(values),
+        visual=_visual_settings(values),
         can=can_settings_from_values({name: values[name] for name, *_ in CAN_PARAMETERS}))

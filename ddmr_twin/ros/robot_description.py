@@ -188,6 +188,51 @@ def urdf_from_robot(robot: RobotParameters, names: DescriptionNames | None = Non
     return ''.join(out)
 
 
+@dataclass(frozen=True)
+class UrdfJoint:
+    """A joint of a URDF: what robot_state_publisher needs to place its child link."""
+
+    name: str
+    kind: str                   # 'fixed', 'continuous', 'revolute', ...
+    parent: str
+    child: str
+    origin: tuple               # xyz [m] (this package writes rpy = 0)
+    axis: tuple                 # unit axis of a moving joint
+
+
+def urdf_joints(text: str) -> list:
+    """Return the joints of a URDF text (origins with rpy are not supported: rpy 0)."""
+    import xml.etree.ElementTree as ElementTree
+    joints = []
+    for element in ElementTree.fromstring(text).iter('joint'):
+        origin = element.find('origin')
+        axis = element.find('axis')
+        xyz = tuple(float(v) for v in origin.get('xyz', '0 0 0').split()) \
+            if origin is not None else (0.0, 0.0, 0.0)
+        direction = tuple(float(v) for v in axis.get('xyz').split()) \
+            if axis is not None else (1.0, 0.0, 0.0)
+        joints.append(UrdfJoint(element.get('name'), element.get('type'),
+                                element.find('parent').get('link'),
+                                element.find('child').get('link'), xyz, direction))
+    return joints
+
+
+def joint_transform(joint: UrdfJoint, position: float = 0.0) -> tuple:
+    """
+    Return (translation, quaternion x y z w) of the joint's child in its parent.
+
+    A continuous or revolute joint turns by ``position`` [rad] about its axis after the
+    origin; any other joint is its origin.
+    """
+    if joint.kind in ('continuous', 'revolute') and math.isfinite(position):
+        half = 0.5 * position
+        norm = math.sqrt(sum(a * a for a in joint.axis)) or 1.0
+        s = math.sin(half) / norm
+        return joint.origin, (joint.axis[0] * s, joint.axis[1] * s, joint.axis[2] * s,
+                              math.cos(half))
+    return joint.origin, (0.0, 0.0, 0.0, 1.0)
+
+
 def urdf_command(argv) -> int:
     """``python -m ddmr_twin urdf --robot NAME [-o FILE]``: write the URDF (default stdout)."""
     from ddmr_twin.arguments import ArgumentParser, output_file
