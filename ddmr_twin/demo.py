@@ -31,7 +31,7 @@ import sys
 import time
 from typing import Sequence
 
-from ddmr_twin.arguments import ArgumentParser, real
+from ddmr_twin.arguments import ArgumentParser, integer, real
 
 COMMAND_RATE = 50.0     # [Hz]
 MAX_DURATION = 160.0    # [s] the S-path of Sec. 5.2
@@ -57,6 +57,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--heading-deg', default=0.0,
                         type=real('deg', at_least=-360.0, at_most=360.0),
                         help='initial heading theta_1i on the plane [deg] (default 0)')
+    parser.add_argument('--foxglove', action='store_true',
+                        help='serve the node to the Foxglove app (WebSocket on this machine, '
+                             'see --foxglove-port); prints the URL to open')
+    parser.add_argument('--foxglove-port', default=8765,
+                        type=integer(at_least=0, at_most=65535),
+                        help='port of the Foxglove server (default 8765; 0: a free port)')
     return parser
 
 
@@ -90,6 +96,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                   # the S-path ramps at 0.1 m/s^2 and 0.01 rad/s^2: leave it room
                   Parameter('linear.x.max_acceleration', value=0.5),
                   Parameter('angular.z.max_acceleration', value=0.5)]
+    if args.foxglove:
+        parameters += [Parameter('foxglove.enabled', value=True),
+                       Parameter('foxglove.port', value=args.foxglove_port)]
     twin = TwinNode(context=context, parameter_overrides=parameters)
     driver = rclpy.create_node('ddmr_twin_demo_driver', context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -135,6 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         executor.add_node(twin)
         executor.add_node(driver)
+        if args.foxglove:
+            _print_foxglove(twin)
         publisher = driver.create_publisher(TwistStamped, 'cmd_vel', 10)
         driver.create_subscription(Odometry, 'odom', on_odom, 10)
         driver.create_subscription(WrenchStamped, 'ddmr_twin/wheel_left/wrench', on_wheel(0),
@@ -179,6 +190,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         twin.destroy_node()
         rclpy.try_shutdown(context=context)
     return status
+
+
+def _print_foxglove(twin) -> None:
+    stream = twin.foxglove.stream
+    if stream is None:
+        print(f'warning: no Foxglove server: {twin.foxglove.error}', file=sys.stderr)
+        return
+    url = stream.url.replace('ws://127.0.0.1:', 'ws://localhost:')
+    print(f'Foxglove: open the Foxglove app, Open connection, Foxglove WebSocket, {url}; '
+          'then Layouts, Import from file: config/foxglove_layout.json', flush=True)
 
 
 def _pose(odom) -> tuple:

@@ -65,9 +65,9 @@ from ddmr_twin.model import MotorModel
 from ddmr_twin.model.channels import channel_index
 from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
-from ddmr_twin.ros.foxglove_server import FoxgloveBridge
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
+from ddmr_twin.ros.foxglove_server import FoxgloveBridge
 from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, loop_rate
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions

@@ -28,7 +28,6 @@ import math
 import re
 import signal
 import socket
-import subprocess
 import threading
 import time
 
@@ -50,7 +49,7 @@ NEWTONS_PER_METRE = 400.0
 
 
 def _port_is_free(port: int, timeout: float = 5.0) -> bool:
-    """A server can listen on ``port`` again (as servers do: SO_REUSEADDR, past TIME_WAIT)."""
+    """Return True when a server can listen on ``port`` again (SO_REUSEADDR, as servers do)."""
     end = time.monotonic() + timeout
     while True:
         with socket.socket() as probe:

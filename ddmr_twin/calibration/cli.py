@@ -122,8 +122,19 @@ def replay_main(argv: Sequence[str]) -> int:
     parser.add_argument('--slope-deg', type=real('deg', at_least=-45.0, at_most=45.0),
                         default=None, help='primary slope theta_2p [deg] (default: robot file)')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
+    parser.add_argument('--foxglove', action='store_true',
+                        help='stream the recomputed topics, force arrows and TF to the Foxglove '
+                             'app (WebSocket on 127.0.0.1) at the pace of the bag, starting when '
+                             'a client subscribes; the timeline follows the bag')
+    parser.add_argument('--rate', type=real('', above=0.0, at_most=1000.0), default=1.0,
+                        help='with --foxglove: times real time (default 1)')
+    parser.add_argument('--foxglove-port', type=integer(at_least=0, at_most=65535),
+                        default=8765,
+                        help='with --foxglove: port (default 8765; 0: a free port)')
     _add_input_options(parser)
     args = parser.parse_args(argv)
+    if not args.foxglove and (args.rate != 1.0 or args.foxglove_port != 8765):
+        parser.error('argument --rate/--foxglove-port: only with --foxglove')
     out_dir = None
     if args.out is not None:
         out = Path(args.out).expanduser()
@@ -160,6 +171,20 @@ def replay_main(argv: Sequence[str]) -> int:
         finally:
             writer.close()
         summary['out'] = str(out_dir)
+    if args.foxglove:
+        from ddmr_twin.calibration.live import stream_replay
+        namespace = log.topic.rsplit('/joint_states', 1)[0] if log.topic.endswith(
+            '/joint_states') else ''
+        try:
+            rows = stream_replay(result, namespace, port=args.foxglove_port, rate=args.rate,
+                                 on_ready=lambda text: print(text, flush=True))
+        except KeyboardInterrupt:
+            print('interrupted', file=sys.stderr)
+            return 130
+        except (ImportError, RuntimeError) as err:
+            print(f'error: Foxglove server: {err}', file=sys.stderr)
+            return 2
+        print(f'streamed {rows} rows to Foxglove', flush=True)
     if args.json:
         print(json.dumps(summary))
         return 0

@@ -25,7 +25,8 @@ Clients cannot publish, call services or set parameters: no other capability is 
 
 :class:`TransformTree` is robot_state_publisher's work for the socket: ``/tf_static`` from
 the URDF's fixed joints, ``/tf`` from ``joint_states`` (wheels, caster swivels and wheels)
-and odometry (odom -> base_link), encoded as ``tf2_msgs/msg/TFMessage`` without tf2_msgs.
+and odometry (odom -> base_link, whatever ``enable_odom_tf`` says: a Foxglove client has no
+other source of TF), encoded as ``tf2_msgs/msg/TFMessage`` without tf2_msgs.
 
 :class:`FoxgloveBridge` serves a TwinNode from activation to deactivation: a publish tap
 (:meth:`TwinNode.add_publish_tap`) serialises each message the node publishes (the
@@ -48,7 +49,7 @@ BACKLOG = 1024              # messages queued per client before the oldest is dr
 
 
 def is_loopback(address: str) -> bool:
-    """True for 127.0.0.0/8, ::1 and localhost: nobody else can connect."""
+    """Return True for 127.0.0.0/8, ::1 and localhost: nobody else can connect."""
     if address == 'localhost':
         return True
     try:
@@ -75,6 +76,7 @@ class FoxgloveStream:
         stream = self
 
         class _Listener(ServerListener):
+
             def on_subscribe(self, client, channel) -> None:
                 stream._clients[client.id] = stream._clients.get(client.id, 0) + 1
                 latched = stream._latched.get(channel.id)
@@ -188,7 +190,6 @@ class FoxgloveBridge:
         self._channels: dict = {}       # node topic name -> (channel, encoder)
         self._tf_channel = None
         self._tree = None
-        self._odom_tf = True
         self._last_ns = 0
         node.add_publish_tap(self._on_published)
 
@@ -236,7 +237,6 @@ class FoxgloveBridge:
         if description is not None:
             from std_msgs.msg import String
             stream.latch(description[0], description[1](String(data=urdf)), now)
-        self._odom_tf = settings.enable_odom_tf
         self._last_ns = now
         self._channels = channels
         self.stream = stream
@@ -271,7 +271,7 @@ class FoxgloveBridge:
         if topic == 'odom':
             self._last_ns = stamp_ns
             stream.broadcast_time(stamp_ns)
-            if self._odom_tf and self._tf_channel.has_sinks():
+            if self._tf_channel.has_sinks():    # the socket's only TF source: always
                 pose = message.pose.pose
                 q = pose.orientation
                 self._tf_channel.log(TransformTree.odometry_message(

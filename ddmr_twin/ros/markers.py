@@ -45,7 +45,7 @@ DESCRIPTION_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCA
 
 
 def description_names(settings) -> DescriptionNames:
-    """The URDF names of the node's settings (joint names, frames.*, base_frame_id)."""
+    """Return the URDF names of the node's settings (joint names, frames.*, base_frame_id)."""
     names, frames = settings.names, settings.names.frames
     return DescriptionNames(
         names.wheel_joints, names.caster_swivel_joints, names.caster_wheel_joints,
@@ -99,7 +99,7 @@ class ForceMarkers:
         self._array = MarkerArray(markers=[*self._arrows, self._text])
 
     def reset(self) -> None:
-        """The next array starts with DELETEALL (activation, odometry reset)."""
+        """Start the next array with a DELETEALL (activation, odometry reset)."""
         self._pending_delete = True
 
     def publish(self, stamp, values, caster_angles, wheel_torques) -> None:
