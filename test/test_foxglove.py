@@ -492,3 +492,60 @@ def test_sigint_closes_the_server_of_a_node_process():
             process.kill()
         process.wait(5.0)
         reader.join(5.0)
+
+
+def test_replay_streams_a_bag_with_the_bag_time(tmp_path):
+    from geometry_msgs.msg import WrenchStamped
+    from visualization_msgs.msg import MarkerArray
+    from test_calibration_bag import write_bag
+    from ddmr_twin.calibration.bag import read_drive_log
+    from ddmr_twin.calibration.live import stream_replay
+    from ddmr_twin.calibration.replay import replay
+    bag, (t, *_) = write_bag(tmp_path, 'drive', n=100)
+    log = read_drive_log(bag)
+    result = replay(log, load_robot('archie_junior'))
+    ready: list = []
+    outcome: dict = {}
+    thread = threading.Thread(target=lambda: outcome.setdefault('rows', stream_replay(
+        result, port=0, rate=10.0, on_ready=ready.append)), daemon=True)
+    thread.start()
+    end = time.monotonic() + 20.0
+    while not ready and time.monotonic() < end:
+        time.sleep(0.02)
+    assert ready, 'the replay server did not start'
+    port = int(re.search(r'ws://localhost:(\d+)', ready[0]).group(1))
+    client = FoxgloveClient(port)
+    try:
+        assert client.info['capabilities'] == ['time']
+        client.subscribe(['/ddmr_twin/wheel_left/wrench', '/ddmr_twin/force_markers',
+                          '/tf_static', '/robot_description'])
+        client.start()
+        thread.join(30.0)
+        assert not thread.is_alive() and outcome['rows'] == t.size
+        assert client.closed.wait(5.0)              # the server stops with the stream
+    finally:
+        client.close()
+    stamps = [log.start_ns + int(round(v * 1e9)) for v in t]
+    # the timeline follows the bag: server time and log times are the bag's stamps
+    assert client.times == stamps
+    wrenches = client.messages['/ddmr_twin/wheel_left/wrench']
+    assert [time_ for time_, _ in wrenches] == stamps
+    decoded = _decode(wrenches, WrenchStamped)
+    assert [_ns(m.header.stamp) for m in decoded] == stamps
+    assert [m.wrench.force.x for m in decoded] == pytest.approx(
+        list(result.channels[:, 0]), rel=1e-12, nan_ok=True)
+    arrays = _decode(client.messages['/ddmr_twin/force_markers'], MarkerArray)
+    assert len(arrays) == t.size and arrays[0].markers[0].action == 3
+    drive = [m for m in arrays[-1].markers if m.ns == 'wheel_left' and m.id == fa.DRIVE][0]
+    assert drive.points[1].x == pytest.approx(result.channels[-1, 0] / 500.0)
+    assert len(client.messages['/tf_static']) == 1
+
+
+def test_replay_rate_only_with_foxglove(tmp_path, capsys):
+    from test_calibration_bag import write_bag
+    from ddmr_twin.calibration.cli import replay_main
+    bag, _ = write_bag(tmp_path, 'drive', n=20)
+    with pytest.raises(SystemExit) as exit_info:
+        replay_main([str(bag), '--robot', 'archie_junior', '--rate', '2'])
+    assert exit_info.value.code == 2
+    assert 'only with --foxglove' in capsys.readouterr().err

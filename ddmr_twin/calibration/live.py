@@ -70,12 +70,14 @@ def _rows(messages):
 
 def stream_replay(result, namespace: str = '', address: str = '127.0.0.1', port: int = 8765,
                   rate: float = 1.0, newtons_per_metre: float = 500.0, margin_warn: float = 0.2,
-                  on_ready=print, wait_for_client: bool = True, stop=None) -> int:
+                  on_ready=print, wait_for_client: bool = True, stop=None,
+                  linger: float = 1.0) -> int:
     """
     Serve ``result`` (a :class:`ReplayResult`) to Foxglove; return the rows streamed.
 
     ``on_ready(text)`` gets the line with the URL once the server listens; ``stop()``, when
-    given, ends the stream early when it returns True.
+    given, ends the stream early when it returns True. After the last row the server stays
+    up ``linger`` seconds, for the clients' queues to drain, then closes.
     """
     from ddmr_twin.calibration.replay import replay_messages, resolve_topic
     from ddmr_twin.ros.foxglove_server import FoxgloveStream, TransformTree
@@ -147,6 +149,7 @@ def stream_replay(result, namespace: str = '', address: str = '127.0.0.1', port:
                     arrows, text, frames, {'sec': sec, 'nanosec': nanosec}, lifetime,
                     geometry.shaft_diameter, delete_all=index == 0)), log_time=stamp)
             streamed += 1
+        time.sleep(linger)
         return streamed
     finally:
         stream.stop()

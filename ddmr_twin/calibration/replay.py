@@ -183,12 +183,13 @@ def replay_messages(result: ReplayResult, namespace: str = '', node: str = 'ddmr
     Yield (topic, type name, dict message, stamp ns) for every row, like the node publishes.
 
     Topics are those of ``ddmr_twin.ros.interface.TOPICS`` the node publishes in hardware
-    mode (no ground truth, no /diagnostics, no /tf), resolved under ``namespace``.
+    mode (no ground truth, /diagnostics, /tf, markers or robot description), resolved under
+    ``namespace``.
     """
     from ddmr_twin.ros.interface import TOPICS
 
     topics = [t for t in TOPICS if t.direction == 'pub' and not t.sim_only
-              and t.name not in ('/diagnostics', '/tf')]
+              and t.name not in ('/diagnostics', '/tf', '~/force_markers', 'robot_description')]
     from ddmr_twin.model.channels import channel_index
     setters = {t.name: [(f.path, channel_index(f.channel), f.sign) for f in t.fields
                         if f.channel] for t in topics}
