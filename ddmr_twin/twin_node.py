@@ -709,6 +709,9 @@ class TwinNode(LifecycleNode):
         measured = tracked.measured_force
         force = messages['~/drive_force_measured']
         force.vector.x, force.vector.y = measured
+        residual = messages.get('~/drive_force_residual')
+        if residual is not None:
+            residual.vector.x, residual.vector.y = tracked.residual or (math.nan, math.nan)
         mechanical = states.effort[0] * states.velocity[0] + states.effort[1] * states.velocity[1]
         # from the drive's motor currents: modelled in sim, measured on hardware
         electrical = sum(float(self.motor.power_from_current(states.current[side],

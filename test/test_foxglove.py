@@ -318,7 +318,8 @@ def test_markers_start_at_the_contact_points_and_match_the_forces(twin):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
     topics = ['/ddmr_twin/force_markers', '/tf_static', '/robot_description',
-              '/joint_states', '/ddmr_twin/wheel_left/wrench', '/ddmr_twin/wheel_right/wrench']
+              '/joint_states', '/ddmr_twin/wheel_left/wrench', '/ddmr_twin/wheel_right/wrench',
+              '/ddmr_twin/drive_force_measured', '/ddmr_twin/drive_force_residual']
     client = FoxgloveClient(twin.port)
     try:
         client.subscribe(topics)
@@ -348,6 +349,18 @@ def test_markers_start_at_the_contact_points_and_match_the_forces(twin):
         for side in ('left', 'right')}
     states = {_ns(m.header.stamp): m for m in _decode(client.messages['/joint_states'],
                                                       JointState)}
+    from geometry_msgs.msg import Vector3Stamped
+    measured, residual = ({_ns(m.header.stamp): m.vector for m in _decode(
+        client.messages[f'/ddmr_twin/drive_force_{name}'], Vector3Stamped)}
+        for name in ('measured', 'residual'))
+    evaluated = [s for s, r in residual.items() if math.isfinite(r.x) and s in measured
+                 and s in wrenches['left']]
+    assert len(evaluated) >= 10                     # moving: the residual is evaluated
+    for stamp in evaluated:
+        assert residual[stamp].x == pytest.approx(
+            measured[stamp].x - wrenches['left'][stamp].wrench.force.x, abs=1e-9)
+        assert residual[stamp].y == pytest.approx(
+            measured[stamp].y - wrenches['right'][stamp].wrench.force.x, abs=1e-9)
     identities = None
     checked = 0
     for array in arrays[1:]:

@@ -229,6 +229,9 @@ def replay_messages(result: ReplayResult, namespace: str = '', node: str = 'ddmr
             elif name == '~/drive_force_measured':
                 message['vector'] = {'x': float(result.measured_force[i, 0]),
                                      'y': float(result.measured_force[i, 1]), 'z': 0.0}
+            elif name == '~/drive_force_residual':
+                message['vector'] = {'x': float(result.residual[i, 0]),
+                                     'y': float(result.residual[i, 1]), 'z': 0.0}
             elif name == '~/power':
                 message['vector']['y'] = float(result.electrical_power[i])
                 message['vector']['z'] = float(result.mechanical_power[i])

@@ -153,6 +153,12 @@ TOPICS = (
               Field('vector.x', 'left wheel torque / r1', 'N', 'F1 (measured)'),
               Field('vector.y', 'right wheel torque / r1', 'N', 'F2 (measured)'),
           )),
+    Topic('~/drive_force_residual', VECTOR, 'pub', 'model residual: measured - inverse-model '
+          'drive force, means over the publish interval (what /diagnostics judges); NaN near '
+          'standstill, where it is not evaluated', (
+              Field('vector.x', 'left: F1 (measured) - F1 (model)', 'N', 'F1 residual'),
+              Field('vector.y', 'right: F2 (measured) - F2 (model)', 'N', 'F2 residual'),
+          )),
     Topic('~/power', VECTOR, 'pub', 'power', (
         channel_field('vector.x', 'drive_power', note='model'),
         Field('vector.y', 'electrical power of both motors (motor model, k_t I omega + I^2 R)',
