@@ -562,3 +562,76 @@ def test_replay_rate_only_with_foxglove(tmp_path, capsys):
         replay_main([str(bag), '--robot', 'archie_junior', '--rate', '2'])
     assert exit_info.value.code == 2
     assert 'only with --foxglove' in capsys.readouterr().err
+
+
+def _fields_of(type_name: str) -> dict:
+    """{type: {field: field type}} of a ros2msg schema (the one the server sends)."""
+    text = message_definition(type_name)
+    sections, current = {}, type_name
+    for line in text.splitlines():
+        if line.startswith('MSG: '):
+            current = line[5:].strip()
+            continue
+        line = line.split('#', 1)[0].strip()
+        if not line or line.startswith('===') or '=' in line.split()[-1] or \
+                len(line.split()) < 2 or '=' in line:
+            continue
+        kind, name = line.split()[:2]
+        sections.setdefault(current.replace('/msg/', '/'), {})[name] = kind
+    return sections
+
+
+def layout_errors(document: dict) -> list:
+    """Return what in a layout names a topic or a field that does not exist (empty: none)."""
+    from ddmr_twin.ros.foxglove_layout import resolved
+    topics = {resolved(t.name): t.type for t in TOPICS if t.direction == 'pub'}
+    topics['/tf_static'] = 'tf2_msgs/msg/TFMessage'
+    errors, paths = [], []
+    for panel in document['configById'].values():
+        paths += [p['value'] for p in panel.get('paths', ())]
+        paths += list(panel.get('topics', {}))
+        paths += [layer['topic'] for layer in panel.get('layers', {}).values()
+                  if 'topic' in layer]
+        paths += [panel['topicToRender']] if 'topicToRender' in panel else []
+    for path in paths:
+        topic = max((t for t in topics if path == t or path.startswith(t + '.')), key=len,
+                    default=None)
+        if topic is None:
+            errors.append(f'{path}: no such topic')
+            continue
+        type_name = topics[topic]
+        schema = _fields_of(type_name)
+        current = type_name.replace('/msg/', '/')
+        for segment in filter(None, path[len(topic) + 1:].split('.')):
+            fields = schema.get(current, {})
+            name = re.sub(r'\[.*\]$', '', segment)
+            if name not in fields:
+                errors.append(f'{path}: {current} has no field {name}')
+                break
+            kind = re.sub(r'\[.*\]$', '', fields[name])
+            package = current.split('/')[0]
+            current = kind if '/' in kind else f'{package}/{kind}'
+    return errors
+
+
+def test_the_shipped_layout_is_generated_and_names_only_what_exists():
+    from ddmr_twin.ros.foxglove_layout import layout, layout_text
+    shipped = (REPO / 'config' / 'foxglove_layout.json').read_text(encoding='utf-8')
+    assert shipped == layout_text(), ('config/foxglove_layout.json is not current: run '
+                                      'python -m ddmr_twin.ros.foxglove_layout --write')
+    document = json.loads(shipped)
+    assert layout_errors(document) == []
+    scene = document['configById']['3D!robot']
+    assert scene['followTf'] == 'base_link' and '/ddmr_twin/force_markers' in scene['topics']
+    # the check fails on a field or a topic that does not exist
+    broken = json.loads(shipped)
+    plot = broken['configById']['Plot!chassis']['paths']
+    plot[0]['value'] = '/ddmr_twin/chassis.vector.w'
+    plot[1]['value'] = '/ddmr_twin/chassis_load.vector.x'
+    assert layout_errors(broken) == [
+        '/ddmr_twin/chassis.vector.w: geometry_msgs/Vector3 has no field w',
+        '/ddmr_twin/chassis_load.vector.x: no such topic']
+    with pytest.raises(KeyError):
+        from ddmr_twin.ros.foxglove_layout import message_path
+        message_path('~/chassis', 'vector.w')
+    assert layout() == document
