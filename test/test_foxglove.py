@@ -635,3 +635,37 @@ def test_the_shipped_layout_is_generated_and_names_only_what_exists():
         from ddmr_twin.ros.foxglove_layout import message_path
         message_path('~/chassis', 'vector.w')
     assert layout() == document
+
+
+def test_marker_cdr_is_what_rmw_and_mcap_ros2_write():
+    import numpy as np
+    from mcap_ros2._dynamic import serialize_dynamic
+    from rclpy.serialization import serialize_message
+    from visualization_msgs.msg import MarkerArray
+    geometry = fa.MarkerGeometry.of_robot(load_robot('nico_bot'))
+    frames = ('robot1/wheel_left_contact', 'robot1/wheel_right_contact', 'kp_l', 'kp_r',
+              'robot1/base_link')
+    values = np.linspace(-500.0, 800.0, 64)
+    template, _ = fa.force_arrows(values, (0.0, 0.0), (0.0, 0.0), geometry, 1.0, 0.2)
+    encoder = fa.MarkerArrayEncoder(template, frames, 0.5, geometry.shaft_diameter)
+    name = 'visualization_msgs/msg/MarkerArray'
+    reference = serialize_dynamic(name, message_definition(name))[name]
+    for delete_all, heading in ((False, 0.4), (True, -2.0)):
+        values = values[::-1].copy()
+        arrows, text = fa.force_arrows(values, (heading, 0.1), (3.0, -40.0), geometry,
+                                       120.0, 0.2)
+        ours = encoder.encode(arrows, text, 1_700_000_001_250_000_000, delete_all)
+        as_dict = fa.marker_array_dict(arrows, text, frames, {'sec': 1_700_000_001,
+                                                              'nanosec': 250_000_000},
+                                       0.5, geometry.shaft_diameter, delete_all)
+        assert ours == reference(as_dict)
+        # rclpy reads it back to the same markers (its own bytes differ in padding only)
+        decoded = deserialize_message(ours, MarkerArray)
+        assert len(decoded.markers) == len(arrows) + 1 + delete_all
+        again = deserialize_message(serialize_message(decoded), MarkerArray)
+        assert again == decoded
+        arrow = decoded.markers[int(delete_all)]
+        assert (arrow.ns, arrow.id, arrow.header.frame_id) == (
+            'wheel_left', fa.DRIVE, 'robot1/wheel_left_contact')
+        assert arrow.points[1].x == pytest.approx(arrows[0].end[0])
+        assert decoded.markers[-1].text == text.text

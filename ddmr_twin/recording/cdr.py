@@ -81,6 +81,17 @@ class _Out:
         return b''.join(self.parts)
 
 
+CdrOut = _Out      # for the encoders of other modules (ddmr_twin.ros.force_arrows)
+
+
+def _serialized(message) -> bytes:
+    """A message the node publishes already serialised (``~/force_markers``)."""
+    if isinstance(message, (bytes, bytearray, memoryview)):
+        return bytes(message)
+    from rclpy.serialization import serialize_message
+    return serialize_message(message)
+
+
 def _vector3_stamped(message) -> bytes:
     out = _Out()
     out.header(message.header)
@@ -153,6 +164,7 @@ _ENCODERS = {
     'nav_msgs/msg/Odometry': _odometry,
     'sensor_msgs/msg/JointState': _joint_state,
     'std_msgs/msg/String': _string,
+    'visualization_msgs/msg/MarkerArray': _serialized,
 }
 
 

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import struct
 
 from ddmr_twin.model.channels import channel_index
 
@@ -215,6 +216,115 @@ def marker_lifetime(publish_rate: float) -> float:
     return max(0.5, 5.0 / publish_rate)
 
 
+_I3 = struct.Struct('<3i')
+_F4 = struct.Struct('<4f')
+_TIME = struct.Struct('<iI')
+_U32 = struct.Struct('<I')
+_POINTS = struct.Struct('<6d')
+
+
+def _marker_cdr(out, frame: str, stamp: tuple, namespace: str, ident: int, kind: int,
+                action: int, position: tuple, scale: tuple, colour: tuple, life: tuple,
+                points=(), text: str = '') -> tuple:
+    """
+    Write one visualization_msgs/Marker (no colors, texture, uv or mesh) as rmw does.
+
+    Return the offsets (from the start of the result) of its stamp, colour and points.
+    """
+    out.align(4)
+    at_stamp = out.size + 4
+    out.raw(_TIME.pack(*stamp))
+    out.string(frame)
+    out.string(namespace)
+    out.align(4)
+    out.raw(_I3.pack(ident, kind, action))
+    out.doubles((*position, 0.0, 0.0, 0.0, 1.0, *scale))
+    at_colour = out.size + 4
+    out.raw(_F4.pack(*colour))
+    out.raw(_TIME.pack(*life))
+    out.raw(b'\x01')                                   # frame_locked
+    out.align(4)
+    out.raw(_U32.pack(len(points)))
+    at_points = None
+    for point in points:
+        out.doubles(point)
+        at_points = at_points or out.size + 4 - 24
+    out.align(4)
+    out.raw(b'\x00\x00\x00\x00')                         # colors: none
+    out.string('')                                      # texture_resource
+    out.align(4)
+    out.raw(_TIME.pack(0, 0))                           # texture: header.stamp
+    out.string('')                                      # texture.header.frame_id
+    out.string('')                                      # texture.format
+    out.align(4)
+    out.raw(b'\x00\x00\x00\x00')                         # texture.data: empty
+    out.raw(b'\x00\x00\x00\x00')                         # uv_coordinates: none
+    out.string(text)
+    out.string('')                                      # mesh_resource
+    out.string('')                                      # mesh_file.filename
+    out.align(4)
+    out.raw(b'\x00\x00\x00\x00')                         # mesh_file.data
+    out.raw(b'\x00')                                   # mesh_use_embedded_materials
+    return at_stamp, at_colour, at_points
+
+
+class MarkerArrayEncoder:
+    """
+    CDR of the ``visualization_msgs/msg/MarkerArray`` of :func:`marker_array_dict`.
+
+    The node publishes these bytes (``Publisher.publish`` takes serialised messages): the
+    same bytes go to DDS, the recorder and the Foxglove server, and no message object is
+    filled at 50 Hz. The arrows' markers are laid out once (their offsets do not change:
+    the text, whose length does, comes last); each sample only writes the stamps, colours
+    and points into a copy. A test compares the bytes with mcap_ros2's encoder and rclpy.
+    """
+
+    def __init__(self, arrows, frames, lifetime: float, shaft: float) -> None:
+        from ddmr_twin.recording.cdr import CdrOut
+        self._out = CdrOut
+        self.frames = frames
+        self.shaft = shaft
+        self.life = (int(lifetime), int(round((lifetime % 1.0) * 1e9)))
+        self._layout = [(a.namespace, a.id, a.frame) for a in arrows]
+        self._templates = {flag: self._template(arrows, flag) for flag in (False, True)}
+
+    def _template(self, arrows, delete_all: bool) -> tuple:
+        out = self._out()
+        out.raw(_U32.pack(len(arrows) + 1 + int(delete_all)))
+        origin = (0.0, 0.0, 0.0)
+        stamps = []
+        if delete_all:
+            stamps.append(_marker_cdr(out, self.frames[BASE], (0, 0), '', 0, ARROW,
+                                      DELETEALL, origin, origin, (0.0, 0.0, 0.0, 0.0),
+                                      self.life)[0])
+        head = (self.shaft, 2.0 * self.shaft, 3.0 * self.shaft)
+        offsets = []
+        for arrow in arrows:
+            offsets.append(_marker_cdr(out, self.frames[arrow.frame], (0, 0), arrow.namespace,
+                                       arrow.id, ARROW, ADD, origin, head, arrow.colour,
+                                       self.life, (arrow.start, arrow.end)))
+        return out.result(), out.size, stamps, offsets
+
+    def encode(self, arrows, text: Text, stamp_ns: int, delete_all: bool = False) -> bytes:
+        """Return the CDR of one sample's arrows (in :func:`force_arrows` order) and text."""
+        template, size, stamps, offsets = self._templates[delete_all]
+        buffer = bytearray(template)
+        stamp = divmod(int(stamp_ns), 1_000_000_000)
+        for at in stamps:
+            _TIME.pack_into(buffer, at, *stamp)
+        for (at_stamp, at_colour, at_points), arrow in zip(offsets, arrows):
+            _TIME.pack_into(buffer, at_stamp, *stamp)
+            _F4.pack_into(buffer, at_colour, *arrow.colour)
+            _POINTS.pack_into(buffer, at_points, *arrow.start, *arrow.end)
+        out = self._out()
+        out.parts = [bytes(buffer)]
+        out.size = size
+        _marker_cdr(out, self.frames[BASE], stamp, text.namespace, text.id, TEXT_VIEW_FACING,
+                    ADD, text.position, (0.0, 0.0, 6.0 * self.shaft), WHITE, self.life,
+                    text=text.text)
+        return out.result()
+
+
 def marker_array_dict(arrows, text: Text, frames, stamp: dict, lifetime: float,
                       shaft: float, delete_all: bool = False) -> dict:
     """
@@ -258,4 +368,5 @@ def _marker_dict(namespace, ident, action, kind, frame, stamp, life, scale,
 
 
 __all__ = ['Arrow', 'BASE', 'drive_colour', 'force_arrows', 'marker_array_dict',
+           'MarkerArrayEncoder',
            'marker_lifetime', 'MarkerGeometry', 'Text']

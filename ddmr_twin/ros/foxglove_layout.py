@@ -68,7 +68,7 @@ def _plot(title: str, series) -> dict:
 
 
 def layout() -> dict:
-    """Return the layout (a Foxglove layout document)."""
+    """Build the layout: a Foxglove layout document (panels by id and their arrangement)."""
     markers, description = resolved('~/force_markers'), resolved('robot_description')
     for name in ('~/force_markers', 'robot_description', '/diagnostics'):
         assert _BY_NAME[name].direction == 'pub'
@@ -137,7 +137,7 @@ def layout() -> dict:
 
 
 def layout_text() -> str:
-    """The layout as the file holds it (2-space JSON, trailing newline)."""
+    """Return the layout as the file holds it (2-space JSON, trailing newline)."""
     return json.dumps(layout(), indent=2) + '\n'
 
 

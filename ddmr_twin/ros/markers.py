@@ -17,8 +17,9 @@
 ``~/force_markers`` (visualization_msgs/MarkerArray) and ``robot_description`` of the node.
 
 The geometry and colours are :func:`ddmr_twin.ros.force_arrows.force_arrows` (no ROS);
-this class keeps one MarkerArray, re-fills it every publish tick and hands it to
-:meth:`TwinNode.publish`. Marker ids are stable (namespace per wheel or caster, id per
+this class encodes each tick's arrows as MarkerArray CDR
+(:class:`ddmr_twin.ros.force_arrows.MarkerArrayEncoder`) and hands the bytes to
+:meth:`TwinNode.publish` (rclpy publishes serialised messages as they are). Marker ids are stable (namespace per wheel or caster, id per
 force), every marker is ``frame_locked`` with a lifetime of a few publish periods (stale
 arrows vanish when the node stops publishing), and the first array after activation or an
 odometry reset starts with a DELETEALL. ``robot_description`` (std_msgs/String, transient
@@ -29,12 +30,10 @@ names, published once at configure.
 
 from __future__ import annotations
 
-from builtin_interfaces.msg import Duration
 from ddmr_twin.ros import force_arrows as fa
 from ddmr_twin.ros.robot_description import DescriptionNames, urdf_from_robot
-from geometry_msgs.msg import Point
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import ColorRGBA, String
+from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 MARKERS_TOPIC = '~/force_markers'
@@ -53,10 +52,6 @@ def description_names(settings) -> DescriptionNames:
         (frames.caster_left_king_pin, frames.caster_right_king_pin), settings.base_frame_id)
 
 
-def _colour(rgba) -> ColorRGBA:
-    return ColorRGBA(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
-
-
 class ForceMarkers:
     """Publishes ``~/force_markers`` and ``robot_description`` for a configured TwinNode."""
 
@@ -73,70 +68,35 @@ class ForceMarkers:
             String, DESCRIPTION_TOPIC, DESCRIPTION_QOS, **publisher_options)
         node.publish(DESCRIPTION_TOPIC, String(data=self.urdf))
         lifetime = fa.marker_lifetime(settings.publish_rate)
-        life = Duration(sec=int(lifetime), nanosec=int(round((lifetime % 1.0) * 1e9)))
-        shaft = self.geometry.shaft_diameter
-        self._delete_all = Marker(action=Marker.DELETEALL)
-        self._delete_all.header.frame_id = frames.base
+        arrows, _ = fa.force_arrows([0.0] * 64, (0.0, 0.0), (0.0, 0.0), self.geometry, 1.0,
+                                    0.0)
+        self._encoder = fa.MarkerArrayEncoder(arrows, self.frame_ids, lifetime,
+                                              self.geometry.shaft_diameter)
         self._pending_delete = True
-        self._arrows = []
-        arrows, text = fa.force_arrows([0.0] * 64, (0.0, 0.0), (0.0, 0.0), self.geometry,
-                                       1.0, 0.0)
-        for arrow in arrows:
-            marker = Marker(ns=arrow.namespace, id=arrow.id, type=Marker.ARROW,
-                            action=Marker.ADD, lifetime=life, frame_locked=True)
-            marker.header.frame_id = self.frame_ids[arrow.frame]
-            marker.pose.orientation.w = 1.0
-            marker.scale.x, marker.scale.y, marker.scale.z = shaft, 2.0 * shaft, 3.0 * shaft
-            marker.points = [Point(), Point()]
-            self._arrows.append(marker)
-        self._text = Marker(ns=text.namespace, id=text.id, type=Marker.TEXT_VIEW_FACING,
-                            action=Marker.ADD, lifetime=life, frame_locked=True,
-                            color=_colour(fa.WHITE))
-        self._text.header.frame_id = frames.base
-        self._text.pose.orientation.w = 1.0
-        self._text.scale.z = 6.0 * shaft
-        self._colours: dict = {}
-        self._array = MarkerArray(markers=[*self._arrows, self._text])
 
     def reset(self) -> None:
         """Start the next array with a DELETEALL (activation, odometry reset)."""
         self._pending_delete = True
 
     def publish(self, stamp, values, caster_angles, wheel_torques) -> None:
-        """Fill the arrows of one model sample and publish them (the publishing thread)."""
-        visual = self.node.settings.visual
+        """Publish the arrows of one model sample (the publishing thread), as CDR bytes."""
+        settings = self.node.settings
+        visual = settings.visual
         if not visual.markers_enabled:
             return
         arrows, text = fa.force_arrows(values, caster_angles, wheel_torques, self.geometry,
                                        visual.newtons_per_metre,
-                                       self.node.settings.thresholds.traction_margin_warn)
-        colours = self._colours
-        for marker, arrow in zip(self._arrows, arrows):
-            marker.header.stamp = stamp
-            start, end = marker.points
-            start.x, start.y, start.z = arrow.start
-            end.x, end.y, end.z = arrow.end
-            colour = colours.get(arrow.colour)
-            if colour is None:
-                colour = colours[arrow.colour] = _colour(arrow.colour)
-            marker.color = colour
-        self._text.header.stamp = stamp
-        position = self._text.pose.position
-        position.x, position.y, position.z = text.position
-        self._text.text = text.text
-        if self._pending_delete:
-            self._pending_delete = False
-            self._delete_all.header.stamp = stamp
-            self._array.markers = [self._delete_all, *self._arrows, self._text]
-            self.node.publish(MARKERS_TOPIC, self._array)
-            self._array.markers = [*self._arrows, self._text]
-            return
-        self.node.publish(MARKERS_TOPIC, self._array)
+                                       settings.thresholds.traction_margin_warn)
+        delete_all, self._pending_delete = self._pending_delete, False
+        self.node.publish(MARKERS_TOPIC, self._encoder.encode(
+            arrows, text, stamp.sec * 1_000_000_000 + stamp.nanosec, delete_all))
 
     def clear(self, stamp) -> None:
         """Publish a DELETEALL alone (deactivation: the arrows go at once)."""
         if MARKERS_TOPIC not in self.node._topic_publishers:
             return
-        self._delete_all.header.stamp = stamp
-        self.node.publish(MARKERS_TOPIC, MarkerArray(markers=[self._delete_all]))
+        marker = Marker(action=Marker.DELETEALL)
+        marker.header.stamp = stamp
+        marker.header.frame_id = self.frame_ids[fa.BASE]
+        self.node.publish(MARKERS_TOPIC, MarkerArray(markers=[marker]))
         self._pending_delete = True
