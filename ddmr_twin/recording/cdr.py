@@ -85,7 +85,7 @@ CdrOut = _Out      # for the encoders of other modules (ddmr_twin.ros.force_arro
 
 
 def _serialized(message) -> bytes:
-    """A message the node publishes already serialised (``~/force_markers``)."""
+    """Return the CDR of a message the node may publish serialised (``~/force_markers``)."""
     if isinstance(message, (bytes, bytearray, memoryview)):
         return bytes(message)
     from rclpy.serialization import serialize_message

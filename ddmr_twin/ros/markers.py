@@ -19,10 +19,11 @@
 The geometry and colours are :func:`ddmr_twin.ros.force_arrows.force_arrows` (no ROS);
 this class encodes each tick's arrows as MarkerArray CDR
 (:class:`ddmr_twin.ros.force_arrows.MarkerArrayEncoder`) and hands the bytes to
-:meth:`TwinNode.publish` (rclpy publishes serialised messages as they are). Marker ids are stable (namespace per wheel or caster, id per
-force), every marker is ``frame_locked`` with a lifetime of a few publish periods (stale
-arrows vanish when the node stops publishing), and the first array after activation or an
-odometry reset starts with a DELETEALL. ``robot_description`` (std_msgs/String, transient
+:meth:`TwinNode.publish` (rclpy publishes serialised messages as they are). Marker ids
+are stable (namespace per wheel or caster, id per force), every marker is ``frame_locked``
+with a lifetime of a few publish periods (stale arrows vanish when the node stops
+publishing), and the first array after activation or an odometry reset starts with a
+DELETEALL. ``robot_description`` (std_msgs/String, transient
 local, depth 1: late subscribers get it) is the URDF of
 :func:`ddmr_twin.ros.robot_description.urdf_from_robot` with the node's joint and frame
 names, published once at configure.
