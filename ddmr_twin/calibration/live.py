@@ -132,7 +132,7 @@ def stream_replay(result, namespace: str = '', address: str = '127.0.0.1', port:
                 if type_name == 'nav_msgs/msg/Odometry':
                     pose = message['pose']['pose']
                     q = pose['orientation']
-                    tf_channel.log(TransformTree.odometry_message(
+                    tf_channel.log(tree.odometry_message(
                         stamp, 'odom', 'base_link', pose['position']['x'],
                         pose['position']['y'], 2.0 * math.atan2(q['z'], q['w'])),
                         log_time=stamp)

@@ -158,6 +158,42 @@ def tf_message(transforms) -> bytes:
     return out.result()
 
 
+class TfEncoder:
+    """
+    ``tf2_msgs/msg/TFMessage`` CDR for a fixed list of (frame_id, child_frame_id).
+
+    Laid out once (the offsets of each transform's stamp and pose do not change); each
+    message only writes the stamp and the poses into a copy (:func:`tf_message` for any).
+    """
+
+    _POSE = struct.Struct('<7d')
+
+    def __init__(self, frames) -> None:
+        out = _Out()
+        out.raw(_U32.pack(len(frames)))
+        self._offsets = []
+        for frame_id, child in frames:
+            out.align(4)
+            at_stamp = out.size + 4
+            out.raw(_TIME.pack(0, 0))
+            out.string(frame_id)
+            out.string(child)
+            out.align(8)
+            self._offsets.append((at_stamp, out.size + 4))
+            out.doubles((0.0,) * 7)
+        self._template = out.result()
+
+    def encode(self, stamp_ns: int, poses) -> bytes:
+        """``poses``: per transform (x, y, z, qx, qy, qz, qw), in the order of the frames."""
+        buffer = bytearray(self._template)
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        pack_time, pack_pose = _TIME.pack_into, self._POSE.pack_into
+        for (at_stamp, at_pose), pose in zip(self._offsets, poses):
+            pack_time(buffer, at_stamp, sec, nanosec)
+            pack_pose(buffer, at_pose, *pose)
+        return bytes(buffer)
+
+
 _ENCODERS = {
     'geometry_msgs/msg/Vector3Stamped': _vector3_stamped,
     'geometry_msgs/msg/WrenchStamped': _wrench_stamped,

@@ -41,7 +41,7 @@ import ipaddress
 import math
 
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
-from ddmr_twin.recording.cdr import serializer, tf_message
+from ddmr_twin.recording.cdr import serializer, tf_message, TfEncoder
 from ddmr_twin.recording.definitions import message_definition, TF_MESSAGE
 from ddmr_twin.ros.robot_description import joint_transform, urdf_joints
 
@@ -146,6 +146,9 @@ class TransformTree:
         self.moving = {j.name: j for j in joints if j.kind != 'fixed'}
         self._order = None              # (joint, index in joint_states) of the last names
         self._names = None
+        self._encoder = None
+        self._odometry_frames = None
+        self._odometry_encoder = None
 
     def static_message(self, stamp_ns: int) -> bytes:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -155,22 +158,35 @@ class TransformTree:
 
     def joint_message(self, stamp_ns: int, names, positions) -> bytes:
         """TF of the moving joints named in a joint_states message."""
-        if names is not self._names and list(names) != (self._names or []):
+        if self._names is None or list(names) != self._names:
             self._names = list(names)
-            self._order = [(self.moving[n], i) for i, n in enumerate(self._names)
-                           if n in self.moving]
-        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        p = self.prefix
-        return tf_message([(sec, nanosec, p + j.parent, p + j.child,
-                            *joint_transform(j, float(positions[i])))
-                           for j, i in self._order])
+            order = [(self.moving[n], i) for i, n in enumerate(self._names)
+                     if n in self.moving]
+            p = self.prefix
+            self._encoder = TfEncoder([(p + j.parent, p + j.child) for j, _ in order])
+            self._order = []
+            for joint, index in order:     # the unit axis, from joint_transform at pi
+                _, (ax, ay, az, _) = joint_transform(joint, math.pi)
+                self._order.append((index, joint.origin, ax, ay, az))
+        poses = []
+        sin, cos = math.sin, math.cos
+        for index, (x, y, z), ax, ay, az in self._order:
+            half = 0.5 * float(positions[index])
+            if half != half:        # NaN: the joint at its origin
+                half = 0.0
+            s = sin(half)
+            poses.append((x, y, z, ax * s, ay * s, az * s, cos(half)))
+        return self._encoder.encode(stamp_ns, poses)
 
-    @staticmethod
-    def odometry_message(stamp_ns: int, frame: str, child: str, x: float, y: float,
+    def odometry_message(self, stamp_ns: int, frame: str, child: str, x: float, y: float,
                          yaw: float) -> bytes:
-        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        return tf_message([(sec, nanosec, frame, child, (x, y, 0.0),
-                            (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)))])
+        """TF odom -> base_link of a pose (x, y [m], yaw [rad])."""
+        if self._odometry_frames != (frame, child):
+            self._odometry_frames = (frame, child)
+            self._odometry_encoder = TfEncoder([(frame, child)])
+        half = 0.5 * yaw
+        return self._odometry_encoder.encode(
+            stamp_ns, [(x, y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half))])
 
 
 def _type_name(message_class) -> str:
@@ -274,7 +290,7 @@ class FoxgloveBridge:
             if self._tf_channel.has_sinks():    # the socket's only TF source: always
                 pose = message.pose.pose
                 q = pose.orientation
-                self._tf_channel.log(TransformTree.odometry_message(
+                self._tf_channel.log(self._tree.odometry_message(
                     stamp_ns, message.header.frame_id, message.child_frame_id,
                     pose.position.x, pose.position.y, 2.0 * math.atan2(q.z, q.w)),
                     log_time=stamp_ns)
