@@ -319,7 +319,8 @@ def test_markers_start_at_the_contact_points_and_match_the_forces(twin):
     from std_msgs.msg import String
     topics = ['/ddmr_twin/force_markers', '/tf_static', '/robot_description',
               '/joint_states', '/ddmr_twin/wheel_left/wrench', '/ddmr_twin/wheel_right/wrench',
-              '/ddmr_twin/drive_force_measured', '/ddmr_twin/drive_force_residual']
+              '/ddmr_twin/drive_force_measured', '/ddmr_twin/drive_force_residual', '/tf',
+              '/odom']
     client = FoxgloveClient(twin.port)
     try:
         client.subscribe(topics)
@@ -349,6 +350,26 @@ def test_markers_start_at_the_contact_points_and_match_the_forces(twin):
         for side in ('left', 'right')}
     states = {_ns(m.header.stamp): m for m in _decode(client.messages['/joint_states'],
                                                       JointState)}
+    # /tf: odom -> base_link as odom says, each joint turned as joint_states says
+    odoms = {_ns(m.header.stamp): m for m in _decode(client.messages['/odom'], Odometry)}
+    turned = 0
+    for message in _decode_tf(client.messages['/tf']):
+        for t in message.transforms:
+            stamp = _ns(t.header.stamp)
+            r = t.transform.rotation
+            if t.child_frame_id == 'base_link' and stamp in odoms:
+                pose = odoms[stamp].pose.pose
+                assert (t.transform.translation.x, t.transform.translation.y) == \
+                    pytest.approx((pose.position.x, pose.position.y), abs=1e-12)
+                assert (r.z, r.w) == pytest.approx((pose.orientation.z, pose.orientation.w))
+            elif t.child_frame_id == 'caster_left_swivel_link' and stamp in states:
+                state = states[stamp]
+                angle = state.position[state.name.index('caster_left_swivel_joint')]
+                assert t.header.frame_id == 'caster_left_king_pin'
+                assert (r.x, r.y, r.z, r.w) == pytest.approx(
+                    (0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle)), abs=1e-12)
+                turned += 1
+    assert turned >= 20
     from geometry_msgs.msg import Vector3Stamped
     measured, residual = ({_ns(m.header.stamp): m.vector for m in _decode(
         client.messages[f'/ddmr_twin/drive_force_{name}'], Vector3Stamped)}
