@@ -69,7 +69,8 @@ def _client(port: int, reading: bool):
     json.loads(ws.recv(timeout=10))
     channels = []
     while not channels:
-        message = json.loads(ws.recv(timeout=10))
+        frame = ws.recv(timeout=10)
+        message = json.loads(frame) if isinstance(frame, str) else {'op': 'time'}
         if message['op'] == 'advertise':
             channels = message['channels']
     ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
@@ -145,7 +146,9 @@ def measure(name: str, duration: float) -> dict:
         cpu1, wall1 = cpu_seconds(process.pid), time.monotonic()
         threads1 = thread_seconds(process.pid)
         publish = (threads1.get('ddmr_twin_publi', 0.0) - threads0.get('ddmr_twin_publi', 0.0))
-        return {'cpu': (cpu1 - cpu0) / (wall1 - wall0), 'publish': publish / (wall1 - wall0),
+        span = wall1 - wall0
+        threads = {k: (v - threads0.get(k, 0.0)) / span for k, v in threads1.items()}
+        return {'cpu': (cpu1 - cpu0) / span, 'publish': publish / span, 'threads': threads,
                 'p99': list(windows), 'received': dict(counts)}
     finally:
         if ws is not None:
@@ -188,6 +191,17 @@ def main() -> int:
         print(f'{name:>10}: CPU {100 * s["cpu"]:5.1f} % of one core (publish thread '
               f'{100 * s["publish"]:4.1f} %), lateness p99 per window: median '
               f'{1e3 * s["p99_median"]:.3f} ms, worst {1e3 * s["p99_worst"]:.3f} ms{extra}')
+    def threads(name):
+        total: dict = {}
+        for run in results[name]:
+            for k, v in run['threads'].items():
+                total[k] = total.get(k, 0.0) + v / len(results[name])
+        return total
+    on, off = threads('foxglove'), threads('base')
+    deltas = sorted(((on.get(k, 0.0) - off.get(k, 0.0), k) for k in set(on) | set(off)),
+                    reverse=True)
+    print('foxglove + 1 client, threads that added most: ' + ', '.join(
+        f'{k} {100 * d:+.2f} %' for d, k in deltas[:5]))
     base = summary['base']
     added = summary['foxglove']['cpu'] - base['cpu']
     stalled = summary['stalled']['cpu'] - base['cpu']

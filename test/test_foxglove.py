@@ -79,7 +79,10 @@ class FoxgloveClient:
         self.info = json.loads(self.ws.recv(timeout=10.0))
         self.channels = {}
         while not self.channels:
-            message = json.loads(self.ws.recv(timeout=10.0))
+            frame = self.ws.recv(timeout=10.0)
+            if not isinstance(frame, str):      # the server time may come first
+                continue
+            message = json.loads(frame)
             if message['op'] == 'advertise':
                 self.channels = {c['topic']: c for c in message['channels']}
         self.by_id = {c['id']: c for c in self.channels.values()}
