@@ -38,7 +38,9 @@ oldest message for a slow client: the node's threads never wait for a socket.
 from __future__ import annotations
 
 import ipaddress
+import logging
 import math
+import time
 
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.recording.cdr import serializer, tf_message, TfEncoder
@@ -58,6 +60,43 @@ def is_loopback(address: str) -> bool:
         return False
 
 
+class _RateLimit(logging.Filter):
+    """Let one record of each kind through per ``period`` (a vanished client logs per send)."""
+
+    def __init__(self, period: float) -> None:
+        super().__init__()
+        self.period = period
+        self._last: dict = {}
+
+    def filter(self, record) -> bool:  # noqa: A003 - logging's name
+        key = (record.name, record.levelno, str(record.msg)[:24])
+        now = time.monotonic()
+        if now - self._last.get(key, -self.period) < self.period:
+            return False
+        self._last[key] = now
+        return True
+
+
+def _sdk_logging() -> None:
+    """
+    Route foxglove-sdk's log records (Rust, through Python logging) to stderr, rate-limited.
+
+    Only WARNING and above reach Python (the SDK skips the levels its logger does not
+    enable, without taking the GIL); a client that vanishes makes the SDK log an error for
+    every message it could not send: one line per kind and 10 s is kept.
+    """
+    logger = logging.getLogger('foxglove')
+    if getattr(logger, 'ddmr_twin_configured', False):
+        return
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter('[foxglove-sdk] %(levelname)s %(message)s'))
+    handler.addFilter(_RateLimit(10.0))
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)
+    logger.propagate = False
+    logger.ddmr_twin_configured = True
+
+
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -70,6 +109,7 @@ class FoxgloveStream:
         import foxglove
         from foxglove import Capability
         from foxglove.websocket import ServerListener
+        _sdk_logging()
         self._foxglove = foxglove
         self._latched: dict = {}            # channel id -> (channel, bytes, log time)
         self._clients: dict = {}            # client id -> subscriptions
