@@ -693,3 +693,27 @@ def test_marker_cdr_is_what_rmw_and_mcap_ros2_write():
             'wheel_left', fa.DRIVE, 'robot1/wheel_left_contact')
         assert arrow.points[1].x == pytest.approx(arrows[0].end[0])
         assert decoded.markers[-1].text == text.text
+
+
+def test_demo_refuses_a_bad_foxglove_port(capsys):
+    from ddmr_twin import demo
+    with pytest.raises(SystemExit) as exit_info:
+        demo.main(['--foxglove', '--foxglove-port', '70000'])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('error:') == 1 and '--foxglove-port' in err and 'Traceback' not in err
+
+
+def test_bad_foxglove_parameters_name_the_parameter():
+    from ddmr_twin.errors import ConfigError
+    from ddmr_twin.ros.parameters import PARAMETERS, settings_from_values
+    values = {spec.name: (math.nan if spec.default is None else spec.default)
+              for spec in PARAMETERS}
+    for name, value in (('foxglove.port', 70000), ('foxglove.port', 1.5),
+                        ('foxglove.address', ' '), ('markers.newtons_per_metre', 0.0),
+                        ('foxglove.enabled', 'yes')):
+        with pytest.raises(ConfigError, match=re.escape(name)):
+            settings_from_values({**values, name: value})
+    visual = settings_from_values(values).visual
+    assert (visual.foxglove_enabled, visual.foxglove_port, visual.foxglove_address,
+            visual.markers_enabled) == (False, 8765, '127.0.0.1', True)
