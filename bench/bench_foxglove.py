@@ -65,7 +65,7 @@ def _client(port: int, reading: bool):
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     sock.connect(('127.0.0.1', port))
     ws = connect(f'ws://127.0.0.1:{port}', sock=sock, subprotocols=['foxglove.sdk.v1'],
-                 max_queue=1 if not reading else 1024)
+                 max_queue=1 if not reading else 1024).__enter__()    # closed by measure()
     json.loads(ws.recv(timeout=10))
     channels = []
     while not channels:
@@ -191,6 +191,7 @@ def main() -> int:
         print(f'{name:>10}: CPU {100 * s["cpu"]:5.1f} % of one core (publish thread '
               f'{100 * s["publish"]:4.1f} %), lateness p99 per window: median '
               f'{1e3 * s["p99_median"]:.3f} ms, worst {1e3 * s["p99_worst"]:.3f} ms{extra}')
+
     def threads(name):
         total: dict = {}
         for run in results[name]:

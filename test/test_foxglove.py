@@ -74,8 +74,9 @@ class FoxgloveClient:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer)
         sock.settimeout(10.0)
         sock.connect(('127.0.0.1', port))
+        # entered here, closed by close(): the connection outlives this constructor
         self.ws = connect(f'ws://127.0.0.1:{port}', sock=sock, subprotocols=[SUBPROTOCOL],
-                          max_queue=max_queue, open_timeout=10.0)
+                          max_queue=max_queue, open_timeout=10.0).__enter__()
         self.info = json.loads(self.ws.recv(timeout=10.0))
         self.channels = {}
         while not self.channels:
