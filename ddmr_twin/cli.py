@@ -50,7 +50,10 @@ DELEGATED = {
     'calibrate': ('ddmr_twin.calibration.cli', 'calibrate_main',
                   'fit robot parameters to logged drives'),
     'urdf': ('ddmr_twin.ros.robot_description', 'urdf_command', 'URDF of a robot file'),
+    'compile': ('ddmr_twin.precompile', 'main', 'fill the compile cache (an install step)'),
 }
+# commands that say so on one line when numba compiles (the node logs it itself)
+NO_COMPILE_NOTICE = ('node', 'demo', 'compile')
 
 
 # sane bounds of the options, with the reason the user sees when one is exceeded
@@ -230,6 +233,15 @@ def _dispatch(argv: list) -> int:
         print(_usage())
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
+    if command in (LOCAL.keys() | DELEGATED.keys()) and command not in NO_COMPILE_NOTICE:
+        from ddmr_twin.model._jit import compile_notice
+        from ddmr_twin.precompile import NOTICE
+        with compile_notice(f'{command}: {NOTICE}'):
+            return _run(command, rest)
+    return _run(command, rest)
+
+
+def _run(command: str, rest: list) -> int:
     if command in LOCAL:
         return LOCAL[command][0](rest)
     if command in DELEGATED:

@@ -63,6 +63,7 @@ from ddmr_twin.drive.base import WheelStates
 from ddmr_twin.errors import ConfigError, DdmrError, ModelError
 from ddmr_twin.model import MotorModel
 from ddmr_twin.model.channels import channel_index
+from ddmr_twin.precompile import NodeKernels
 from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
@@ -352,6 +353,8 @@ class TwinNode(LifecycleNode):
                              if settings.publish_clock else 0.0}
         self.drive = create_drive(settings.mode, self.robot, **drive_options(settings),
                                   **clock_options)
+        # a cold compile cache: Python kernels now, compiled ones when a process has built them
+        self.kernels = NodeKernels.ensure(self.get_logger().info)
         self.drive.open()
         wheels = self.robot.drive_wheels
         self.wheel_radius = wheels.radius
