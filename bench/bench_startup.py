@@ -22,8 +22,9 @@ matched), then times ``~/change_state`` configure from the request to the respon
 
 * **cold**: an empty numba cache folder (a fresh install), and **warm**: the same folder
   again once the cache is full;
-* for this tree and for the baseline commit (``_baseline.BASELINE_COMMIT``, built in
-  ``.cache/bench``) in the same run, printed as ratios; the target is cold <= 2 s;
+* for this tree and for the baseline commit :data:`BASELINE` (the main branch before the
+  cold-start change: it compiled in ``configure``; built in ``.cache/bench``) in the same
+  run, interleaved, printed as ratios; the target is cold <= 2 s;
 * with ``--install-paths`` also this tree installed as the README's other paths install it:
   ``colcon build`` (the installed ``lib/ddmr_twin/twin_node``, what ``ros2 run`` starts)
   and ``pip install`` into a read-only folder (no cache beside the sources, no
@@ -55,6 +56,7 @@ REPO = _common.REPO
 NODE_ARGS = ['--ros-args', '--params-file', str(REPO / 'config' / 'archie_junior.yaml'),
              '-p', 'autostart:=false']
 READY_TEXT = 'compiled model ready'
+BASELINE = 'c6617235b199eb206c20931d5e918991baffea8b'     # compiled in configure (12-13 s)
 
 
 class NodeRun:
@@ -177,7 +179,7 @@ def tree_env(tree: Path, cache: Path) -> dict:
 
 def venv_rounds(manager: Manager, rounds: int, scratch: Path) -> dict:
     """Cold and warm configure of this tree and of the baseline, interleaved by round."""
-    baseline = _baseline.baseline_tree()
+    baseline = _baseline.baseline_tree(BASELINE)
     sides = {'current': REPO}
     if baseline is not None:
         sides['baseline'] = baseline
@@ -276,7 +278,7 @@ def main(argv=None) -> int:
           f'{current.get("ready", float("nan")):.1f} s after configure (medians)')
     if 'baseline' in summary:
         base = summary['baseline']
-        print(f'  baseline {_baseline.BASELINE_COMMIT[:7]}: configure cold {base["cold"]:.2f} '
+        print(f'  baseline {BASELINE[:7]}: configure cold {base["cold"]:.2f} '
               f's, warm {base["warm"]:.2f} s')
         print(f'  ratio this / baseline: cold {summary["ratio_cold"]:.3f}, warm '
               f'{summary["ratio_warm"]:.3f}')

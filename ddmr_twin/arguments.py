@@ -248,6 +248,33 @@ def output_file(suffixes: Iterable[str] | None = None) -> Callable[[str], Path]:
     return parse
 
 
+_CREATED: list = []     # output folders this command made: removed again if it fails
+
+
+def will_create(path: Path) -> None:
+    """
+    Note that this command is about to create folder ``path`` (and its missing parents).
+
+    If the command then fails (:func:`run_guarded` returns non-zero), the outermost folder
+    it created is removed again, with what the command wrote into it: a failed command
+    leaves no empty or half-written output behind. Folders that existed are never touched.
+    """
+    path = Path(path).absolute()
+    outermost = None
+    for folder in (path, *path.parents):
+        if folder.exists():
+            break
+        outermost = folder
+    if outermost is not None:
+        _CREATED.append(outermost)
+
+
+def _remove_created() -> None:
+    import shutil
+    while _CREATED:
+        shutil.rmtree(_CREATED.pop(), ignore_errors=True)
+
+
 def output_directory(text: str) -> Path:
     """
     Type: a results folder; created (with missing parents) if needed, before any work starts.
@@ -261,6 +288,7 @@ def output_directory(text: str) -> Path:
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f'{text}: is a file, expected a folder')
     try:
+        will_create(path)
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise argparse.ArgumentTypeError(
@@ -337,8 +365,28 @@ def run_guarded(function: Callable[[list], int | None], argv: Sequence[str], *,
     ``error: ...``, status 2 (1 for an OSError that is not about a path). ``KeyboardInterrupt``:
     ``interrupted``, status 130. ``BrokenPipeError`` (``... | head -1``): silent, status
     141 as a process killed by SIGPIPE. ``SystemExit`` from argparse: its status. With
-    ``debug`` the traceback of an error is printed as well.
+    ``debug`` the traceback of an error is printed as well. Output folders the command
+    created (:func:`will_create`) are removed again when it does not succeed.
     """
+    _CREATED.clear()
+    try:
+        return _guarded(function, argv, debug)
+    finally:
+        _CREATED.clear()
+
+
+def _guarded(function, argv, debug: bool) -> int:
+    try:
+        status = _run_guarded(function, argv, debug)
+    except BaseException:
+        _remove_created()
+        raise
+    if status not in (0, 141):          # 141: a closed pipe after a complete result
+        _remove_created()
+    return status
+
+
+def _run_guarded(function, argv, debug: bool) -> int:
     from ddmr_twin.errors import DdmrError
     try:
         yaml_error = __import__('yaml').YAMLError

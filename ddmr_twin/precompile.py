@@ -179,7 +179,7 @@ class NodeKernels:
         if numba.config.CACHE_DIR:
             env['NUMBA_CACHE_DIR'] = numba.config.CACHE_DIR
         self.process = subprocess.Popen(
-            [sys.executable, '-m', 'ddmr_twin.precompile', '--node', '--parent',
+            [sys.executable, '-m', 'ddmr_twin.precompile', '--node', '--nice', '--parent',
              str(os.getpid())], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE, text=True)
         self.log(f'numba: the compiled model is not in the cache (first start after an '
@@ -261,9 +261,11 @@ def main(argv: list | None = None) -> int:
                     "numba's cache (an install's set-up step; later starts load them).")
     parser.add_argument('--node', action='store_true', help="only the node's kernels")
     parser.add_argument('--parent', type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument('--nice', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.parent:
         _exit_with_parent(args.parent)
+    if args.nice:
         try:
             os.nice(10)                 # the node's physics thread comes first
         except OSError:

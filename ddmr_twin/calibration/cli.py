@@ -149,7 +149,9 @@ def replay_main(argv: Sequence[str]) -> int:
     result = replay(log, robot, math.radians(args.heading_deg))
     summary = result.summary()
     if out_dir is not None:
+        from ddmr_twin.arguments import will_create
         from ddmr_twin.recording import BagWriter
+        will_create(out_dir)            # removed again if the command fails
         namespace = log.topic.rsplit('/joint_states', 1)[0] if log.topic.endswith(
             '/joint_states') else ''
         writer = BagWriter(out_dir.parent, out_dir.name, metadata={
