@@ -37,13 +37,17 @@ export MPLCONFIGDIR ?= $(CACHE_DIR)/matplotlib
 
 DEPS_STAMP := $(VENV_DIR)/.ddmr_twin-deps.stamp
 PKG_STAMP := $(VENV_DIR)/.ddmr_twin-pkg.stamp
+COMPILE_STAMP := $(NUMBA_CACHE_DIR)/.ddmr_twin-compiled.stamp
+# the sources of the compiled kernels (numba keys its cache by their content)
+KERNEL_SOURCES := $(wildcard ddmr_twin/model/*.py) ddmr_twin/drive/sim.py \
+  ddmr_twin/control/wheel_controller.py ddmr_twin/precompile.py
 
 .PHONY: help venv cache-dirs demo test bench colcon-test clean-venv
 
 help:
 	@sed -n '3,9p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
-venv: $(PKG_STAMP)
+venv: $(COMPILE_STAMP)
 
 # Third-party packages: redone when a requirements file changes.
 $(DEPS_STAMP): requirements.txt requirements-noros.txt
@@ -67,21 +71,29 @@ $(PKG_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml resource/ddmr_twin Ma
 	ln -sfn $(CURDIR)/launch $(SHARE_DIR)/launch
 	touch $@
 
+# The install's set-up step: compile the model kernels into the cache the targets use
+# (NUMBA_CACHE_DIR), so that no test, demo or benchmark waits for numba; redone when a
+# kernel source changes.
+$(COMPILE_STAMP): $(PKG_STAMP) $(KERNEL_SOURCES)
+	mkdir -p $(NUMBA_CACHE_DIR)
+	$(VENV_PY) -m ddmr_twin compile
+	touch $@
+
 cache-dirs:
 	@mkdir -p $(NUMBA_CACHE_DIR) $(ROS_LOG_DIR) $(MPLCONFIGDIR)
 
 # The main job. The lead finalizes the command; DEMO_ARGS passes extra arguments.
-demo: $(PKG_STAMP) | cache-dirs
+demo: $(COMPILE_STAMP) | cache-dirs
 	$(VENV_PY) -m ddmr_twin demo $(DEMO_ARGS)
 
 # The tests run in a private network namespace with only loopback (tools/in-private-netns,
 # as root): python-can's udp_multicast bus and DDS discovery cannot leave the machine.
 NETNS := $(CURDIR)/tools/in-private-netns
 
-test: $(PKG_STAMP) | cache-dirs
+test: $(COMPILE_STAMP) | cache-dirs
 	$(NETNS) $(VENV_PY) -m pytest -q test/ $(PYTEST_ARGS)
 
-bench: $(PKG_STAMP) | cache-dirs
+bench: $(COMPILE_STAMP) | cache-dirs
 	shopt -s nullglob; scripts=(bench/bench_*.py); \
 	if [ $${#scripts[@]} -eq 0 ]; then echo 'no bench/bench_*.py scripts'; fi; \
 	for script in "$${scripts[@]}"; do \
@@ -93,7 +105,7 @@ bench: $(PKG_STAMP) | cache-dirs
 # is symlinked into <ws>/src, built (plain install, no --symlink-install) and tested with
 # colcon's pytest step. colcon sources the package's install hooks for the tests, which put
 # <ws>/install/ddmr_twin first on AMENT_PREFIX_PATH and PYTHONPATH.
-colcon-test: $(PKG_STAMP) | cache-dirs
+colcon-test: $(COMPILE_STAMP) | cache-dirs
 	ws='$(COLCON_WS)'; \
 	if [ -z "$$ws" ]; then ws=$$(mktemp -d -t ddmr_twin_ws.XXXXXX); trap 'rm -rf "$$ws"' EXIT; fi; \
 	mkdir -p "$$ws/src"; \
@@ -103,6 +115,8 @@ colcon-test: $(PKG_STAMP) | cache-dirs
 	cd "$$ws"; \
 	export PATH='$(VENV_BIN)':"$$PATH" VIRTUAL_ENV='$(VENV_DIR)'; \
 	colcon build --base-paths src --event-handlers console_cohesion+; \
+	site=$$(echo "$$ws"/install/ddmr_twin/lib/python3*/site-packages); \
+	PYTHONPATH="$$site$${PYTHONPATH:+:$$PYTHONPATH}" '$(VENV_PY)' -m ddmr_twin compile; \
 	rc=0; \
 	'$(NETNS)' colcon test --base-paths src --return-code-on-test-failure \
 	  --event-handlers console_direct+ || rc=$$?; \

@@ -20,16 +20,27 @@ Benchmark of the dynamics model (issue: package foundation and model).
    with numba disabled, run in a subprocess of this benchmark and timed per step).
 2. Batched forward runs of >= 100 variants: vehicle-steps per second on one core
    (target >= 1e6).
+3. Both against a baseline measured in the same run: the kernels of a pinned commit
+   (``_baseline.BASELINE_COMMIT``, 399bb02, before the numba compile-time change), built in
+   ``.cache/bench``. The two versions run in worker processes of their own, alternately,
+   pair by pair, in both orders; each pair is a fresh pair of processes (one process's JIT
+   code placement can be a few percent faster or slower than the next one's). Figures are
+   CPU time of the measuring thread; printed are the medians and the median of the
+   per-pair ratios (this tree / baseline, < 1: faster): the forward run of
+   ``simulate --robot archie_junior --wheel-torques=300,300`` and a 128-variant batch.
 
-Usage: python bench/bench_model.py [--json]
+Usage: python bench/bench_model.py [--json] [--rounds N] [--no-baseline]
 """
 
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
+
+import _baseline
 
 DURATION = 160.0
 PLAIN_DURATION = 1.0        # the plain-Python loop is timed on this much simulated time
@@ -87,9 +98,51 @@ def time_batch(n_variants=128, duration=20.0):
     return elapsed, steps
 
 
+AB_FORWARD = ('forward', [400.0])          # simulated seconds of one forward run
+AB_BATCH = ('batch', [128, 4.0])            # variants, simulated seconds
+
+
+def same_run_baseline(rounds: int) -> dict | None:
+    """Forward and batch CPU time of this tree and of the baseline, pair by pair."""
+    tree = _baseline.baseline_tree()
+    if tree is None:
+        return None
+    values = {name: {'current': [], 'baseline': []} for name in ('forward', 'batch')}
+    for index in range(rounds):
+        sides = [('current', _baseline.REPO), ('baseline', tree)]
+        if index % 2:
+            sides.reverse()
+        for side, root in sides:
+            worker = _baseline.Worker(root, '_probe_model')
+            try:
+                worker.call('forward', 0.01)
+                worker.call('batch', 2, 0.01)
+                for name, args in (AB_FORWARD, AB_BATCH):
+                    values[name][side].append(worker.call(name, *args)['cpu_s'])
+            finally:
+                worker.close()
+    figures = {}
+    for name, sides in values.items():
+        ratios = [c / b for c, b in zip(sides['current'], sides['baseline'])]
+        figures[name] = {'median_cpu_s_current': statistics.median(sides['current']),
+                         'median_cpu_s_baseline': statistics.median(sides['baseline']),
+                         'median_ratio': statistics.median(ratios),
+                         'ratios': ratios, 'rounds': rounds}
+    steps = AB_BATCH[1][0] * int(round(AB_BATCH[1][1] / 1e-3))
+    figures['batch']['vehicle_steps_per_s_current'] = \
+        steps / figures['batch']['median_cpu_s_current']
+    figures['batch']['vehicle_steps_per_s_baseline'] = \
+        steps / figures['batch']['median_cpu_s_baseline']
+    return figures
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--json', action='store_true', help='print the figures as JSON')
+    parser.add_argument('--rounds', type=int, default=7,
+                        help='pairs of the same-run A/B against the baseline (7)')
+    parser.add_argument('--no-baseline', action='store_true',
+                        help='skip the A/B against the baseline commit')
     args = parser.parse_args(argv)
     from ddmr_twin.model._jit import HAVE_NUMBA
     forward_s, result = time_forward(DURATION)
@@ -109,6 +162,10 @@ def main(argv=None):
         'batch_vehicle_steps_per_s_one_core': batch_steps / batch_s,
         'final_x_m': float(result.states.x[-1]),
     }
+    ab = None if args.no_baseline else same_run_baseline(args.rounds)
+    if ab is not None:
+        figures['baseline_commit'] = _baseline.BASELINE_COMMIT
+        figures['same_run_baseline'] = ab
     if args.json:
         print(json.dumps(figures, indent=2))
         return 0
@@ -120,6 +177,17 @@ def main(argv=None):
     print(f'  speed-up:             {figures["speedup_vs_plain_python"]:8.0f}x')
     print(f'  batch, 128 variants:  {figures["batch_vehicle_steps_per_s_one_core"] / 1e6:8.2f} '
           'M vehicle-steps/s on one core (target >= 1)')
+    if ab is not None:
+        forward, batch = ab['forward'], ab['batch']
+        print(f'  against {_baseline.BASELINE_COMMIT[:7]} in the same run ({args.rounds} '
+              'interleaved pairs of fresh processes, CPU time, medians; ratio < 1: faster):')
+        print(f'    forward {AB_FORWARD[1][0]:g} s, 300/300 N m: '
+              f'{forward["median_cpu_s_current"]:.3f} s vs '
+              f'{forward["median_cpu_s_baseline"]:.3f} s, ratio {forward["median_ratio"]:.3f}')
+        print(f'    batch {AB_BATCH[1][0]} x {AB_BATCH[1][1]:g} s: '
+              f'{batch["vehicle_steps_per_s_current"] / 1e6:.2f} vs '
+              f'{batch["vehicle_steps_per_s_baseline"] / 1e6:.2f} M vehicle-steps/s, '
+              f'ratio {batch["median_ratio"]:.3f} (CPU time)')
     return 0
 
 
