@@ -35,18 +35,18 @@ import sys
 import tempfile
 
 REPO = Path(__file__).resolve().parents[1]
-BASELINE_COMMIT = '399bb0256bf0b0bdf05508444e725dd770488f2c'     # the commit before the numba compile-time change (418a4ed)
+# the commit before the numba compile-time change (418a4ed)
+BASELINE_COMMIT = '399bb0256bf0b0bdf05508444e725dd770488f2c'
 
-_WORKER_LOOP = r'''
-import importlib, json, sys
-sys.path.insert(0, sys.argv[1])         # the probe module's folder
-probe = importlib.import_module(sys.argv[2])
-for line in sys.stdin:
-    name, args = json.loads(line)
-    result = getattr(probe, name)(*args)
-    sys.stdout.write(json.dumps(result) + '\n')
-    sys.stdout.flush()
-'''
+_WORKER_LOOP = (
+    'import importlib, json, sys\n'
+    'sys.path.insert(0, sys.argv[1])\n'            # the probe module's folder
+    'probe = importlib.import_module(sys.argv[2])\n'
+    'for line in sys.stdin:\n'
+    '    name, args = json.loads(line)\n'
+    '    result = getattr(probe, name)(*args)\n'
+    "    sys.stdout.write(json.dumps(result) + '\\n')\n"
+    '    sys.stdout.flush()\n')
 
 
 def baseline_tree(commit: str = BASELINE_COMMIT) -> Path | None:

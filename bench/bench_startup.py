@@ -49,8 +49,8 @@ import tempfile
 import threading
 import time
 
-import _common  # noqa: F401 - the ROS environment of the run
 import _baseline
+import _common  # noqa: F401 - the ROS environment of the run
 
 REPO = _common.REPO
 NODE_ARGS = ['--ros-args', '--params-file', str(REPO / 'config' / 'archie_junior.yaml'),
@@ -206,7 +206,7 @@ def venv_rounds(manager: Manager, rounds: int, scratch: Path) -> dict:
 
 
 def install_paths(manager: Manager, scratch: Path) -> dict:
-    """This tree via colcon build and via pip into a read-only folder: cold and warm."""
+    """Measure this tree via colcon build and via pip into a read-only folder, cold and warm."""
     results = {}
     venv_bin = Path(sys.executable).parent
     # colcon build (a copy install, as on a robot), then the installed executable
@@ -229,8 +229,11 @@ def install_paths(manager: Manager, scratch: Path) -> dict:
     results['colcon'] = {'cold': cold, 'warm': warm}
     # pip install into a folder that is then made read-only; a fresh, writable home
     target = scratch / 'site'
+    source = scratch / 'source'         # a copy: pip's build folder stays out of the tree
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(
+        '.git', '.venv', '.cache', 'build', 'install', 'log', '__pycache__', '*.egg-info'))
     subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--target',
-                    str(target), str(REPO)], check=True, stdout=subprocess.DEVNULL,
+                    str(target), str(source)], check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL, env=dict(os.environ, PIP_NO_WARN_CONFLICTS='1'))
     home = scratch / 'home'
     home.mkdir()

@@ -70,7 +70,7 @@ def _compiled_functions(value) -> list:
 
 
 def node_functions() -> list:
-    """The compiled functions the node calls from Python (the node's cold-start check)."""
+    """Return the compiled functions the node calls from Python (its cold-start check)."""
     from ddmr_twin.model import kernels as k
     sim = importlib.import_module('ddmr_twin.drive.sim')
     wheel = importlib.import_module('ddmr_twin.control.wheel_controller')

@@ -128,7 +128,7 @@ _twins: dict = {}          # id(compiled function) -> twin
 
 
 def _twin_namespace(module_name: str) -> types.ModuleType:
-    """A copy of module ``module_name`` whose compiled functions are plain-Python twins."""
+    """Return a copy of module ``module_name`` whose compiled functions are Python twins."""
     twin = _twin_modules.get(module_name)
     if twin is not None:
         return twin
