@@ -130,6 +130,7 @@ def compile_all(node_only: bool = False) -> bool:
 
 
 class _Discard:
+
     def write(self, text: str) -> None:
         pass
 

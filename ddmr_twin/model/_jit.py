@@ -217,6 +217,7 @@ class compile_notice:  # noqa: N801 - used like a function
             notice = self
 
             class _Listener(event.Listener):
+
                 def on_start(self, event_):
                     notice._started()
 

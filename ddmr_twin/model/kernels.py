@@ -330,9 +330,7 @@ def forward_sample(x, torque_left, torque_right, p, out, angles):
     The wheel-inertia terms of F3, F4 move to the mass matrix. The normal loads depend on
     the accelerations (3.64)/(3.68); the loop is resolved by ``p[P_LOAD_PASSES]`` fixed-point
     passes starting from zero accelerations (docs/MODEL.md). Writes every channel of ``out``
-    and returns (v3dot, wdot, geometry); without ``angles`` (the inner stages of Heun and
-    RK4, whose ``out`` is scratch) neither the caster directions nor the channels of
-    :func:`finish_sample` other than the power.
+    and returns (v3dot, wdot, geometry).
     """
     m = p[P_MASS]
     d1 = p[P_D1]
@@ -364,11 +362,7 @@ def forward_sample(x, torque_left, torque_right, p, out, angles):
         wdot = (m11 * b2 - m12 * b1) / det
     out[C_F1] = f1
     out[C_F2] = f2
-    if angles:
-        finish_sample(v3, w, v3dot, wdot, p, out)
-    else:
-        # an inner stage: of the derived channels only the drive power (3.79) feeds xdot
-        out[C_POWER] = f1 * (v3 - l2 * w) + f2 * (v3 + l2 * w)
+    finish_sample(v3, w, v3dot, wdot, p, out)
     return v3dot, wdot, geo
 
 
@@ -407,8 +401,8 @@ def forward_rhs(x, torque_left, torque_right, p, out, xdot, angles):
     """
     Evaluate the forward model ``xdot = f(x, u, p)`` (time-invariant); fill ``out`` too.
 
-    Without ``angles`` ``out`` holds only what ``xdot`` needs, not a sample: no caster
-    directions theta_7..theta_10, no F3..F6, F17, F18 or margins (RK4's inner stages).
+    Without ``angles`` the caster directions theta_7..theta_10 of ``out`` are not updated
+    (RK4's inner stages need no sample).
     """
     v3dot, wdot, geo = forward_sample(x, torque_left, torque_right, p, out, angles)
     s1, c1 = geo[0], geo[1]
