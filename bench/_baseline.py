@@ -74,6 +74,18 @@ def baseline_tree(commit: str = BASELINE_COMMIT) -> Path | None:
     return target
 
 
+def seeded_env(side: str, seed: str = '0') -> dict:
+    """
+    Return this process's environment with a numba cache for ``side`` and a fixed hash seed.
+
+    numba's machine code depends on the hash seed of the compiling process (up to 1.5x in
+    speed for the same source), so both sides of an A/B compile under the same seed, the one
+    ``python -m ddmr_twin compile`` uses, each into ``.cache/bench/numba-<side>-<seed>``.
+    """
+    return dict(os.environ, PYTHONHASHSEED=seed,
+                NUMBA_CACHE_DIR=str(REPO / '.cache' / 'bench' / f'numba-{side}-{seed}'))
+
+
 class Worker:
     """A Python process with ``tree`` first on sys.path, running ``probe`` functions."""
 

@@ -28,6 +28,8 @@ Benchmark of the dynamics model (issue: package foundation and model).
    CPU time of the measuring thread; printed are the medians and the median of the
    per-pair ratios (this tree / baseline, < 1: faster): the forward run of
    ``simulate --robot archie_junior --wheel-torques=300,300`` and a 128-variant batch.
+   Both sides compile into caches of their own under ``PYTHONHASHSEED=0``, as the install
+   step does (``python -m ddmr_twin compile``; numba's code depends on the hash seed).
 
 Usage: python bench/bench_model.py [--json] [--rounds N] [--no-baseline]
 """
@@ -113,7 +115,7 @@ def same_run_baseline(rounds: int) -> dict | None:
         if index % 2:
             sides.reverse()
         for side, root in sides:
-            worker = _baseline.Worker(root, '_probe_model')
+            worker = _baseline.Worker(root, '_probe_model', env=_baseline.seeded_env(side))
             try:
                 worker.call('forward', 0.01)
                 worker.call('batch', 2, 0.01)

@@ -36,6 +36,10 @@ out of the user's path:
   folder (:data:`~ddmr_twin.model._jit.FALLBACK_CACHE`): the node still starts at once and
   swaps when its compiler is done, and the next start after a reboot compiles again in the
   background.
+
+Both compile with a fixed ``PYTHONHASHSEED`` (:data:`COMPILE_HASH_SEED`): numba's
+machine code for the same source differs with the hash seed of the compiling process, by up
+to 1.5x in speed.
 """
 
 from __future__ import annotations
@@ -57,6 +61,12 @@ NODE_ENTRY_POINTS = (
     ('ddmr_twin.model.inverse', 'k'),
     ('ddmr_twin.control.wheel_controller', 'pi_step'),
 )
+# numba's output depends on Python's string hashing (the order of sets in its passes): the
+# same kernels compiled in two processes ran 0.26 or 0.41 s for the same forward run, and a
+# seed gives the same code every time (seed 0: the fast one, on x86-64 with numba 0.68).
+# The compile step and the node's compiler run with this seed, so an install gets the
+# same, measured code instead of a draw.
+COMPILE_HASH_SEED = '0'
 NOTICE = 'compiling the model with numba (once per install and model version; up to about ' \
     '30 s)'
 
@@ -175,7 +185,7 @@ class NodeKernels:
             self.ready.set()
             return
         self._use_python()
-        env = dict(os.environ)
+        env = dict(os.environ, PYTHONHASHSEED=COMPILE_HASH_SEED)
         import numba
         if numba.config.CACHE_DIR:
             env['NUMBA_CACHE_DIR'] = numba.config.CACHE_DIR
@@ -264,6 +274,12 @@ def main(argv: list | None = None) -> int:
     parser.add_argument('--parent', type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument('--nice', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if os.environ.get('PYTHONHASHSEED') != COMPILE_HASH_SEED:
+        # the seed takes effect at interpreter start: run this command again under it
+        sys.stdout.flush()
+        env = dict(os.environ, PYTHONHASHSEED=COMPILE_HASH_SEED)
+        os.execve(sys.executable, [sys.executable, '-m', 'ddmr_twin.precompile',
+                                   *(sys.argv[1:] if argv is None else argv)], env)
     if args.parent:
         _exit_with_parent(args.parent)
     if args.nice:
