@@ -266,12 +266,14 @@ def _exit_with_parent(parent: int) -> None:
 
 def main(argv: list | None = None) -> int:
     """``python -m ddmr_twin compile``: fill the compile cache; one line says what it did."""
-    parser = argparse.ArgumentParser(
+    from ddmr_twin.arguments import ArgumentParser, integer
+    parser = ArgumentParser(
         prog='python -m ddmr_twin compile',
         description='Compile the model kernels that the node and the commands use into '
                     "numba's cache (an install's set-up step; later starts load them).")
     parser.add_argument('--node', action='store_true', help="only the node's kernels")
-    parser.add_argument('--parent', type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument('--parent', type=integer(at_least=1, at_most=2 ** 31 - 1), default=0,
+                        help=argparse.SUPPRESS)
     parser.add_argument('--nice', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if os.environ.get('PYTHONHASHSEED') != COMPILE_HASH_SEED:
