@@ -71,14 +71,6 @@ NOTICE = 'compiling the model with numba (once per install and model version; up
     '30 s)'
 
 
-def _compiled_functions(value) -> list:
-    from ddmr_twin.model._jit import is_compiled
-    if is_compiled(value):
-        return [value]
-    return [v for v in vars(value).values() if is_compiled(v)] if hasattr(value, '__dict__') \
-        else []
-
-
 def node_functions() -> list:
     """Return the compiled functions the node calls from Python (its cold-start check)."""
     from ddmr_twin.model import kernels as k
@@ -131,8 +123,7 @@ def warm_offline() -> None:
 def compile_all(node_only: bool = False) -> bool:
     """Compile (or load) what the node, and unless ``node_only`` the commands, call."""
     from ddmr_twin.model._jit import compile_notice
-    with compile_notice('') as watch:
-        watch.stream = _Discard()
+    with compile_notice('', stream=_Discard()) as watch:
         warm_node()
         if not node_only:
             warm_offline()

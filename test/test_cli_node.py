@@ -100,7 +100,7 @@ def test_compile_notice_when_startup_is_slow(monkeypatch, capfd):
         raise KeyboardInterrupt     # as a Ctrl-C during the start
     assert entry.run_node(slow_factory, ['twin_node']) == 0
     err = capfd.readouterr().err
-    assert 'numba is compiling the model' in err and 'Traceback' not in err
+    assert 'still configuring after 2 s' in err and 'Traceback' not in err
 
 
 @pytest.mark.parametrize('args, words', [

@@ -46,7 +46,7 @@ from typing import Callable, Iterable
 
 from ddmr_twin.control.periodic import name_os_thread
 
-COMPILE_NOTICE_DELAY = 2.0      # [s] without a started node: say numba is compiling
+COMPILE_NOTICE_DELAY = 2.0      # [s] without a started node: say what takes so long
 
 _KINDS = {float: 'a number', int: 'an integer', bool: 'true or false', str: 'a string',
           list: 'a list'}
@@ -357,8 +357,8 @@ def _before_ros_args(args: list) -> list:
 def _compile_notice() -> None:
     from rclpy.logging import get_logger
     get_logger('ddmr_twin').info(
-        'starting: numba is compiling the model (the first start after an install or a '
-        'change of the model takes up to about 20 s; later starts load it from the cache)')
+        'starting: still configuring after 2 s (loading the compiled model from the numba '
+        'cache on a busy machine; a cold cache is compiled in the background)')
 
 
 __all__ = ['check_arguments', 'check_params_file', 'coerce_overrides', 'declaration_message',
