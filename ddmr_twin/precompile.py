@@ -110,7 +110,8 @@ def warm_offline() -> None:
 
     from ddmr_twin.config import load_robot
     from ddmr_twin.model import (constant_motion, initial_state, inverse_dynamics,
-                                 inverse_summary_batch, pack, simulate, simulate_batch, spin)
+                                 inverse_summary_batch, pack, simulate, simulate_batch,
+                                 simulate_caster_rig, spin)
     robot = load_robot('archie_junior')
     simulate(robot, (1.0, 1.0), 0.01, record_every=10)
     simulate(robot, (1.0, 1.0), 0.01, record_every=1, caster_angles=(0.3, 0.3))
@@ -118,6 +119,7 @@ def warm_offline() -> None:
                    x0s=np.stack([initial_state(0.0, 0.3, 0.3)] * 2))
     inverse_dynamics(robot, constant_motion(0.1, 0.01, 0.01), record_every=1)
     inverse_summary_batch(pack(robot)[None, :], spin(duration=0.01))
+    simulate_caster_rig(500.0, 0.05, duration=0.01)             # study caster-rig
 
 
 def compile_all(node_only: bool = False) -> bool:
