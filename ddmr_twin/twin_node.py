@@ -95,7 +95,8 @@ _stamp = msgs.stamp_from_ns
 
 def _descriptor(spec) -> ParameterDescriptor:
     text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
-    descriptor = ParameterDescriptor(description=text, read_only=spec.read_only)
+    descriptor = ParameterDescriptor(description=text, read_only=spec.read_only,
+                                     dynamic_typing=spec.any_type)
     if isinstance(spec.default, int) and not isinstance(spec.default, bool) and \
             spec.low is not None:
         descriptor.integer_range = [IntegerRange(from_value=int(spec.low),
@@ -453,9 +454,11 @@ class TwinNode(LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         settings = self.settings
+        self.recorder.activate()    # before the drive's first (arming) frame
         try:
             self.drive.start()
         except DdmrError as err:
+            self.recorder.deactivate()
             self.configure_error = err
             if self.log_failures:
                 self.get_logger().error(f'activation failed: {err}')
@@ -468,6 +471,7 @@ class TwinNode(LifecycleNode):
             self._active = False
             self._stop_threads()
             self.drive.stop()
+            self.recorder.deactivate()
             self.configure_error = DdmrError(f'activation failed: {type(err).__name__}: {err}')
             if self.log_failures:
                 self.get_logger().error(str(self.configure_error))
@@ -489,7 +493,6 @@ class TwinNode(LifecycleNode):
             self.gate.reset()       # nothing heard before activation is applied
         self._active = True
         speed = settings.real_time_factor if settings.publish_clock else 1.0
-        self.recorder.activate()            # before the first message goes out
         self._threads = [
             PeriodicThread('ddmr_twin_command', settings.control_rate, self._on_control, speed,
                            self._thread_failed),
@@ -515,14 +518,14 @@ class TwinNode(LifecycleNode):
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         self._active = False        # deaf from now on
         self._stop_threads()
-        self.recorder.deactivate()
         for timer in self._twin_timers:
             self.destroy_timer(timer)
         self._twin_timers = []
         if self.drive is not None:
-            self.drive.stop()
+            self.drive.stop()       # its zero and IDLE frames are still recorded
             with self._command_lock:
                 self.gate.reset()
+        self.recorder.deactivate()
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
@@ -623,12 +626,22 @@ class TwinNode(LifecycleNode):
         now_ns = self.now_ns()
         if self._clock_publisher is not None:
             self.publish('/clock', Clock(clock=_stamp(now_ns)))
+        holding = getattr(drive, 'holding', False)     # hardware: held at zero now
         with self._command_lock:    # one writer at a time: set-points stay in order
+            if holding:             # the ramps restart from the measured motion
+                self.gate.hold(*self._measured_motion(drive))
             command = self.gate.update(now_ns, self._steady_ns())
             self._send_command(drive, command)
             if self._cmd_vel_out is not None:
                 self.publish('~/cmd_vel_out', msgs.twist_stamped(
                     _stamp(now_ns), self.frames.base, command.linear, command.angular))
+
+    def _measured_motion(self, drive) -> tuple:
+        """Return (v [m/s], omega [rad/s]) from the drive's measured wheel speeds."""
+        left, right = drive.read().velocity
+        radii = self.wheel_radii
+        return (0.5 * (radii[0] * left + radii[1] * right),
+                (radii[1] * right - radii[0] * left) / self.wheel_separation)
 
     def _send_command(self, drive, command) -> None:
         """Hand the limited (v, w) to the drive as wheel set-points (under the command lock)."""
@@ -795,6 +808,10 @@ class TwinNode(LifecycleNode):
                             getattr(self.drive, 'clock_skips', 0))
 
     def _on_diagnostics(self) -> None:
+        take_notices = getattr(self.drive, 'take_notices', None)
+        if take_notices is not None:
+            for notice in take_notices():   # hardware: arming, the watchdog, a latch
+                self.get_logger().warning(notice)
         if self._subscription is not None:
             for warning in self._twist_watch.check(
                     self.get_publishers_info_by_topic(self._subscription.topic_name)):

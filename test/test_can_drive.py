@@ -35,7 +35,7 @@ from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.emulator import CanEmulator
 from ddmr_twin.drive.can.settings import CanSettings
 from ddmr_twin.drive.can.transport import CanTransport
-from ddmr_twin.drive.hardware import CanDrive
+from ddmr_twin.drive.hardware import Arming, CanDrive
 from ddmr_twin.errors import HardwareError
 import pytest
 
@@ -68,7 +68,8 @@ class Rig:
         self.emulator = CanEmulator(ROBOT, 'virtual', self.channel, self.settings,
                                     **emulator_options)
         self.emulator.start()
-        self.drive = CanDrive(ROBOT, self.settings)
+        # a fast release ramp (30 rad/s^2 at the wheels): the tests drive at once
+        self.drive = CanDrive(ROBOT, self.settings, acceleration_limits=(5.0, 0.0))
         self.tx = []
         self.drive.add_frame_tap(lambda direction, m: direction == 'tx' and self.tx.append(m))
         self.drive.open()
@@ -221,6 +222,7 @@ def test_late_answers_arriving_together_do_not_stop_the_polling():
     drive.open()
     try:
         motor = drive._motors[0]
+        motor.arming = Arming.ARMED         # started (a stopped drive polls nothing)
         for step in range(40):
             now = 100.0 + 0.01 * step
             with drive._lock:
@@ -242,25 +244,27 @@ def test_late_answers_arriving_together_do_not_stop_the_polling():
         drive.close()
 
 
-def test_feedback_timeout_zeroes_both_motors_and_recovers_by_itself(rig):
+def test_feedback_timeout_zeroes_both_motors_and_latches_until_cleared(rig):
     r = rig()
     assert wait_for(r.armed, 2.0)
     r.run(3.0, 3.0, 0.3)
-    r.emulator.mute(0, 0.6)
+    r.emulator.mute(0, 0.4)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
     fault = r.drive.read().fault
     assert 'left motor (node 0): no encoder feedback' in fault
     r.tx.clear()
-    r.run(3.0, 3.0, 0.1)
+    r.run(3.0, 3.0, 0.6)                # the feedback returns: latched all the same
     velocities = [struct.unpack('<ff', bytes(m.data))[0] for m in r.tx
                   if m.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
-    assert velocities and all(v == 0.0 for v in velocities)   # no non-zero set-point
+    assert len(velocities) > 60 and all(v == 0.0 for v in velocities)
+    assert 'latched' in r.drive.read().fault
     reports = {report.name: report for report in r.drive.diagnostic_reports()}
     assert reports['left motor'].level == DiagnosticLevel.ERROR
-    assert wait_for(lambda: r.drive.read().fault is None, 1.5)
-    reports = {report.name: report for report in r.drive.diagnostic_reports()}
-    assert reports['left motor'].level == DiagnosticLevel.WARN
-    assert 'recovering' in reports['left motor'].message
+    assert reports['left motor'].value('faults') == '1'
+    success, message = r.drive.clear_fault()
+    assert success and 'cleared: left motor (node 0): no encoder feedback' in message
+    assert 'Clear_Errors sent to node 0 and node 1' in message
+    assert wait_for(lambda: r.drive.read().fault is None and r.armed(), 1.5)
     r.run(3.0, 3.0, 0.3)
     assert r.drive.read().velocity[0] > 1.0
 
@@ -289,11 +293,15 @@ def test_send_errors_are_counted_then_an_error_then_recovery(rig):
     # after the first fails (python-can's virtual bus raises CanOperationError)
     peer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True, rx_queue_size=1)
     try:
+        r.run(1.0, 1.0, 0.1)
         assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
         assert 'CAN send failing' in r.drive.read().fault
         assert r.drive.transport.counters['send_errors'] >= 5
     finally:
         peer.shutdown()
+    r.run(1.0, 1.0, 0.1)
+    assert 'latched' in r.drive.read().fault
+    assert r.drive.clear_fault()[0]
     assert wait_for(lambda: r.drive.read().fault is None, 1.0)
 
 
@@ -310,7 +318,7 @@ def test_controller_error_is_named_and_cleared_by_clear_fault(rig):
 
 
 def test_auto_rearm(rig):
-    r = rig(CanSettings(auto_rearm=True, feedback_timeout=0.25))
+    r = rig(CanSettings(fault_recovery='auto', feedback_timeout=0.25))
     assert wait_for(r.armed, 2.0)
     r.emulator.inject_error(0)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)

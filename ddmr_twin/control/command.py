@@ -198,6 +198,18 @@ class CommandGate:
         angular = self.angular_limiter.peek(self._target[1], period)
         return VelocityCommand(linear, angular, self._source_stamp_ns, False)
 
+    def hold(self, linear: float = 0.0, angular: float = 0.0) -> None:
+        """
+        Restart the ramps from here: the drive holds the motors at zero (arming, a fault).
+
+        ``linear`` [m/s] and ``angular`` [rad/s] are the measured speeds: the limiters take
+        them as their last output, so the first set-points after the hold ramp from the
+        robot's motion within the limits, not from where the limiter had got to meanwhile.
+        The command itself is kept (its timeout still applies).
+        """
+        self.linear_limiter.reset(linear)
+        self.angular_limiter.reset(angular)
+
     def reset(self) -> None:
         """Forget the last command and the limiter memory (drive fault, (de)activation)."""
         self._forget()

@@ -17,34 +17,54 @@ Hardware mode: two motor controllers on a CAN bus (python-can), behind DriveInte
 
 Threads: the transport's reader decodes every frame as it arrives (codec of ``can.protocol``)
 and keeps the latest encoder, current, status and bus values per motor; a service thread at
-the control rate watches the feedback ages, polls (RTR) what does not arrive by itself,
-arms the controllers and keeps their watchdog fed; set-points go out at once from
-:meth:`CanDrive.set_wheel_velocities` (cmd_vel to frame within the caller's thread), and
-again from the service thread whenever none went out for a control period.
+the control rate watches the feedback ages, polls (RTR) what does not arrive by itself and
+arms the controllers. Set-points have one writer: :meth:`CanDrive.set_wheel_velocities`
+sends them at once (the node calls it once per control period, and on the arrival of a
+``cmd_vel`` with ``apply_cmd_vel_on_arrival``); the service thread sends none, so without
+a caller the set-point stream stops and the controllers' watchdog acts.
 
 Wheel states (index 0 left W1, 1 right W2):
 
 * ``position`` theta_3,4 [rad] = direction 2 pi (p - p0) / G from the controllers' motor
-  positions p [rev], relative to the first reading p0 after :meth:`open` (hardware encoders
-  do not start at zero); absolute, so odometry continues exactly across a feedback gap.
+  positions p [rev], relative to the origin p0: the first reading after :meth:`open`
+  (hardware encoders do not start at zero), moved by every step of the position that the
+  encoder velocity does not explain (a rebooted controller starts again from 0), so the
+  angle continues across a reboot; across a mere feedback gap it is absolute.
 * ``velocity`` [rad/s] = direction 2 pi v / G.
 * ``current`` [A] = direction Iq (the measured q-axis current in the wheel's forward sense).
 * ``effort`` [N m] = G eta k_t (I - I0 sgn(omega)) (Sec. 4.3.1.1; see
   :mod:`ddmr_twin.drive.can.units`) with the robot file's motor section.
 * ``stamp_ns``: the bus timestamp of the newest encoder frame.
 
-Safe state: a motor's encoder feedback older than ``can.feedback_timeout``, a controller
-that reports errors or left closed-loop control, a dead or stalled reader or sends failing
-for ``SEND_FAILURE_LIMIT`` consecutive control periods set ``fault`` (ERROR on /diagnostics,
-naming the motor) and command both motors to zero. Feedback that returns ends the fault by
-itself (WARN for ``RECOVERY_WARN`` s); a controller fault is re-armed by :meth:`clear_fault`
-(the node's ``~/clear_faults``) or, with ``can.auto_rearm``, after ``REARM_DELAY``.
+Arming (:class:`Arming`, one transition function :meth:`CanDrive._transition` per motor):
+``WAITING`` until the controller is first heard (not a fault: controllers may come up after
+the node), ``ACTIVATING`` (velocity control and CLOSED_LOOP_CONTROL requested, resent every
+``ACTIVATION_RETRY``) until a heartbeat received after the request says closed loop,
+``ARMED``, ``FAULTED``. Set-points are nonzero only while both motors are armed, no fault is
+active or latched, each motor's encoder feedback is younger than ``can.feedback_timeout``
+and its status (heartbeat) younger than ``can.heartbeat_timeout``, closed loop, without
+errors, and received after the last feedback gap. Every release from held-at-zero ramps:
+the first set-points start from the measured wheel speeds and change by at most
+``wheel_acceleration`` times one control period per frame until they meet the caller's
+(the node's acceleration limits of ``linear.x`` and ``angular.z`` together).
+
+Faults are records (:class:`FaultRecord`: side, kind, text, since): ``feedback`` (no encoder
+frames, no heartbeat), ``controller`` (errors, left closed loop, a DBC fault code),
+``reboot`` (a heartbeat without errors outside closed loop after a feedback gap, or a
+position step the velocity does not explain: the origin is re-based), ``arming`` (not in
+closed loop after ``ACTIVATION_TIMEOUT``), ``bus`` (reader dead or stalled, sends failing,
+a service error). ``can.fault_recovery``: ``latch`` (default) holds every fault, motors at
+zero, until :meth:`clear_fault` (the node's ``~/clear_faults``); ``auto`` ends a feedback or
+bus fault when its cause ends and re-arms a controller after ``REARM_DELAY``, at most
+``can.auto_recovery_limit`` times in ``can.auto_recovery_window``, then latches.
 :meth:`stop` sends zero velocity and then (ODrive) IDLE before :meth:`close` closes the bus.
 """
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
+from dataclasses import dataclass
+import enum
 import math
 import sys
 import threading
@@ -63,15 +83,41 @@ from ddmr_twin.errors import ConfigError, HardwareError
 
 TIMING_RESOLUTION = 1e-5        # [s] histogram bins
 TIMING_LIMIT = 0.05             # [s]
-SEND_FAILURE_LIMIT = 5          # consecutive control periods with failed sends: ERROR
+SEND_FAILURE_LIMIT = 5          # consecutive failed set-point sends: ERROR
 ACTIVATION_RETRY = 0.5          # [s] resend the arming frames after this
 ACTIVATION_TIMEOUT = 3.0        # [s] not armed after this: fault
-REARM_DELAY = 1.0               # [s] can.auto_rearm waits this after a controller fault
+REARM_DELAY = 1.0               # [s] can.fault_recovery auto waits this after a controller fault
 RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
-POLL_AFTER = 2.5               # control periods without a needed feedback: poll it (RTR)
+POLL_AFTER = 2.5                # control periods without a needed feedback: poll it (RTR)
 BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
+REBASE_TOLERANCE = 0.5          # [rev] a position step beyond what the velocity explains
+DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
 SIDES = ('left', 'right')
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
+
+
+class Arming(str, enum.Enum):
+    """A motor's arming state (see the module)."""
+
+    STOPPED = 'stopped'         # the drive is not started
+    WAITING = 'waiting'         # started, nothing heard from the controller yet
+    ACTIVATING = 'activating'   # closed loop requested, not confirmed yet
+    ARMED = 'armed'
+    FAULTED = 'faulted'
+
+
+@dataclass
+class FaultRecord:
+    """One fault: ``side`` 0/1 (None: the bus or the drive), ``kind``, text, start time."""
+
+    side: int | None
+    kind: str                   # feedback, controller, reboot, arming, bus, policy
+    text: str
+    since: float                # monotonic [s]
+
+    @property
+    def key(self) -> tuple:
+        return (self.side, self.kind)
 
 
 class _Motor:
@@ -80,8 +126,10 @@ class _Motor:
     def __init__(self) -> None:
         self.position = 0.0         # [rev]
         self.velocity = 0.0         # [rev/s]
-        self.origin = None          # first position [rev]
+        self.origin = None          # position at wheel angle 0 [rev] (see the module)
+        self.last_encoder = None    # (position, velocity, stamp) of the previous frame
         self.current = 0.0          # Iq measured [A]
+        self.current_setpoint = math.nan    # Iq set-point [A]
         self.stamp = 0.0            # bus timestamp of the last encoder frame [s]
         self.received = {}          # kind -> monotonic time of the last frame
         self.polled = {}            # kind -> monotonic time of the last poll
@@ -92,19 +140,35 @@ class _Motor:
         self.running = False
         self.errors = ()
         self.error_code = 0
+        self.status_trusted = False     # a status frame came after the last feedback gap
+        self.gap_since = None       # monotonic time a feedback gap was detected (None: none)
+        self.gap_length = 0.0       # [s] the encoder gap, when it ended
         self.voltage = math.nan
         self.bus_current = math.nan
-        self.arming = 'idle'        # 'idle', 'activating', 'armed', 'faulted'
+        self.arming = Arming.STOPPED
         self.arming_since = 0.0
-        self.activation_sent = 0.0
-        self.fault = ''
+        self.activation_first = 0.0     # the first request of this arming
+        self.activation_sent = -math.inf
+        self.reboots = []           # FaultRecords queued by the reader (position steps)
+        self.fault_record = None    # why the motor is FAULTED
+        self.rebases = 0
+        self.faults = 0             # faults of (or holding) this motor since start
+        self.last_fault = ''
+        self.last_fault_time = None
+        self.window_level = DiagnosticLevel.OK      # the worst since the last report
+        self.window_text = ''
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    return low if value < low else high if value > high else value
 
 
 class CanDrive(DriveInterface):
     """Both drive motors on one CAN bus (ODrive CAN Simple or a DBC-described controller)."""
 
     def __init__(self, robot: RobotParameters, can: CanSettings | None = None,
-                 control_rate: float = 100.0, lateness_limit: float = 0.002) -> None:
+                 control_rate: float = 100.0, lateness_limit: float = 0.002,
+                 acceleration_limits: tuple | None = None) -> None:
         if not (math.isfinite(control_rate) and 1.0 <= control_rate <= 1000.0):
             raise ConfigError(f'control_rate = {control_rate!r}: allowed range is [1, 1000]')
         self.robot = robot
@@ -114,6 +178,15 @@ class CanDrive(DriveInterface):
         self.lateness_limit = float(lateness_limit)
         self.gear_ratio = robot.motor.gear_ratio
         self.directions = tuple(self.settings.directions)
+        # [rad/s^2] the release ramp's wheel acceleration (see the module): the node's
+        # linear and angular acceleration limits together, (a + b/2 alpha) / r
+        linear, angular = acceleration_limits or (math.nan, math.nan)
+        if not (math.isfinite(linear) and linear > 0.0):
+            linear = DEFAULT_LINEAR_ACCELERATION
+        if not (math.isfinite(angular) and angular >= 0.0):
+            angular = 0.0
+        wheels = robot.drive_wheels
+        self.wheel_acceleration = (linear + wheels.half_track * angular) / wheels.radius
         self.interface = 'virtual' if self.settings.emulator else self.settings.interface
         self.channel = f'ddmr_twin_emulator_{id(self):x}' if self.settings.emulator \
             else self.settings.channel
@@ -130,15 +203,22 @@ class CanDrive(DriveInterface):
         self._setpoint = (0.0, 0.0)
         self._setpoint_stamp = 0
         self._sent_stamp = 0
-        self._last_send = 0.0
-        self._send_failures = 0     # consecutive periods
+        self._ramp = None           # the release ramp's last set-points [rad/s] (None: off)
+        self._ramp_time = 0.0
+        self._holding = True        # the last set-points sent were the hold's zero
+        self._send_failures = 0     # consecutive failed set-point sends
         self._running = False
         self._thread = None
         self._started = 0.0
-        self._fault = None
+        self._active = {}           # key -> FaultRecord: the causes present now
+        self._latched = {}          # key -> FaultRecord: held until clear_fault
+        self._recoveries = deque()  # monotonic times of automatic recoveries
+        self._fault = None          # the text of every active and latched fault
         self._recovered_at = -math.inf
         self._last_fault = ''
-        self.counters = Counter()   # malformed, unexpected, ignored, feedback, faults
+        self._notices = []          # messages for the node's log (each once)
+        self._watchdog_noted = False
+        self.counters = Counter()   # malformed, unexpected, ignored, faults, rearms, ...
         self.last_malformed = ''
         self._lateness = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
         self._latency = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
@@ -146,6 +226,8 @@ class CanDrive(DriveInterface):
         self._report_time = None
         self._report_counts = Counter()
         self._report_counters = Counter()
+        self._bus_window = DiagnosticLevel.OK
+        self._bus_window_text = ''
 
     # DriveInterface ----------------------------------------------------------------------
     def open(self) -> None:  # noqa: A003 - DriveInterface life cycle
@@ -173,10 +255,11 @@ class CanDrive(DriveInterface):
         with self._lock:
             self._started = now
             self._setpoint = (0.0, 0.0)
+            self._ramp = None
+            self._holding = True
             for motor in self._motors:
-                motor.arming = 'activating' if self.codec.needs_activation else 'armed'
+                motor.arming = Arming.WAITING
                 motor.arming_since = now
-                motor.activation_sent = -math.inf
         if sys.getswitchinterval() > GIL_SWITCH_INTERVAL:
             sys.setswitchinterval(GIL_SWITCH_INTERVAL)    # the reader gets the GIL promptly
         self._running = True
@@ -191,13 +274,15 @@ class CanDrive(DriveInterface):
             thread.stop()
         with self._lock:
             self._setpoint = (0.0, 0.0)
+            self._ramp = None
+            self._holding = True
             for motor in self._motors:
-                motor.arming = 'idle'
+                motor.arming = Arming.STOPPED
         if self.transport.bus is None:
             return
         with self._send_lock:
             for side in (0, 1):
-                self.transport.send(self.codec.velocity_command(side, 0.0))
+                self.transport.send(self.codec.velocity_command(side, 0.0, enable=False))
             for side in (0, 1):
                 for message in self.codec.deactivation(side):
                     self.transport.send(message)
@@ -213,6 +298,7 @@ class CanDrive(DriveInterface):
             emulator.stop()
 
     def set_wheel_velocities(self, left: float, right: float, source_stamp_ns: int = 0) -> None:
+        """Take new set-points and send them now (the one writer of the set-point stream)."""
         if not (math.isfinite(left) and math.isfinite(right)):
             raise HardwareError(f'wheel set-points ({left}, {right}) must be finite')
         with self._lock:
@@ -220,6 +306,12 @@ class CanDrive(DriveInterface):
             self._setpoint_stamp = int(source_stamp_ns)
         if self._running:
             self._send_setpoints()
+
+    @property
+    def holding(self) -> bool:
+        """Return True while the motors are held at zero whatever the set-point."""
+        with self._lock:
+            return self._holding_zero(time.monotonic())
 
     def read(self) -> WheelStates:
         motor_parameters = self.robot.motor
@@ -247,25 +339,53 @@ class CanDrive(DriveInterface):
             return LoopTiming(self.period, TIMING_RESOLUTION, self._lateness.snapshot(),
                               self._latency.snapshot(), self._overruns, self._lateness.count)
 
-    def clear_fault(self) -> None:
-        """Clear the controllers' errors and re-arm them (asynchronously)."""
+    def clear_fault(self) -> tuple:
+        """
+        Clear the latched faults, the controllers' errors, and re-arm (asynchronously).
+
+        Returns ``(success, message)``: what was cleared and sent, and what is still there
+        (a cause still present, a DBC controller that still reports its fault code).
+        """
         now = time.monotonic()
+        sent = []
         with self._send_lock:
             for side in (0, 1):
                 for message in self.codec.clear_errors(side):
-                    self.transport.send(message)
+                    if self.transport.send(message):
+                        sent.append(self.codec.describe(side))
         with self._lock:
+            cleared = [record.text for record in self._latched.values()]
+            self._latched.clear()
+            self._recoveries.clear()
             self._send_failures = 0
             for motor in self._motors:
-                if motor.arming == 'faulted' or (motor.arming == 'activating'):
-                    motor.arming = 'activating' if self.codec.needs_activation else 'armed'
-                    motor.arming_since = now
-                    motor.activation_sent = -math.inf
-                    motor.fault = ''
+                if motor.arming is not Arming.STOPPED:
+                    self._rearm(motor, now)
+            still = [record.text for record in self._active.values()]
+            self._fault = '; '.join(still) or None
+            reporting = [f'{SIDES[side]} motor {", ".join(motor.errors)}'
+                         for side, motor in enumerate(self._motors)
+                         if motor.errors and not self.codec.needs_activation]
+        what = f'cleared: {"; ".join(cleared)}' if cleared else 'no fault latched'
+        if self.codec.clear_errors(0):
+            what += f'; Clear_Errors sent to {" and ".join(sent) or "none (send failed)"}'
+        else:
+            what += ' (cleared locally: the protocol has no clear-errors frame)'
+        if reporting:
+            return False, f'{what}; the controller reports {"; ".join(reporting)}'
+        if still:
+            return False, f'{what}; still present: {"; ".join(still)}'
+        return True, f'{what}; re-arming'
 
     def add_frame_tap(self, tap) -> None:
         """``tap(direction, message)`` for every frame ('rx'/'tx'), called from bus threads."""
         self.transport.add_tap(tap)
+
+    def take_notices(self) -> list:
+        """Return the messages for the log gathered since the last call (each said once)."""
+        with self._lock:
+            notices, self._notices = self._notices, []
+        return notices
 
     # the reader's handler ----------------------------------------------------------------
     def _on_frame(self, message) -> None:
@@ -282,12 +402,13 @@ class CanDrive(DriveInterface):
             self.counters['ignored'] += 1
             return
         now = time.monotonic()
+        stamp = message.timestamp or time.time()
         with self._lock:
             if isinstance(feedback, tuple):
                 for item in feedback:
-                    self._apply(item, message.timestamp, now)
+                    self._apply(item, stamp, now)
             else:
-                self._apply(feedback, message.timestamp, now)
+                self._apply(feedback, stamp, now)
 
     def _apply(self, feedback, stamp: float, now: float) -> None:
         motor = self._motors[feedback.side]
@@ -295,48 +416,110 @@ class CanDrive(DriveInterface):
         motor.counts[kind] += 1
         motor.received[kind] = now
         if kind is ENCODER:
-            motor.position = feedback.position
-            motor.velocity = feedback.velocity
+            position, velocity = feedback.position, feedback.velocity
             if motor.origin is None:
-                motor.origin = feedback.position
+                motor.origin = position
+            elif motor.last_encoder is not None:
+                self._check_step(feedback.side, motor, position, velocity, stamp, now)
+            motor.position = position
+            motor.velocity = velocity
+            motor.last_encoder = (position, velocity, stamp)
             motor.stamp = stamp
         elif kind is CURRENT:
             motor.current = feedback.current
+            motor.current_setpoint = feedback.setpoint
         elif kind is STATUS:
             motor.state = feedback.state
             motor.running = feedback.running
             motor.errors = feedback.errors
             motor.error_code = feedback.error_code
+            motor.status_trusted = True
         elif kind is BUS:
             motor.voltage = feedback.voltage
             motor.bus_current = feedback.current
 
+    def _check_step(self, side: int, motor: _Motor, position: float, velocity: float,
+                    stamp: float, now: float) -> None:
+        """Re-base the origin on a position step the encoder velocity does not explain."""
+        before, speed, then = motor.last_encoder
+        dt = max(stamp - then, 0.0)
+        expected = before + 0.5 * (speed + velocity) * dt
+        step = position - expected
+        if abs(step) <= REBASE_TOLERANCE + 0.5 * abs(velocity - speed) * dt:
+            return
+        motor.origin += step            # the wheel angle continues from the expected one
+        motor.rebases += 1
+        name = f'{SIDES[side]} motor ({self.codec.describe(side)})'
+        motor.reboots.append(FaultRecord(
+            side, 'reboot', f'{name} rebooted: its encoder position jumped {step:+.3f} rev '
+            f'in {dt:.3f} s, more than its velocity explains (odometry re-based)', now))
+
     # set-points ------------------------------------------------------------------------
-    def _holding_zero(self) -> bool:
+    def _status_ok(self, motor: _Motor, now: float) -> bool:
+        """Return True when the motor's status is fresh, closed loop and without errors."""
+        if STATUS not in self.codec.kinds:
+            return True
+        seen = motor.received.get(STATUS)
+        return seen is not None and motor.status_trusted and motor.running and \
+            not motor.errors and now - seen <= self.settings.heartbeat_timeout
+
+    def _holding_zero(self, now: float) -> bool:
         """Return True while the motors are held at zero whatever the set-point (safe state)."""
-        return self._fault is not None or not all(m.arming == 'armed' for m in self._motors)
+        if self._active or self._latched:
+            return True
+        timeout = self.settings.feedback_timeout
+        for motor in self._motors:
+            if motor.arming is not Arming.ARMED or not self._status_ok(motor, now):
+                return True
+            seen = motor.received.get(ENCODER)
+            if seen is None or now - seen > timeout:
+                return True
+        return False
 
     def _send_setpoints(self) -> bool:
         with self._send_lock:
+            now = time.monotonic()
             with self._lock:
-                holding = self._holding_zero()
-                targets = (0.0, 0.0) if holding else self._setpoint
+                holding = self._holding_zero(now)
+                if holding:
+                    targets = (0.0, 0.0)
+                    self._ramp = None
+                else:
+                    targets = self._release_ramp(now)
+                self._holding = holding
                 # the latency of applied commands: none while held at zero
                 stamp = 0 if holding else self._setpoint_stamp
             ok = True
             for side in (0, 1):
                 revolutions = motor_revolutions(targets[side], self.gear_ratio,
                                                 self.directions[side])
-                ok = self.transport.send(self.codec.velocity_command(side, revolutions)) and ok
-            sent = time.monotonic()
+                ok = self.transport.send(self.codec.velocity_command(
+                    side, revolutions, enable=not holding)) and ok
             with self._lock:
-                self._last_send = sent
                 if ok:
                     self._send_failures = 0
+                else:
+                    self._send_failures += 1
                 if ok and stamp > 0 and stamp != self._sent_stamp:
                     self._sent_stamp = stamp
                     self._latency.add((time.time_ns() - stamp) * 1e-9)
             return ok
+
+    def _release_ramp(self, now: float) -> tuple:
+        """Return the set-points to send while driving: ramped after a hold (under the lock)."""
+        target = self._setpoint
+        if self._holding:           # released: start from the measured wheel speeds
+            self._ramp = tuple(self.directions[side] * TWO_PI * motor.velocity / self.gear_ratio
+                               for side, motor in enumerate(self._motors))
+            self._ramp_time = now - self.period
+        if self._ramp is None:
+            return target
+        step = self.wheel_acceleration * min(max(now - self._ramp_time, 0.0), self.period)
+        ramp = tuple(_clamp(target[side], self._ramp[side] - step, self._ramp[side] + step)
+                     for side in (0, 1))
+        self._ramp_time = now
+        self._ramp = None if ramp == target else ramp
+        return ramp
 
     # the service loop ------------------------------------------------------------------
     def _on_lateness(self, late: float) -> None:
@@ -346,131 +529,312 @@ class CanDrive(DriveInterface):
                 self._overruns += 1
 
     def _on_service_tick(self) -> None:
+        now = time.monotonic()
         try:
-            self._service(time.monotonic())
+            self._service(now)
         except Exception as err:  # noqa: B902 - the safe-state loop must survive
             self.counters['service_errors'] += 1
             with self._lock:    # a fault (motors held at zero) until a tick passes again
-                self._fault = f'CAN drive service error: {type(err).__name__}: {err}'
+                record = FaultRecord(None, 'service', f'CAN drive service error: '
+                                     f'{type(err).__name__}: {err}', now)
+                if record.key not in self._active:
+                    self._new_fault(record, now)
+                self._active[record.key] = record
+                self._update_fault(now)
 
     def _service(self, now: float) -> None:
-        codec = self.codec
-        timeout = self.settings.feedback_timeout
-        polls = []
-        faults = []
+        out = []
+        conditions = []
         health = self.transport.health()
         if health:
-            faults.append(health)
+            conditions.append(FaultRecord(None, 'bus', health, now))
         with self._lock:
             for side, motor in enumerate(self._motors):
-                name = f'{SIDES[side]} motor ({codec.describe(side)})'
-                last = motor.received.get(ENCODER)
-                age = now - (last if last is not None else self._started)
-                if age > timeout:
-                    faults.append(f'{name}: no encoder feedback for {age:.2f} s '
-                                  f'(can.feedback_timeout {timeout:g} s)')
-                for kind in (ENCODER, CURRENT, BUS):
-                    if kind not in codec.kinds:
-                        continue
-                    period = BUS_POLL_PERIOD if kind == BUS else self.period
-                    seen = motor.received.get(kind, -math.inf)
-                    asked = motor.polled.get(kind, -math.inf)
-                    # polling (asked within the last second): ask every period unless the
-                    # kind turned out to be cyclic; else start when it has not arrived for
-                    # POLL_AFTER periods. Cyclic means more frames than requests since the
-                    # polling began (answers that come late, several at once on a loaded
-                    # machine, are not; comparing with the last request only took them
-                    # for cyclic frames and stopped the polling for a second). Half a
-                    # period since the last request, not a whole one: after a late tick the
-                    # next comes less than a period later, and a whole period skipped it
-                    # (about 60 instead of 100 polls/s, 30 on a loaded machine).
-                    polling = now - asked < 1.0 + period
-                    if polling:
-                        base_polls, base_counts = motor.poll_base.get(kind, (0, 0))
-                        cyclic = motor.counts[kind] - base_counts > \
-                            motor.polls[kind] - base_polls + 1
-                        gap = period if kind == BUS else 0.5 * period
-                        due = now - asked >= gap and not cyclic
-                    else:
-                        due = now - seen > POLL_AFTER * period
-                    if due:
-                        message = codec.poll(side, kind)
-                        if message is not None:
-                            if not polling:
-                                motor.poll_base[kind] = (motor.polls[kind], motor.counts[kind])
-                            motor.polled[kind] = now
-                            motor.polls[kind] += 1
-                            polls.append(message)
-                faults.extend(self._arming(side, motor, name, now, polls))
+                conditions.extend(self._feedback_conditions(side, motor, now, out))
+                conditions.extend(self._transition(side, motor, now, out))
             if self._send_failures >= SEND_FAILURE_LIMIT:
-                faults.append(f'CAN send failing for {self._send_failures} control periods: '
-                              f'{self.transport.last_send_error}')
-            fault = '; '.join(faults) or None
-            if fault is None and self._fault is not None:
-                self._recovered_at = now
-                self._last_fault = self._fault
-            if fault is not None and self._fault is None:
-                self.counters['faults'] += 1
-            self._fault = fault
-            due = now - self._last_send >= 0.9 * self.period
-        with self._send_lock:
-            for message in polls:
-                self.transport.send(message)
-        if due:
-            ok = self._send_setpoints()
-            if not ok:
-                with self._lock:
-                    self._send_failures += 1
+                conditions.append(FaultRecord(
+                    None, 'send', f'CAN send failing for {self._send_failures} set-point '
+                    f'frames: {self.transport.last_send_error}', now))
+            self._apply_policy(conditions, now)
+        if out:
+            with self._send_lock:
+                for message in out:
+                    self.transport.send(message)
 
-    def _arming(self, side: int, motor: _Motor, name: str, now: float, out: list) -> list:
-        """Advance one motor's arming state; return its faults (called under the lock)."""
+    def _feedback_conditions(self, side: int, motor: _Motor, now: float, out: list) -> list:
+        """Return the motor's feedback faults; add the polls due to ``out`` (under the lock)."""
+        if motor.arming is Arming.STOPPED:
+            return []
         codec = self.codec
-        status_known = STATUS in motor.received
-        bad = status_known and (bool(motor.errors) or not motor.running)
-        if motor.arming == 'activating':
-            if status_known and motor.running and not motor.errors:
-                motor.arming = 'armed'
-                motor.fault = ''
+        name = f'{SIDES[side]} motor ({codec.describe(side)})'
+        faults = []
+        timeout = self.settings.feedback_timeout
+        last = motor.received.get(ENCODER)
+        silent = last is not None and now - last > timeout
+        if silent:
+            faults.append(FaultRecord(side, 'feedback', f'{name}: no encoder feedback for '
+                                      f'{now - last:.2f} s (can.feedback_timeout {timeout:g} s)',
+                                      now))
+        seen = motor.received.get(STATUS)
+        beat = self.settings.heartbeat_timeout
+        if STATUS in codec.kinds and seen is not None and now - seen > beat:
+            if silent:                  # the same silence: one fault
+                motor.status_trusted = False
+            else:
+                faults.append(FaultRecord(
+                    side, 'status', f'{name}: no heartbeat for {now - seen:.2f} s '
+                    f'(can.heartbeat_timeout {beat:g} s)', now))
+        if faults:
+            if motor.gap_since is None:     # the status must be confirmed after the gap
+                motor.gap_since = now
+                motor.status_trusted = False
+        for kind in (ENCODER, CURRENT, BUS):
+            if kind not in codec.kinds:
+                continue
+            if silent and kind is not ENCODER:
+                # a silent controller answers no request either; polling again afterwards
+                # starts afresh (else the requests of the gap hid a cyclic frame for seconds)
+                motor.polled.pop(kind, None)
+                continue
+            period = BUS_POLL_PERIOD if kind == BUS else self.period
+            seen_kind = motor.received.get(kind, -math.inf)
+            asked = motor.polled.get(kind, -math.inf)
+            # polling (asked within the last second): ask every period unless the kind
+            # turned out to be cyclic; else start when it has not arrived for POLL_AFTER
+            # periods. Cyclic means more frames than requests since the polling began
+            # (answers that come late, several at once on a loaded machine, are not).
+            # Half a period since the last request, not a whole one: after a late tick the
+            # next comes less than a period later.
+            polling = now - asked < 1.0 + period
+            if polling:
+                base_polls, base_counts = motor.poll_base.get(kind, (0, 0))
+                cyclic = motor.counts[kind] - base_counts > motor.polls[kind] - base_polls + 1
+                gap = period if kind == BUS else 0.5 * period
+                due = now - asked >= gap and not cyclic
+            else:
+                due = now - seen_kind > POLL_AFTER * period
+            if due:
+                message = codec.poll(side, kind)
+                if message is not None:
+                    if not polling:
+                        motor.poll_base[kind] = (motor.polls[kind], motor.counts[kind])
+                    motor.polled[kind] = now
+                    motor.polls[kind] += 1
+                    out.append(message)
+        return faults
+
+    def _rearm(self, motor: _Motor, now: float) -> None:
+        """Start arming again (under the lock)."""
+        heard = bool(motor.received)
+        motor.arming = Arming.ACTIVATING if heard else Arming.WAITING
+        motor.arming_since = now
+        motor.activation_sent = -math.inf
+
+    def _fault_motor(self, side: int, motor: _Motor, kind: str, text: str, now: float) -> list:
+        """Move the motor to FAULTED with its fault record (under the lock)."""
+        motor.arming = Arming.FAULTED
+        motor.arming_since = now
+        motor.fault_record = FaultRecord(side, kind, text, now)
+        if kind == 'controller':
+            self.counters['controller_faults'] += 1
+        return [motor.fault_record]
+
+    def _transition(self, side: int, motor: _Motor, now: float, out: list) -> list:
+        """
+        Advance one motor's arming state; return its fault records (under the lock).
+
+        The one place where :class:`Arming` changes, besides start, stop and clear_fault.
+        A FAULTED motor returns its record every tick until it is re-armed.
+        """
+        codec = self.codec
+        name = f'{SIDES[side]} motor ({codec.describe(side)})'
+        state = motor.arming
+        if state is Arming.STOPPED:
+            motor.reboots.clear()
+            return []
+        if motor.reboots:
+            record = motor.reboots[-1]
+            motor.reboots.clear()
+            if state is not Arming.FAULTED or motor.fault_record.kind != 'reboot':
+                return self._fault_motor(side, motor, 'reboot', record.text, now)
+        seen = motor.received.get(STATUS)
+        fresh = seen is not None and motor.status_trusted and \
+            now - seen <= self.settings.heartbeat_timeout
+        errors = f', errors {", ".join(motor.errors)}' if motor.errors else ''
+        if state is Arming.WAITING:
+            if not motor.received:
+                return []
+            self._notices.append(f'{name}: controller heard ({motor.state}): arming it')
+            self.counters['appeared'] += 1
+            motor.arming = state = Arming.ACTIVATING
+            motor.arming_since = now
+            motor.activation_sent = -math.inf
+        if state is Arming.ACTIVATING:
+            if not codec.needs_activation:
+                if STATUS not in codec.kinds or (fresh and motor.running and not motor.errors):
+                    motor.arming = Arming.ARMED
+                    motor.gap_since = None
+                    return []
+                if fresh and motor.errors:
+                    return self._fault_motor(side, motor, 'controller',
+                                             f'{name}: {motor.state}{errors}', now)
+            elif fresh and motor.activation_sent > -math.inf and \
+                    seen > motor.activation_first and motor.running and not motor.errors:
+                motor.arming = Arming.ARMED
+                motor.gap_since = None
+                if not self._watchdog_noted:
+                    self._watchdog_noted = True
+                    self._notices.append(
+                        'cannot check the ODrive watchdog over CAN Simple: make sure '
+                        '<axis>.config.enable_watchdog = True and <axis>.config.'
+                        'watchdog_timeout is about 0.2 s on both axes, or the controllers '
+                        'keep the last set-point if this node dies')
                 return []
             if now - motor.arming_since > ACTIVATION_TIMEOUT:
-                motor.arming = 'faulted'
-                motor.arming_since = now
-                motor.fault = (f'{name} did not enter velocity control: state {motor.state}'
-                               + (f', errors {", ".join(motor.errors)}' if motor.errors else ''))
-                return [motor.fault]
-            if now - motor.activation_sent >= ACTIVATION_RETRY:
+                heard = (f'last heartbeat {motor.state}{errors}, {now - seen:.2f} s ago'
+                         if seen is not None else 'no heartbeat since the request')
+                return self._fault_motor(
+                    side, motor, 'arming', f'{name} did not enter closed-loop velocity '
+                    f'control within {ACTIVATION_TIMEOUT:g} s ({heard})', now)
+            if codec.needs_activation and now - motor.activation_sent >= ACTIVATION_RETRY:
+                if motor.activation_sent == -math.inf:
+                    motor.activation_first = now
                 motor.activation_sent = now
                 out.extend(codec.activation(side))
             return []
-        if motor.arming == 'armed':
-            if bad:
-                motor.arming = 'faulted'
-                motor.arming_since = now
-                motor.fault = (f'{name}: {motor.state}' +
-                               (f', errors {", ".join(motor.errors)}' if motor.errors else ''))
-                self.counters['controller_faults'] += 1
-                return [motor.fault]
+        if state is Arming.ARMED:
+            if fresh and (motor.errors or not motor.running):
+                if motor.gap_since is not None and not motor.errors:
+                    return self._fault_motor(side, motor, 'reboot', f'{name} rebooted (or '
+                                             f'was disarmed): {motor.state} after a feedback '
+                                             'gap', now)
+                return self._fault_motor(side, motor, 'controller',
+                                         f'{name}: {motor.state}{errors}', now)
+            if fresh and motor.gap_since is not None and now - motor.received.get(
+                    ENCODER, -math.inf) <= self.settings.feedback_timeout:
+                motor.gap_since = None      # feedback and a closed-loop status are back
             return []
-        if motor.arming == 'faulted':
-            if not codec.needs_activation and status_known and not bad:
-                motor.arming = 'armed'         # e.g. a DBC controller's fault code went to 0
-                motor.fault = ''
-                return []
-            if self.settings.auto_rearm and now - motor.arming_since >= REARM_DELAY:
-                out.extend(codec.clear_errors(side))
-                motor.arming = 'activating' if codec.needs_activation else 'armed'
-                motor.arming_since = now
-                motor.activation_sent = -math.inf
-                self.counters['rearms'] += 1
-                return []
-            if motor.errors and not motor.fault.endswith(', '.join(motor.errors)):
-                motor.fault = f'{name}: {motor.state}, errors {", ".join(motor.errors)}'
-            return [motor.fault]
-        return []
+        # FAULTED: the record stays (with the errors the controller reports now) until a
+        # re-arm: ~/clear_faults, or by itself with can.fault_recovery auto
+        record = motor.fault_record
+        if fresh and motor.errors and record.kind == 'controller':
+            record.text = f'{name}: {motor.state}{errors}'
+        if self.settings.fault_recovery == 'auto' and now - motor.arming_since >= REARM_DELAY \
+                and not self._latched and self._may_recover(now):
+            out.extend(codec.clear_errors(side))
+            self.counters['rearms'] += 1
+            self._rearm(motor, now)
+            return []
+        return [record]
+
+    def _may_recover(self, now: float) -> bool:
+        window = self.settings.auto_recovery_window
+        while self._recoveries and now - self._recoveries[0] > window:
+            self._recoveries.popleft()
+        return len(self._recoveries) < self.settings.auto_recovery_limit
+
+    def _apply_policy(self, conditions: list, now: float) -> None:
+        """Turn this tick's fault conditions into active and latched faults (under the lock)."""
+        active = {}
+        for record in conditions:
+            key = record.key
+            if key in active:
+                if record is not active[key]:
+                    active[key].text += f'; {record.text}'
+                continue
+            before = self._active.get(key)
+            if before is not None:
+                record.since = before.since
+            else:
+                self._new_fault(record, now)
+            active[key] = record
+        self._active = active
+        self._update_fault(now)
+
+    def _update_fault(self, now: float) -> None:
+        """Set the fault text from the active and latched faults (under the lock)."""
+        texts = [r.text for r in self._active.values()]
+        texts += [f'{r.text} (latched: ~/clear_faults)' for k, r in self._latched.items()
+                  if k not in self._active]
+        fault = '; '.join(texts) or None
+        if fault is None and self._fault is not None:
+            self._recovered_at = now
+            self._last_fault = self._fault
+            if self.settings.fault_recovery == 'auto':
+                self._recoveries.append(now)        # an automatic recovery
+                self.counters['recoveries'] += 1
+        self._fault = fault
+
+    def _new_fault(self, record: FaultRecord, now: float) -> None:
+        """Count a fault that just appeared; latch it unless auto recovery may end it."""
+        self.counters['faults'] += 1
+        self._note_window(record)
+        auto = self.settings.fault_recovery == 'auto'
+        if not auto:
+            self._latched[record.key] = record
+        elif self._latched or not self._may_recover(now):
+            self._latch_limit(record, now)
+
+    def _latch_limit(self, record: FaultRecord, now: float) -> None:
+        limit = self.settings.auto_recovery_limit
+        window = self.settings.auto_recovery_window
+        self._latched[record.key] = record
+        key = (None, 'policy')
+        if key not in self._latched:
+            policy = FaultRecord(None, 'policy', f'can.fault_recovery auto: {limit} '
+                                 f'recoveries in {window:g} s reached, latched until '
+                                 '~/clear_faults', now)
+            self._latched[key] = policy
+            self._note_window(policy)
+            self._notices.append(policy.text)
+
+    def _note_window(self, record: FaultRecord) -> None:
+        """Count the fault for its motor (both, for a drive-wide fault) and its window."""
+        sides = (0, 1) if record.side is None else (record.side,)
+        for side in sides:
+            motor = self._motors[side]
+            motor.faults += 1
+            motor.last_fault = record.text
+            motor.last_fault_time = record.since
+            motor.window_level = DiagnosticLevel.ERROR
+            motor.window_text = record.text
+        if record.side is None:
+            self._bus_window = DiagnosticLevel.ERROR
+            self._bus_window_text = record.text
 
     # diagnostics -------------------------------------------------------------------------
+    def _motor_level(self, side: int, motor: _Motor, now: float) -> tuple:
+        """Return the motor's level and text now (under the lock)."""
+        fault = self._fault
+        own = [r.text for r in self._active.values() if r.side == side]
+        own += [f'{r.text} (latched: ~/clear_faults)' for k, r in self._latched.items()
+                if r.side == side and k not in self._active]
+        if own:
+            return DiagnosticLevel.ERROR, '; '.join(own)
+        if fault:
+            return DiagnosticLevel.ERROR, f'commanded to zero: {fault}'
+        if motor.arming is Arming.WAITING:
+            return DiagnosticLevel.WARN, (f'waiting for the controller '
+                                          f'({self.codec.describe(side)}): nothing heard yet; '
+                                          'it is armed when it appears')
+        if motor.arming is Arming.ACTIVATING:
+            return DiagnosticLevel.WARN, (f'arming (closed-loop velocity control requested); '
+                                          f'heartbeat {motor.state}')
+        if motor.arming is Arming.ARMED and not self._status_ok(motor, now):
+            return DiagnosticLevel.WARN, f'held at zero: status {motor.state} not confirmed'
+        if now - self._recovered_at < RECOVERY_WARN:
+            return DiagnosticLevel.WARN, f'recovering after: {self._last_fault}'
+        return DiagnosticLevel.OK, motor.state
+
     def diagnostic_reports(self) -> list:
-        """Report the bus and each motor as StatusReport objects (the node appends them)."""
+        """
+        Report the bus and each motor as StatusReport objects (the node appends them).
+
+        A status's level is the worst since the last report (a fault shorter than the
+        report period still shows as ERROR, with its text); ``faults``, ``last_fault`` and
+        ``last_fault_age`` count from start.
+        """
         now = time.monotonic()
         transport = self.transport
         counts, counters = Counter(), Counter()
@@ -488,12 +852,18 @@ class CanDrive(DriveInterface):
         rates = ' '.join(f'0x{aid:x}:{n / elapsed:.0f}' for aid, n in sorted(
             window_counts.items())) if elapsed else ''
         health = transport.health()
+        with self._lock:
+            bus_faults = [r.text for r in list(self._active.values()) +
+                          list(self._latched.values()) if r.side is None]
+            bus_window, bus_window_text = self._bus_window, self._bus_window_text
+            self._bus_window, self._bus_window_text = DiagnosticLevel.OK, ''
         values = (
             ('interface', self.interface), ('channel', str(self.channel)),
-            ('protocol', self.codec.name), ('frames_per_s_by_id', rates or '-'),
+            ('protocol', self.codec.name), ('fault_recovery', self.settings.fault_recovery),
+            ('frames_per_s_by_id', rates or '-'),
             ('rx_frames', str(sum(counts.values()))), ('tx_frames', str(counters['tx_frames'])),
             ('rx_by_id', ' '.join(f'0x{aid:x}:{n}' for aid, n in sorted(counts.items()))),
-            ('rx_remote', str(counters['rx_remote'])),
+            ('rx_remote', str(counters['rx_remote'])), ('rx_echo', str(counters['rx_echo'])),
             ('malformed', str(counters['malformed'])), ('unexpected', str(counters['unexpected'])),
             ('dropped', str(counters['malformed'] + counters['unexpected']
                             + counters['handler_errors'])),
@@ -505,12 +875,14 @@ class CanDrive(DriveInterface):
             ('bus_off', str(counters['bus_off'])), ('bus_state', transport.bus_state),
             ('reader', health or 'running'), ('last_malformed', self.last_malformed or '-'),
             ('last_send_error', transport.last_send_error or '-'),
+            ('faults', str(counters['faults'])), ('recoveries', str(counters['recoveries'])),
+            ('rearms', str(counters['rearms'])),
         )
-        if health or transport.bus_state == 'bus-off' or \
-                self._send_failures >= SEND_FAILURE_LIMIT:
+        if bus_faults or transport.bus_state == 'bus-off':
             level = DiagnosticLevel.ERROR
-            message = health or ('bus-off' if transport.bus_state == 'bus-off'
-                                 else f'send failing: {transport.last_send_error}')
+            message = '; '.join(bus_faults) or 'bus-off'
+        elif bus_window is DiagnosticLevel.ERROR:
+            level, message = bus_window, f'since the last report: {bus_window_text}'
         elif window['malformed'] or window['unexpected'] or window['send_errors'] or \
                 window['error_frames']:
             level = DiagnosticLevel.WARN
@@ -521,16 +893,16 @@ class CanDrive(DriveInterface):
             level, message = DiagnosticLevel.OK, f'{self.interface} {self.channel}: running'
         reports = [StatusReport('CAN bus', level, message, values)]
         with self._lock:
-            fault = self._fault
-            recovering = now - self._recovered_at < RECOVERY_WARN
             for side, motor in enumerate(self._motors):
                 name = f'{SIDES[side]} motor'
                 polling = [kind for kind in (ENCODER, CURRENT, BUS)
                            if now - motor.polled.get(kind, -math.inf) < 2.0]
                 ages = {kind: now - t for kind, t in motor.received.items()}
+                age = '-' if motor.last_fault_time is None else \
+                    f'{now - motor.last_fault_time:.3f}'
                 motor_values = (
                     ('address', self.codec.describe(side)), ('axis_state', motor.state),
-                    ('arming', motor.arming),
+                    ('arming', motor.arming.value),
                     ('errors', ', '.join(motor.errors) or 'none'),
                     ('error_code', f'0x{motor.error_code:x}'),
                     ('bus_voltage', f'{motor.voltage:.6g}'),
@@ -538,24 +910,19 @@ class CanDrive(DriveInterface):
                     ('iq_measured', f'{motor.current:.6g}'),
                     ('velocity_rev_per_s', f'{motor.velocity:.6g}'),
                     ('encoder_age', f'{ages.get(ENCODER, math.inf):.3f}'),
+                    ('status_age', f'{ages.get(STATUS, math.inf):.3f}'),
                     ('polling', ', '.join(polling) or 'none'),
                     ('polls', str(sum(motor.polls.values()))),
+                    ('faults', str(motor.faults)), ('last_fault', motor.last_fault or '-'),
+                    ('last_fault_age', age), ('rebases', str(motor.rebases)),
                 )
-                own = [part for part in (fault or '').split('; ')
-                       if part.startswith(f'{SIDES[side]} motor')]
-                if own:
-                    level, text = DiagnosticLevel.ERROR, '; '.join(own)
-                elif fault:
-                    level, text = DiagnosticLevel.ERROR, f'commanded to zero: {fault}'
-                elif motor.arming == 'activating':
-                    level, text = DiagnosticLevel.WARN, 'arming (velocity control requested)'
-                elif recovering:
-                    level, text = DiagnosticLevel.WARN, f'recovering after: {self._last_fault}'
-                elif polling and CURRENT in polling:
-                    level, text = DiagnosticLevel.OK, (
-                        f'{motor.state}; polling Iq by RTR (set its cyclic rate to avoid '
-                        'polling)')
-                else:
-                    level, text = DiagnosticLevel.OK, motor.state
+                level, text = self._motor_level(side, motor, now)
+                if level is DiagnosticLevel.OK and polling and CURRENT in polling:
+                    text = (f'{motor.state}; polling Iq by RTR (set its cyclic rate to avoid '
+                            'polling)')
+                if motor.window_level > level:
+                    level, text = motor.window_level, \
+                        f'since the last report: {motor.window_text}; now: {text}'
+                motor.window_level, motor.window_text = DiagnosticLevel.OK, ''
                 reports.append(StatusReport(name, level, text, motor_values))
         return reports

@@ -25,7 +25,9 @@ def drive_options(settings) -> dict:
     """Keyword arguments of ``create_drive`` for the node's ``NodeSettings``."""
     if settings.mode == 'hardware':
         return {'can': settings.can, 'control_rate': settings.control_rate,
-                'lateness_limit': settings.thresholds.loop_lateness_limit}
+                'lateness_limit': settings.thresholds.loop_lateness_limit,
+                'acceleration_limits': (settings.linear.max_acceleration,
+                                        settings.angular.max_acceleration)}
     return {'physics_rate': settings.physics_rate,
             'controller_bandwidth': settings.controller_bandwidth,
             'controller_damping': settings.controller_damping,
@@ -65,10 +67,13 @@ def clear_faults(drive, response):
         return response
     before = drive.read().fault
     try:
-        drive.clear_fault()
+        result = drive.clear_fault()
     except DdmrError as err:
         response.success = False
         response.message = f'clearing faults failed: {err}'
+        return response
+    if isinstance(result, tuple):           # the drive says what it did (hardware)
+        response.success, response.message = bool(result[0]), str(result[1])
         return response
     response.success = True
     response.message = (f'cleared: {before}; re-arming' if before else

@@ -28,7 +28,8 @@ from typing import Any, Mapping
 
 from ddmr_twin.control.diagnostics import DiagnosticThresholds
 from ddmr_twin.control.limiter import AxisLimits
-from ddmr_twin.drive.can.settings import CAN_PARAMETERS, can_settings_from_values, CanSettings
+from ddmr_twin.drive.can.settings import ANY_TYPE, CAN_PARAMETERS, can_settings_from_values, \
+    can_warnings, CanSettings
 from ddmr_twin.errors import ConfigError
 
 NAN = math.nan
@@ -47,6 +48,7 @@ class ParameterSpec:
     read_only: bool = False
     nan_disables: bool = False  # NaN allowed (disables a limit): no FloatingPointRange
     sign: int = 1               # with nan_disables: 1 >= 0, -1 <= 0, 0 either sign
+    any_type: bool = False      # a number or a string (declared with dynamic typing)
 
 
 def _limits(axis: str, unit: str, velocity: float, accel: float, decel: float) -> list:
@@ -226,8 +228,9 @@ PARAMETERS = [
                   'this often: at most this much is lost on a crash', 's', 0.05, 60.0,
                   read_only=True),
     # hardware mode over CAN (ddmr_twin.drive.can.settings holds the table and validation)
-    *(ParameterSpec(name, default, description, unit, read_only=True)
-      for name, default, description, unit in CAN_PARAMETERS),
+    *(ParameterSpec(name, default, description, unit, low, high, read_only=True,
+                    any_type=name in ANY_TYPE)
+      for name, default, description, unit, low, high in CAN_PARAMETERS),
 ]
 
 # Parameters of rclpy itself and of ROS 2 tools that a parameter file may carry: no WARN
@@ -553,7 +556,8 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
             number('diagnostics.loop_lateness_limit'),
             number('diagnostics.loop_late_fraction'), clear_windows),
         hardware_id=_text(values, 'diagnostics.hardware_id'),
-        odometry=odometry, names=names, warnings=tuple(warnings),
+        odometry=odometry, names=names, warnings=tuple(warnings + can_warnings(
+            {name: values[name] for name, *_ in CAN_PARAMETERS})),
         autostart=_flag(values, 'autostart'),
         publish_clock=_flag(values, 'sim.publish_clock'),
         real_time_factor=number('sim.real_time_factor'),

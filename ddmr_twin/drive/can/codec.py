@@ -117,8 +117,13 @@ class HostCodec(abc.ABC):
         """Decode one received frame into feedback (None: not feedback)."""
 
     @abc.abstractmethod
-    def velocity_command(self, side: int, velocity: float):
-        """Build the set-point frame: motor velocity [rev/s] in the controller's sense."""
+    def velocity_command(self, side: int, velocity: float, enable: bool = True):
+        """
+        Build the set-point frame: motor velocity [rev/s] in the controller's sense.
+
+        ``enable`` False: the motors are held (a fault, not armed yet); a protocol with an
+        enable signal sends it as 0, others ignore it.
+        """
 
     def activation(self, side: int) -> list:
         """Build the frames that put the controller in velocity control and arm it."""

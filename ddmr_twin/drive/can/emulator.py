@@ -26,14 +26,15 @@ ODrive (0.6 or 0.5 layouts of :mod:`~ddmr_twin.drive.can.odrive`): heartbeat and
 estimates at ODrive's default rates (100 ms, 10 ms), Iq and bus voltage/current cyclic only
 when their rates are set (else on RTR only, as a real ODrive), the axis state machine (IDLE
 -> CLOSED_LOOP_CONTROL on Set_Axis_State, velocity control mode required), errors cleared by
-Clear_Errors, and the watchdog: without Set_Input_Vel for ``watchdog_timeout`` an armed axis
-reports WATCHDOG_TIMER_EXPIRED and goes IDLE. An axis that is not in closed loop holds zero
+Clear_Errors, and the watchdog, off by default as on a real ODrive: with ``watchdog_timeout``
+> 0 (``--watchdog-timeout``) an armed axis without Set_Input_Vel for that long reports
+WATCHDOG_TIMER_EXPIRED and goes IDLE. An axis that is not in closed loop holds zero
 speed in the emulation (a real one coasts).
 
 DBC (:mod:`~ddmr_twin.drive.can.dbc`): the command frame's velocity and enable signals, the
-feedback and status messages of the mapping, at ``encoder_rate`` and 10 Hz; without a
-command for ``watchdog_timeout`` the controller reports fault code 5 and holds zero until
-commands return.
+feedback and status messages of the mapping, at ``encoder_rate`` and 10 Hz; with a
+``watchdog_timeout`` > 0, without a command for that long the controller reports fault code 5
+and holds zero until commands return.
 
 Feedback can be degraded: ``noise`` (Gaussian, on the reported velocity [rev/s] and current
 [A]), ``drop_rate`` (probability that a feedback frame is not sent), :meth:`CanEmulator.mute`
@@ -91,7 +92,7 @@ class CanEmulator:
                  settings: CanSettings | None = None, noise: float = 0.0,
                  drop_rate: float = 0.0, encoder_rate: float = 100.0,
                  heartbeat_rate: float = 10.0, iq_rate: float = 0.0, bus_rate: float = 0.0,
-                 watchdog_timeout: float = 0.5, physics_rate: float = 1000.0,
+                 watchdog_timeout: float = 0.0, physics_rate: float = 1000.0,
                  controller_bandwidth: float = 10.0, bus_voltage: float = 48.0,
                  encoder_offsets: tuple = (12.25, -3.5), seed: int = 0,
                  bus_options: dict | None = None) -> None:
@@ -466,8 +467,9 @@ def _parser() -> argparse.ArgumentParser:
                         default=0.0,
                         help='cyclic bus voltage/current rate [Hz] (0: RTR only)')
     parser.add_argument('--watchdog-timeout', type=real('s', at_least=0.0, at_most=60.0),
-                        default=0.5,
-                        help='[s] without set-points an armed axis faults (0: off)')
+                        default=0.0,
+                        help='[s] without set-points for this an armed axis faults and goes '
+                             'IDLE (default 0: off, as a real ODrive ships)')
     parser.add_argument('--duration', type=real('s', at_least=0.0, at_most=1e7,
                                                 why='0 runs until stopped'),
                         default=0.0,

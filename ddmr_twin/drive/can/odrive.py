@@ -300,7 +300,7 @@ class OdriveCodec(HostCodec):
         voltage, current = _finite_pair(data, 'bus voltage')
         return BusFeedback(side, voltage, current)
 
-    def velocity_command(self, side: int, velocity: float) -> can.Message:
+    def velocity_command(self, side: int, velocity: float, enable: bool = True) -> can.Message:
         return set_input_vel(self.node_ids[side], velocity)
 
     def activation(self, side: int) -> list:

@@ -95,7 +95,10 @@ class CanSettings:
     directions: tuple = (1, -1)         # can.left.direction, can.right.direction
     feedback_timeout: float = 0.1       # [s]
     odrive_firmware: str = '0.6'        # can.odrive.firmware
-    auto_rearm: bool = False
+    heartbeat_timeout: float = 0.3      # [s]
+    fault_recovery: str = 'latch'       # 'latch' or 'auto'
+    auto_recovery_limit: int = 3
+    auto_recovery_window: float = 60.0  # [s]
     emulator: bool = False              # run the emulator in-process on a virtual bus
     emulator_robot: str = ''            # '' = the node's robot
     dbc: DbcMapping = field(default_factory=DbcMapping)
@@ -103,24 +106,32 @@ class CanSettings:
     def __post_init__(self) -> None:
         if not self.interface:
             raise ConfigError("can.interface = '': expected a python-can interface name")
-        _integer('can.bitrate', self.bitrate, 1000, 8_000_000)
+        _integer('can.bitrate', self.bitrate, *RANGES['can.bitrate'])
         if self.protocol not in PROTOCOLS:
             raise ConfigError(f"can.protocol = {self.protocol!r}: expected 'odrive' or 'dbc'")
         for side, name in enumerate(('left', 'right')):
-            _integer(f'can.{name}.node_id', self.node_ids[side], 0, 0x3F)
+            _integer(f'can.{name}.node_id', self.node_ids[side], *RANGES[f'can.{name}.node_id'])
             if self.directions[side] not in (1, -1) or isinstance(self.directions[side], bool):
                 raise ConfigError(f'can.{name}.direction = {self.directions[side]!r}: '
                                   'expected 1 or -1')
         if self.protocol == 'odrive' and self.node_ids[0] == self.node_ids[1]:
             raise ConfigError(f'can.left.node_id = can.right.node_id = {self.node_ids[0]}: '
                               'the two motors need different node ids')
-        if not (isinstance(self.feedback_timeout, (int, float)) and
-                math.isfinite(self.feedback_timeout) and 0.005 <= self.feedback_timeout <= 10):
-            raise ConfigError(f'can.feedback_timeout = {self.feedback_timeout!r}: allowed '
-                              'range is [0.005, 10] s')
+        for name, value in (('can.feedback_timeout', self.feedback_timeout),
+                            ('can.heartbeat_timeout', self.heartbeat_timeout),
+                            ('can.auto_recovery_window', self.auto_recovery_window)):
+            low, high = RANGES[name]
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and
+                                               math.isfinite(value) and low <= value <= high):
+                raise ConfigError(f'{name} = {value!r}: allowed range is [{low:g}, {high:g}] s')
+        _integer('can.auto_recovery_limit', self.auto_recovery_limit,
+                 *RANGES['can.auto_recovery_limit'])
         if self.odrive_firmware not in ('0.6', '0.5'):
             raise ConfigError(f'can.odrive.firmware = {self.odrive_firmware!r}: expected '
                               "'0.6' or '0.5'")
+        if self.fault_recovery not in RECOVERY_POLICIES:
+            raise ConfigError(f'can.fault_recovery = {self.fault_recovery!r}: expected '
+                              "'latch' or 'auto'")
 
     def bus_options(self) -> dict:
         """Keyword arguments of ``can.Bus`` (besides interface and channel)."""
@@ -136,25 +147,38 @@ def create_codec(settings: CanSettings):
     return DbcCodec(settings.dbc)
 
 
-#: the node's ``can.*`` parameters: (name, default, description, unit)
+#: the node's ``can.*`` parameters: (name, default, description, unit, low, high), the range
+#: closed ([low, high]; None: none), checked here and shown in the node's parameter table
 CAN_PARAMETERS = (
     ('can.interface', 'socketcan', 'python-can interface (socketcan, udp_multicast, virtual, '
      'pcan, ...)', ''),
     ('can.channel', 'can0', 'python-can channel (can0, vcan0, a multicast group, ...)', ''),
-    ('can.bitrate', 500000, 'bus bit rate (ignored by virtual buses)', 'bit/s'),
+    ('can.bitrate', 500000, 'bus bit rate (ignored by virtual buses)', 'bit/s', 1000,
+     8_000_000),
     ('can.fd', False, 'CAN FD bus', ''),
     ('can.protocol', 'odrive', "motor controller protocol: 'odrive' (CAN Simple) or 'dbc'", ''),
-    ('can.left.node_id', 0, 'ODrive node id of the left motor (W1)', ''),
-    ('can.right.node_id', 1, 'ODrive node id of the right motor (W2)', ''),
+    ('can.left.node_id', 0, 'ODrive node id of the left motor (W1)', '', 0, 63),
+    ('can.right.node_id', 1, 'ODrive node id of the right motor (W2)', '', 0, 63),
     ('can.left.direction', 1, 'sign from forward rotation of the left wheel to its '
      "controller's positive direction (+1 or -1)", ''),
     ('can.right.direction', -1, 'the same for the right wheel (mirrored mounting: -1)', ''),
     ('can.feedback_timeout', 0.1, 'a motor without encoder feedback for this is a fault: '
-     'both motors are commanded to zero', 's'),
+     'both motors are commanded to zero', 's', 0.005, 10.0),
+    ('can.heartbeat_timeout', 0.3, 'a controller status (ODrive heartbeat, DBC status '
+     'message) older than this is unknown: both motors at zero, a fault (ODrive sends its '
+     'heartbeat every 0.1 s)', 's', 0.01, 10.0),
+    ('can.fault_recovery', 'latch', "'latch': every fault holds both motors at zero until "
+     "~/clear_faults; 'auto': feedback faults end with their cause and a controller fault "
+     'is cleared and re-armed after 1 s, at most can.auto_recovery_limit times in '
+     'can.auto_recovery_window, then it latches', ''),
+    ('can.auto_recovery_limit', 3, 'automatic recoveries (can.fault_recovery auto) allowed '
+     'in can.auto_recovery_window; the next fault latches', '', 0, 1000),
+    ('can.auto_recovery_window', 60.0, 'the window of can.auto_recovery_limit', 's', 1.0,
+     86400.0),
     ('can.odrive.firmware', '0.6', "ODrive frame layouts: '0.6' (Pro, S1, Micro) or '0.5' "
-     '(v3.6)', ''),
-    ('can.auto_rearm', False, 'clear a controller fault and re-arm by itself after 1 s '
-     '(false: ~/clear_faults does it)', ''),
+     '(v3.6); the numbers 0.6 and 0.5 are accepted too', ''),
+    ('can.auto_rearm', False, "deprecated: true is can.fault_recovery 'auto' (with a WARN)",
+     ''),
     ('can.emulator', False, 'run the CAN emulator in the node on a virtual bus (no '
      'hardware)', ''),
     ('can.emulator_robot', '', "the emulator's robot ('' = the node's robot)", ''),
@@ -181,7 +205,13 @@ CAN_PARAMETERS = (
     ('can.dbc.fault', 'MotorStatus.Fault', "fault code signal, 0 = none ('' = none)", ''),
     ('can.dbc.bus_voltage', 'MotorStatus.BusVoltage', "bus voltage signal ('' = none)", ''),
 )
-CAN_DEFAULTS = {name: default for name, default, _, _ in CAN_PARAMETERS}
+CAN_PARAMETERS = tuple(entry + (None, None) if len(entry) == 4 else entry
+                       for entry in CAN_PARAMETERS)
+CAN_DEFAULTS = {name: default for name, default, *_ in CAN_PARAMETERS}
+RANGES = {name: (low, high) for name, _, _, _, low, high in CAN_PARAMETERS if low is not None}
+RECOVERY_POLICIES = ('latch', 'auto')
+#: parameters that take a number or a string (declared with dynamic typing)
+ANY_TYPE = ('can.odrive.firmware',)
 
 
 def can_values_from_tree(tree: dict) -> dict:
@@ -207,6 +237,12 @@ def can_settings_from_values(values: dict) -> CanSettings:
     """Build CanSettings from ``can.*`` values (missing ones take their defaults)."""
     merged = dict(CAN_DEFAULTS)
     merged.update({k: v for k, v in values.items() if k in CAN_DEFAULTS})
+    firmware = merged['can.odrive.firmware']
+    if isinstance(firmware, float) and firmware in (0.5, 0.6):
+        merged['can.odrive.firmware'] = f'{firmware:g}'    # -p can.odrive.firmware:=0.5
+    elif not isinstance(firmware, str):
+        raise ConfigError(f'can.odrive.firmware = {firmware!r}: expected 0.6 or 0.5 (or the '
+                          "strings '0.6', '0.5')")
     for name, value in merged.items():
         default = CAN_DEFAULTS[name]
         if isinstance(default, bool):
@@ -229,5 +265,18 @@ def can_settings_from_values(values: dict) -> CanSettings:
         node_ids=(merged['can.left.node_id'], merged['can.right.node_id']),
         directions=(merged['can.left.direction'], merged['can.right.direction']),
         feedback_timeout=merged['can.feedback_timeout'],
-        odrive_firmware=merged['can.odrive.firmware'], auto_rearm=merged['can.auto_rearm'],
+        odrive_firmware=merged['can.odrive.firmware'],
+        heartbeat_timeout=merged['can.heartbeat_timeout'],
+        fault_recovery='auto' if merged['can.auto_rearm'] else merged['can.fault_recovery'],
+        auto_recovery_limit=merged['can.auto_recovery_limit'],
+        auto_recovery_window=merged['can.auto_recovery_window'],
         emulator=merged['can.emulator'], emulator_robot=merged['can.emulator_robot'], dbc=dbc)
+
+
+def can_warnings(values: dict) -> list:
+    """Return the WARN lines of the ``can.*`` values (deprecated parameters)."""
+    if values.get('can.auto_rearm') is True:
+        return ["can.auto_rearm is deprecated: taken as can.fault_recovery 'auto' (at most "
+                'can.auto_recovery_limit recoveries in can.auto_recovery_window, then the '
+                'fault latches)']
+    return []

@@ -49,13 +49,18 @@ Other interfaces (socketcan, vendor drivers, virtual) use ``bus.recv``.
 Sending never blocks: ``bus.send(message, timeout=0)``; a ``CanError`` (full TX queue,
 bus-off) is counted and reported to the caller, which retries next period.
 
+``udp_multicast`` loops every datagram back to its sender (python-can cannot turn that
+off): the transport remembers what it sent for ``ECHO_WINDOW`` and drops a received frame
+equal to one of them (counted as ``rx_echo``, not tapped as 'rx', not handled), so
+``~/can/rx`` holds what the bus delivered from others.
+
 Error frames (SocketCAN's error classes in the id) are counted, with error-passive and
 bus-off states taken from the controller-problem and bus-off classes.
 """
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 import os
 import select
 import socket
@@ -77,6 +82,7 @@ STALL_LIMIT = 0.5               # [s] a reader heartbeat older than this: stalle
 # default (~200 kB) holds ~150 frames on udp_multicast, 40 ms of feedback at 4,000 frames/s,
 # so a process descheduled that long on a loaded machine lost datagrams
 RECEIVE_BUFFER = 4 * 1024 * 1024
+ECHO_WINDOW = 0.5               # [s] udp_multicast: a sent frame's echo is expected this long
 CAN_ERR_CRTL = 0x004            # SocketCAN error class: controller problems (data[1])
 CAN_ERR_BUSOFF = 0x040
 CAN_ERR_CRTL_PASSIVE = 0x10 | 0x20  # RX / TX error-passive
@@ -108,6 +114,9 @@ class CanTransport:
         self.last_handler_error = ''
         self.last_send_error = ''
         self.bus_state = 'active'               # 'active', 'error-passive', 'bus-off'
+        self.echoes = interface == 'udp_multicast'  # the bus loops our frames back
+        self._pending = {}                      # key -> deque of send times: echoes due
+        self._swept = 0.0
 
     # life cycle -------------------------------------------------------------------------
     def open(self) -> None:  # noqa: A003 - as python-can
@@ -159,11 +168,18 @@ class CanTransport:
             self.last_send_error = 'bus closed'
             return False
         message.timestamp = time.time()
+        if self.echoes:
+            key = _echo_key(message)
+            with self._lock:
+                self._pending.setdefault(key, deque()).append(message.timestamp)
         try:
             bus.send(message, timeout=0.0)
         except (can.CanError, OSError, ValueError) as err:
             self.counters['send_errors'] += 1
             self.last_send_error = f'{type(err).__name__}: {err}'
+            if self.echoes:
+                with self._lock:
+                    self._pending[key].pop()
             return False
         self.counters['tx_frames'] += 1
         for tap in self._taps:
@@ -198,6 +214,9 @@ class CanTransport:
             if not batch:
                 continue
             for message in batch:
+                if self.echoes and self._is_echo(message):
+                    counters['rx_echo'] += 1
+                    continue
                 if message.is_remote_frame:
                     # requests (on udp_multicast our own polls come back): not feedback, so
                     # they must not make a silent controller's id look alive in rx_by_id
@@ -221,6 +240,26 @@ class CanTransport:
             if self._running and self.coalesce > 0.0:
                 time.sleep(self.coalesce)
 
+    def _is_echo(self, message: can.Message) -> bool:
+        """Return True for the bus's copy of a frame this transport sent (udp_multicast)."""
+        key = _echo_key(message)
+        now = time.time()
+        limit = now - ECHO_WINDOW
+        with self._lock:
+            pending = self._pending
+            if now - self._swept > ECHO_WINDOW:     # echoes that never came: forget them
+                self._swept = now
+                for old in [k for k, times in pending.items() if not times or
+                            times[-1] < limit]:
+                    del pending[old]
+            times = pending.get(key)
+            while times and times[0] < limit:
+                times.popleft()
+            if times:
+                times.popleft()
+                return True
+        return False
+
     def _error_frame(self, message: can.Message) -> None:
         self.counters['error_frames'] += 1
         error_class = message.arbitration_id
@@ -242,6 +281,11 @@ class CanTransport:
         if age > STALL_LIMIT:
             return f'CAN reader stalled for {age:.2f} s'
         return ''
+
+
+def _echo_key(message: can.Message) -> tuple:
+    return (message.arbitration_id, message.is_extended_id, message.is_remote_frame,
+            bytes(message.data))
 
 
 def enlarge_receive_buffer(bus, size: int = RECEIVE_BUFFER) -> int:
