@@ -93,6 +93,7 @@ BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled a
 REBASE_TOLERANCE = 0.5          # [rev] a position step beyond what the velocity explains
 DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
 SIDES = ('left', 'right')
+LATCHED = ' (latched until ~/clear_faults)'
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
 
 
@@ -142,7 +143,8 @@ class _Motor:
         self.error_code = 0
         self.status_trusted = False     # a status frame came after the last feedback gap
         self.gap_since = None       # monotonic time a feedback gap was detected (None: none)
-        self.gap_length = 0.0       # [s] the encoder gap, when it ended
+        self.silent = False         # no encoder feedback for can.feedback_timeout
+        self.gap_end = -math.inf    # monotonic time the last encoder silence ended
         self.voltage = math.nan
         self.bus_current = math.nan
         self.arming = Arming.STOPPED
@@ -361,6 +363,9 @@ class CanDrive(DriveInterface):
             for motor in self._motors:
                 if motor.arming is not Arming.STOPPED:
                     self._rearm(motor, now)
+            # re-armed: the arming's records end; causes still present stay
+            self._active = {key: record for key, record in self._active.items()
+                            if record.kind not in ('controller', 'reboot', 'arming')}
             still = [record.text for record in self._active.values()]
             self._fault = '; '.join(still) or None
             reporting = [f'{SIDES[side]} motor {", ".join(motor.errors)}'
@@ -578,9 +583,12 @@ class CanDrive(DriveInterface):
                                       now))
         seen = motor.received.get(STATUS)
         beat = self.settings.heartbeat_timeout
+        if motor.silent and not silent:
+            motor.gap_end = now
+        motor.silent = silent
         if STATUS in codec.kinds and seen is not None and now - seen > beat:
-            if silent:                  # the same silence: one fault
-                motor.status_trusted = False
+            if silent or now - motor.gap_end <= beat:
+                motor.status_trusted = False    # the same silence (or its end): one fault
             else:
                 faults.append(FaultRecord(
                     side, 'status', f'{name}: no heartbeat for {now - seen:.2f} s '
@@ -754,10 +762,7 @@ class CanDrive(DriveInterface):
 
     def _update_fault(self, now: float) -> None:
         """Set the fault text from the active and latched faults (under the lock)."""
-        texts = [r.text for r in self._active.values()]
-        texts += [f'{r.text} (latched: ~/clear_faults)' for k, r in self._latched.items()
-                  if k not in self._active]
-        fault = '; '.join(texts) or None
+        fault = '; '.join(self._fault_texts()) or None
         if fault is None and self._fault is not None:
             self._recovered_at = now
             self._last_fault = self._fault
@@ -765,6 +770,14 @@ class CanDrive(DriveInterface):
                 self._recoveries.append(now)        # an automatic recovery
                 self.counters['recoveries'] += 1
         self._fault = fault
+
+    def _fault_texts(self, side=all) -> list:
+        """Return the texts of the active and latched faults (of ``side``; under the lock)."""
+        texts = [r.text + (LATCHED if k in self._latched else '')
+                 for k, r in self._active.items() if side is all or r.side == side]
+        texts += [r.text + LATCHED for k, r in self._latched.items()
+                  if k not in self._active and (side is all or r.side == side)]
+        return texts
 
     def _new_fault(self, record: FaultRecord, now: float) -> None:
         """Count a fault that just appeared; latch it unless auto recovery may end it."""
@@ -786,15 +799,15 @@ class CanDrive(DriveInterface):
                                  f'recoveries in {window:g} s reached, latched until '
                                  '~/clear_faults', now)
             self._latched[key] = policy
-            self._note_window(policy)
+            self._note_window(policy, count=False)
             self._notices.append(policy.text)
 
-    def _note_window(self, record: FaultRecord) -> None:
+    def _note_window(self, record: FaultRecord, count: bool = True) -> None:
         """Count the fault for its motor (both, for a drive-wide fault) and its window."""
         sides = (0, 1) if record.side is None else (record.side,)
         for side in sides:
             motor = self._motors[side]
-            motor.faults += 1
+            motor.faults += count
             motor.last_fault = record.text
             motor.last_fault_time = record.since
             motor.window_level = DiagnosticLevel.ERROR
@@ -807,9 +820,7 @@ class CanDrive(DriveInterface):
     def _motor_level(self, side: int, motor: _Motor, now: float) -> tuple:
         """Return the motor's level and text now (under the lock)."""
         fault = self._fault
-        own = [r.text for r in self._active.values() if r.side == side]
-        own += [f'{r.text} (latched: ~/clear_faults)' for k, r in self._latched.items()
-                if r.side == side and k not in self._active]
+        own = self._fault_texts(side)
         if own:
             return DiagnosticLevel.ERROR, '; '.join(own)
         if fault:
