@@ -810,8 +810,11 @@ class TwinNode(LifecycleNode):
     def _on_diagnostics(self) -> None:
         take_notices = getattr(self.drive, 'take_notices', None)
         if take_notices is not None:
-            for notice in take_notices():   # hardware: arming, the watchdog, a latch
-                self.get_logger().warning(notice)
+            for level, notice in take_notices():    # hardware: arming, the watchdog, a latch
+                if level == 'info':
+                    self.get_logger().info(notice)
+                else:
+                    self.get_logger().warning(notice)
         if self._subscription is not None:
             for warning in self._twist_watch.check(
                     self.get_publishers_info_by_topic(self._subscription.topic_name)):

@@ -28,6 +28,7 @@ import os
 import struct
 import subprocess
 import sys
+import threading
 import time
 
 import can
@@ -50,7 +51,7 @@ GROUP = f'239.74.{os.getpid() % 250}.{os.getpid() // 250 % 250 + 1}'
 COMMON = {'mode': 'hardware', 'robot_preset': 'nico_bot', 'enable_odom_tf': False,
           'diagnostics_rate': 5.0, 'publish_rate': 50.0,
           # a loaded test machine can stall a process for 0.1 s: no spurious timeouts
-          'can.feedback_timeout': 0.3}
+          'can.feedback_timeout': 0.3, 'can.heartbeat_timeout': 0.5}
 
 
 def statuses(harness) -> dict:
@@ -74,6 +75,18 @@ def drain(bus, seconds: float = 1.0) -> list:
     end = time.monotonic() + seconds
     while time.monotonic() < end and (frame := bus.recv(0.0)) is not None:
         frames.append(frame)
+    return frames
+
+
+def drain_for(bus, seconds: float) -> list:
+    """Return every frame received on ``bus`` for ``seconds``, stamped on the monotonic clock."""
+    frames = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        frame = bus.recv(0.01)
+        if frame is not None:
+            frame.timestamp = time.monotonic()
+            frames.append(frame)
     return frames
 
 
@@ -125,6 +138,25 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         assert h.wait_for_subscriber()
         # drive an arc through cmd_vel, stop, compare with the emulator's ground truth
         h.drive(0.5, 0.4, 1.5)          # up to speed (0.5 s at 1 m/s^2) and settled
+        # one set-point writer: the control rate plus one frame per cmd_vel that arrived
+        sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
+        frames = []
+        reading = threading.Thread(target=lambda: frames.extend(drain_for(sniffer, 1.3)))
+        reading.start()
+        time.sleep(0.1)
+        accepted = h.node.gate.statistics.accepted
+        start = time.monotonic()
+        h.drive(0.5, 0.4, 1.0)
+        elapsed = time.monotonic() - start
+        arrived = h.node.gate.statistics.accepted - accepted
+        reading.join()
+        sniffer.shutdown()
+        sniffer = None
+        frames = [f for f in frames if start <= f.timestamp <= start + elapsed]
+        for node in (0, 1):
+            count = sum(1 for f in frames if f.arbitration_id == node << 5 | odrive.SET_INPUT_VEL)
+            expected = 100.0 * elapsed + arrived
+            assert 0.85 * expected <= count <= 1.05 * expected + 2, (count, expected, arrived)
         first = len(h.recorder.messages.get('joint_states', []))
         applied = []                    # the emulator's wheel torques while cruising
         for _ in range(5):
@@ -156,9 +188,13 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         status = statuses(h)
         assert status['left motor'].level == b'\x00', status['left motor'].message
         assert status['CAN bus'].level == b'\x00', status['CAN bus'].message
+        # udp_multicast loops the node's own frames back: dropped, counted, not received
+        values = {v.key: v.value for v in status['CAN bus'].values}
+        assert int(values['rx_echo']) > 100
+        assert f'0x{odrive.SET_INPUT_VEL:x}:' not in values['rx_by_id']
 
-        # feedback timeout: the left controller falls silent
-        emulator.tell('mute left 1.2')
+        # feedback timeout: the left controller falls silent; latched by default
+        emulator.tell('mute left 0.6')
         drive = wait_status(h, 'drive', lambda s: s.level == b'\x02', 2.0)
         assert 'left motor (node 0): no encoder feedback' in drive.message
         sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
@@ -169,9 +205,16 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         velocities = [struct.unpack('<ff', bytes(f.data))[0] for f in frames
                       if f.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
         assert velocities and all(v == 0.0 for v in velocities)
-        wait_status(h, 'left motor', lambda s: s.level == b'\x01' and 'recovering' in
-                    s.message, 3.0)
-        h.drive(0.0, 0.0, 0.6)
+        h.drive(0.0, 0.0, 0.5)          # the feedback is back: still latched
+        left = wait_status(h, 'left motor', lambda s: s.level == b'\x02', 1.0)
+        assert 'latched until ~/clear_faults' in left.message
+        client = h.client.create_client(Trigger, 'ddmr_twin/clear_faults')
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert h.spin_until(future.done, 5.0) and future.result().success, future.result()
+        assert 'cleared: left motor (node 0): no encoder feedback' in future.result().message
+        wait_status(h, 'drive', lambda s: s.level == b'\x00', 3.0)
+        h.drive(0.0, 0.0, 0.3)
         # odometry continued from the absolute encoder positions across the gap
         truth = emulator.ask('truth')
         h.spin_for(0.1)
@@ -190,8 +233,6 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         emulator.tell('error right')
         right = wait_status(h, 'right motor', lambda s: s.level == b'\x02', 2.0)
         assert 'DRV_FAULT' in right.message
-        client = h.client.create_client(Trigger, 'ddmr_twin/clear_faults')
-        assert client.wait_for_service(timeout_sec=5.0)
         future = client.call_async(Trigger.Request())
         assert h.spin_until(future.done, 5.0) and future.result().success
         wait_status(h, 'drive', lambda s: s.level == b'\x00', 3.0)

@@ -167,7 +167,10 @@ def test_slow_arming_ramps_from_zero_and_waits_for_closed_loop(robot):
         requests = [t for t, n, data in r.sniffer.commands(odrive.SET_AXIS_STATE)
                     if n == node and struct.unpack_from('<I', data)[0] == 8]
         assert 1 <= len(requests) <= 3
-    assert any('cannot check the ODrive watchdog' in n for n in r.drive.take_notices())
+    notices = r.drive.take_notices()
+    assert ('info', 'left motor (node 3): controller heard (IDLE): arming it') in notices
+    assert any(level == 'warn' and 'cannot check the ODrive watchdog' in text
+               for level, text in notices)
 
 
 def test_reboot_with_a_late_heartbeat_holds_zero_rebases_and_reports(robot):

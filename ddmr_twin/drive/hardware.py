@@ -387,7 +387,7 @@ class CanDrive(DriveInterface):
         self.transport.add_tap(tap)
 
     def take_notices(self) -> list:
-        """Return the messages for the log gathered since the last call (each said once)."""
+        """Return ``(level, text)`` for the log ('info', 'warn') since the last call (once)."""
         with self._lock:
             notices, self._notices = self._notices, []
         return notices
@@ -673,7 +673,7 @@ class CanDrive(DriveInterface):
         if state is Arming.WAITING:
             if not motor.received:
                 return []
-            self._notices.append(f'{name}: controller heard ({motor.state}): arming it')
+            self._notices.append(('info', f'{name}: controller heard ({motor.state}): arming it'))
             self.counters['appeared'] += 1
             motor.arming = state = Arming.ACTIVATING
             motor.arming_since = now
@@ -693,11 +693,11 @@ class CanDrive(DriveInterface):
                 motor.gap_since = None
                 if not self._watchdog_noted:
                     self._watchdog_noted = True
-                    self._notices.append(
-                        'cannot check the ODrive watchdog over CAN Simple: make sure '
+                    self._notices.append((
+                        'warn', 'cannot check the ODrive watchdog over CAN Simple: make sure '
                         '<axis>.config.enable_watchdog = True and <axis>.config.'
                         'watchdog_timeout is about 0.2 s on both axes, or the controllers '
-                        'keep the last set-point if this node dies')
+                        'keep the last set-point if this node dies'))
                 return []
             if now - motor.arming_since > ACTIVATION_TIMEOUT:
                 heard = (f'last heartbeat {motor.state}{errors}, {now - seen:.2f} s ago'
@@ -800,7 +800,7 @@ class CanDrive(DriveInterface):
                                  '~/clear_faults', now)
             self._latched[key] = policy
             self._note_window(policy, count=False)
-            self._notices.append(policy.text)
+            self._notices.append(('warn', policy.text))
 
     def _note_window(self, record: FaultRecord, count: bool = True) -> None:
         """Count the fault for its motor (both, for a drive-wide fault) and its window."""
