@@ -541,6 +541,8 @@ class TwinNode(LifecycleNode):
     def _release(self) -> None:
         self._active = False
         self._stop_threads()
+        if self.drive is not None:
+            self.drive.stop()       # safe state first, and its frames still in the bag
         self.recorder.release()
         for timer in self._twin_timers:
             self.destroy_timer(timer)

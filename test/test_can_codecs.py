@@ -25,7 +25,7 @@ from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.codec import BusFeedback, CurrentFeedback, EncoderFeedback, \
     MalformedFrame, StatusFeedback, UnexpectedFrame
 from ddmr_twin.drive.can.dbc import DbcCodec, DbcMapping
-from ddmr_twin.drive.can.settings import can_settings_from_values, CanSettings
+from ddmr_twin.drive.can.settings import can_settings_from_values, can_warnings, CanSettings
 from ddmr_twin.drive.can.units import current_from_wheel_torque, wheel_torque_from_current
 from ddmr_twin.errors import ConfigError
 import pytest
@@ -226,9 +226,37 @@ def test_can_settings_validation_names_the_parameter():
         can_settings_from_values({'can.left.direction': 2})
     with pytest.raises(ConfigError, match='can.protocol'):
         can_settings_from_values({'can.protocol': 'canopen'})
-    with pytest.raises(ConfigError, match='can.feedback_timeout'):
+    with pytest.raises(ConfigError, match=r'can.feedback_timeout = 0.0: allowed range is '
+                       r'\[0.005, 10\] s'):
         can_settings_from_values({'can.feedback_timeout': 0.0})
+    with pytest.raises(ConfigError, match="can.fault_recovery = 'never': expected 'latch'"):
+        can_settings_from_values({'can.fault_recovery': 'never'})
+    with pytest.raises(ConfigError, match=r'can.auto_recovery_limit = -1: expected an integer '
+                       r'in \[0, 1000\]'):
+        can_settings_from_values({'can.auto_recovery_limit': -1})
     assert can_settings_from_values({}) == CanSettings()
+    assert CanSettings().fault_recovery == 'latch'
+    # -p can.odrive.firmware:=0.5 arrives as a number: taken as the firmware it names
+    assert can_settings_from_values({'can.odrive.firmware': 0.5}).odrive_firmware == '0.5'
+    assert can_settings_from_values({'can.odrive.firmware': 0.6}).odrive_firmware == '0.6'
+    with pytest.raises(ConfigError, match='can.odrive.firmware = 0.7: expected 0.6 or 0.5'):
+        can_settings_from_values({'can.odrive.firmware': 0.7})
+    # can.auto_rearm is deprecated: the automatic policy, with a WARN
+    assert can_settings_from_values({'can.auto_rearm': True}).fault_recovery == 'auto'
+    assert 'deprecated' in can_warnings({'can.auto_rearm': True})[0]
+    assert can_warnings({'can.auto_rearm': False}) == []
+
+
+def test_every_can_range_is_in_the_node_parameter_table():
+    # one spec: the ranges the settings check are the node's declared ranges
+    from ddmr_twin.drive.can.settings import RANGES
+    from ddmr_twin.ros.interface import parameter_table_markdown
+    from ddmr_twin.ros.parameters import PARAMETER_INDEX
+    table = parameter_table_markdown()
+    for name, (low, high) in RANGES.items():
+        assert (PARAMETER_INDEX[name].low, PARAMETER_INDEX[name].high) == (low, high)
+        assert f'| `{name}` |' in table and f'[{low:g}, {high:g}]' in table
+    assert PARAMETER_INDEX['can.odrive.firmware'].any_type
 
 
 def test_wheel_torque_formula_and_its_inverse():

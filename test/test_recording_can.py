@@ -24,6 +24,7 @@ frames themselves. rosbags reads the bag back: the same frames, in order, with t
 timestamps. A writer that falls behind drops (counted) instead of blocking the bus thread.
 """
 
+import struct
 import threading
 import time
 
@@ -128,13 +129,25 @@ def test_hardware_node_records_raw_can_with_its_topics(tmp_path):
     bag = next(tmp_path.iterdir())
     ids = {'rx': set(), 'tx': set()}
     counts = {}
+    sent = []                           # (node, command, data) in order
     with AnyReader([bag]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         for connection, _, raw in reader.messages():
             counts[connection.topic] = counts.get(connection.topic, 0) + 1
             if connection.msgtype == CAN_FRAME:
                 direction = connection.topic.rsplit('/', 1)[-1]
-                ids[direction].add(reader.deserialize(raw, CAN_FRAME).id)
+                frame = reader.deserialize(raw, CAN_FRAME)
+                ids[direction].add(frame.id)
+                if direction == 'tx' and not frame.is_rtr:
+                    sent.append((frame.id >> 5, frame.id & 0x1F, bytes(frame.data)))
+    # the bag covers the whole activation: the arming frames and the final zero and IDLE
+    closed_loop = struct.pack('<I4x', odrive.CLOSED_LOOP_CONTROL)
+    for node_id in (0, 1):
+        assert (node_id, odrive.SET_CONTROLLER_MODE, struct.pack('<II', 2, 1)) in sent
+        assert (node_id, odrive.SET_AXIS_STATE, closed_loop) in sent
+    assert sent[-4:] == [(0, odrive.SET_INPUT_VEL, bytes(8)), (1, odrive.SET_INPUT_VEL, bytes(8)),
+                         (0, odrive.SET_AXIS_STATE, struct.pack('<I4x', odrive.IDLE)),
+                         (1, odrive.SET_AXIS_STATE, struct.pack('<I4x', odrive.IDLE))]
     # log.topics: table names, patterns and resolved names select; nothing else is recorded
     assert set(types) == {'/odom', '/cmd_vel', TOPICS['rx'], TOPICS['tx']}
     assert types[TOPICS['rx']] == types[TOPICS['tx']] == CAN_FRAME
