@@ -139,9 +139,9 @@ class StandIn:
                                                                axis.velocity))
                     if now >= next_heartbeat and now >= axis.heartbeat_from:
                         frames.append(odrive.heartbeat(axis.node_id, axis.error, axis.state))
-                if now >= next_encoder:
-                    next_encoder += ENCODER_PERIOD * max(1, int((now - next_encoder) /
-                                                               ENCODER_PERIOD) + 1)
+                if now >= next_encoder:     # late: the missed periods are not made up
+                    missed = int((now - next_encoder) / ENCODER_PERIOD) + 1
+                    next_encoder += ENCODER_PERIOD * missed
                 if now >= next_heartbeat:
                     next_heartbeat += HEARTBEAT_PERIOD
             for frame in frames:

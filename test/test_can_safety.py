@@ -62,8 +62,8 @@ class Robot:
 
     def __init__(self, standin: bool = True, **settings) -> None:
         self.channel = f'test_can_safety_{next(_channels)}'
-        options = dict(interface='virtual', channel=self.channel, node_ids=NODES,
-                       feedback_timeout=0.1, heartbeat_timeout=0.3)
+        options = {'interface': 'virtual', 'channel': self.channel, 'node_ids': NODES,
+                   'feedback_timeout': 0.1, 'heartbeat_timeout': 0.3}
         options.update(settings)
         self.settings = CanSettings(**options)
         self.sniffer = Sniffer(self.channel)
