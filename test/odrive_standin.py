@@ -68,15 +68,23 @@ class StandIn:
         self.thread.join(2.0)
         self.bus.shutdown()
 
-    def reboot(self, side: int, silence: float, heartbeat_delay: float = 0.0) -> None:
-        """Fall silent for ``silence``, come back IDLE at position 0, heartbeat later."""
+    def reboot(self, side: int, silence: float, heartbeat_delay: float = 0.0,
+               reset_position: bool = True) -> None:
+        """
+        Fall silent for ``silence``, come back IDLE, the heartbeat ``heartbeat_delay`` later.
+
+        ``reset_position``: the encoder estimate starts again at 0 (an incremental encoder);
+        False: where it was (an absolute encoder).
+        """
         with self.lock:
             axis = self.axes[side]
             now = time.monotonic()
             axis.silent_until = now + silence
             axis.heartbeat_from = now + silence + heartbeat_delay
             axis.state, axis.error, axis.velocity_mode = odrive.IDLE, 0, False
-            axis.input = axis.velocity = axis.position = 0.0
+            axis.input = axis.velocity = 0.0
+            if reset_position:
+                axis.position = 0.0
             axis.closed_loop_at = None
 
     def fault(self, side: int, bits: int = 0x20) -> None:

@@ -210,6 +210,46 @@ def test_cyclic_iq_needs_no_polling(rig):
     assert all(m.polls['current'] - b <= 3 for m, b in zip(r.drive._motors, before))
 
 
+def test_cyclic_iq_is_not_polled_during_and_after_a_feedback_gap(rig):
+    # a silent controller answers no request; afterwards its cyclic Iq needs none either
+    # (the requests of the gap used to hide the cyclic frames for about 3 s)
+    r = rig(iq_rate=100.0)
+    assert wait_for(r.armed, 2.0)
+    r.run(1.0, 1.0, 0.2)
+    motor = r.drive._motors[0]
+    r.emulator.mute(0, 0.4)
+    assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
+    before = motor.polls['current']
+    assert wait_for(lambda: time.monotonic() - motor.received['encoder'] < 0.05, 1.0)
+    r.run(0.0, 0.0, 0.6)
+    assert motor.polls['current'] - before <= 3
+
+
+def test_without_a_caller_no_set_point_goes_out_and_the_watchdog_acts(rig):
+    # one writer: the service thread sends no set-points, so a node that stops (or dies)
+    # leaves the controllers to their watchdog; the emulator's is off by default as on a
+    # real ODrive, on here
+    from ddmr_twin.drive.can.emulator import _parser
+    assert _parser().parse_args([]).watchdog_timeout == 0.0
+    assert CanEmulator(ROBOT).watchdog_timeout == 0.0
+    r = rig(watchdog_timeout=0.2)
+    sniffer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True)
+    try:
+        assert wait_for(r.armed, 2.0)
+        r.run(1.0, 1.0, 0.3)
+        while sniffer.recv(0.0) is not None:
+            pass
+        time.sleep(0.4)
+        frames = []
+        while (frame := sniffer.recv(0.0)) is not None:
+            frames.append(frame)
+    finally:
+        sniffer.shutdown()
+    assert not [f for f in frames if f.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
+    assert [a['state'] for a in r.emulator.truth()['axes']] == ['IDLE', 'IDLE']
+    assert wait_for(lambda: 'WATCHDOG_TIMER_EXPIRED' in (r.drive.read().fault or ''), 1.0)
+
+
 def test_late_answers_arriving_together_do_not_stop_the_polling():
     # the service step driven by hand (no thread) at 100 Hz: Iq answers come two at a time
     # every other period (a slow controller or a loaded machine). Comparing with the last

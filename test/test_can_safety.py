@@ -212,6 +212,33 @@ def test_reboot_with_a_late_heartbeat_holds_zero_rebases_and_reports(robot):
         assert_no_setpoint_without_closed_loop(r.sniffer, node, mark)
 
 
+def test_auto_reboot_without_a_position_step_is_seen_by_its_heartbeat(robot, monkeypatch):
+    # an absolute encoder: the position does not jump; the heartbeat after the silence says
+    # IDLE: reported as a reboot, re-armed by the automatic policy, ramped again
+    monkeypatch.setattr(hardware, 'REARM_DELAY', 0.15)
+    r = robot(fault_recovery='auto')
+    assert wait_for(r.armed, 2.0)
+    r.drive_at(0.2)
+    time.sleep(0.4)
+    mark = r.sniffer.mark()
+    r.standin.reboot(1, silence=0.2, heartbeat_delay=0.09, reset_position=False)
+    assert wait_for(lambda: 'rebooted' in (r.drive.read().fault or ''), 1.5)
+    assert 'right motor (node 5) rebooted (or was disarmed): IDLE after a feedback gap' in \
+        r.drive.read().fault
+    assert wait_for(r.armed, 2.0)
+    time.sleep(0.3)
+    assert r.drive._motors[1].rebases == 0
+    for node in NODES:
+        assert_no_setpoint_without_closed_loop(r.sniffer, node, mark)
+        assert_ramped(r.sniffer.setpoints(node, mark), measured=None)
+    assert r.sniffer.setpoints(5)[-1][1] != 0.0        # driving again
+    # both faults of this window (the gap, the reboot) show, though both ended
+    report = r.report('right motor')
+    assert report.level == DiagnosticLevel.ERROR and 'since the last report' in report.message
+    assert report.value('faults') == '2' and 'rebooted' in report.value('last_fault')
+    assert r.report('right motor').level < DiagnosticLevel.ERROR   # a new window
+
+
 def test_auto_recovery_is_limited_then_latches(robot, monkeypatch):
     monkeypatch.setattr(hardware, 'REARM_DELAY', 0.15)
     r = robot(fault_recovery='auto', auto_recovery_limit=3)
