@@ -161,12 +161,12 @@ class StandIn:
 
 
 class Sniffer:
-    """Every frame on ``channel`` with its receive time, and the decoded set-points."""
+    """Every frame on ``channel`` with its send time, and the decoded set-points."""
 
     def __init__(self, channel: str) -> None:
         self.bus = can.Bus(interface='virtual', channel=channel, ignore_config=True,
                            rx_queue_size=0)
-        self.frames = []            # (monotonic time, message)
+        self.frames = []            # (time.time() when sent, message)
         self.running = True
         self.thread = threading.Thread(target=self._loop, daemon=True)
         self.thread.start()
@@ -174,8 +174,8 @@ class Sniffer:
     def _loop(self) -> None:
         while self.running:
             message = self.bus.recv(0.01)
-            if message is not None:
-                self.frames.append((time.monotonic(), message))
+            if message is not None:     # stamped when sent (the virtual bus's time.time())
+                self.frames.append((message.timestamp, message))
 
     def close(self) -> None:
         self.running = False

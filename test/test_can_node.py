@@ -95,6 +95,29 @@ def pose_error(odom, truth) -> float:
     return math.hypot(p.x - truth['x'], p.y - truth['y'])
 
 
+class Sniff:
+    """A bus of the test's own reading every frame in a thread, until :meth:`stop`."""
+
+    def __init__(self) -> None:
+        self.bus = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
+        self.frames = []
+        self.running = True
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        while self.running:
+            frame = self.bus.recv(0.01)
+            if frame is not None:
+                self.frames.append(frame)
+
+    def stop(self) -> list:
+        self.running = False
+        self.thread.join(1.0)
+        self.bus.shutdown()
+        return self.frames
+
+
 class Emulator:
     """``python -m ddmr_twin can-emulator`` as a user starts it, driven through stdin."""
 
@@ -128,6 +151,7 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
     emulator = Emulator('--robot', 'nico_bot', '--interface', 'udp_multicast',
                         '--channel', GROUP)
     sniffer = None
+    arming = Sniff()                    # every frame from before the node starts
     h = Harness(overrides(**COMMON, can__interface='udp_multicast', can__channel=GROUP),
                 topics=TOPICS)
     try:
@@ -138,6 +162,25 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         assert h.wait_for_subscriber()
         # drive an arc through cmd_vel, stop, compare with the emulator's ground truth
         h.drive(0.5, 0.4, 1.5)          # up to speed (0.5 s at 1 m/s^2) and settled
+        # cmd_vel streamed while the controllers armed: the set-points ramp from zero, at
+        # most one control period of the acceleration limits per frame, and none is nonzero
+        # before a closed-loop heartbeat
+        drive = h.node.drive
+        limit = drive.wheel_acceleration * drive.gear_ratio / (2 * math.pi) * drive.period
+        for node in (0, 1):
+            previous, closed_loop = 0.0, False
+            for frame in arming.frames:
+                if frame.arbitration_id == node << 5 | odrive.HEARTBEAT:
+                    error, state = struct.unpack_from('<IB', bytes(frame.data))
+                    closed_loop = error == 0 and state == odrive.CLOSED_LOOP_CONTROL
+                elif frame.arbitration_id == node << 5 | odrive.SET_INPUT_VEL:
+                    velocity = struct.unpack_from('<f', bytes(frame.data))[0]
+                    assert velocity == 0.0 or closed_loop
+                    assert abs(velocity) - abs(previous) <= limit * 1.001 + 1e-6
+                    previous = velocity
+            assert abs(previous) > 5.0          # and it got going (0.5 m/s: 14 rev/s)
+        arming.stop()
+        arming = None
         # one set-point writer: the control rate plus one frame per cmd_vel that arrived
         sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
         frames = []
@@ -231,12 +274,16 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
 
         # a controller error: ERROR with its name until ~/clear_faults re-arms
         emulator.tell('error right')
-        right = wait_status(h, 'right motor', lambda s: s.level == b'\x02', 2.0)
-        assert 'DRV_FAULT' in right.message
+        # (a loaded machine can stall the emulator into a feedback fault as well: latched
+        # faults are all listed)
+        wait_status(h, 'right motor', lambda s: s.level == b'\x02' and 'DRV_FAULT' in
+                    s.message, 2.0)
         future = client.call_async(Trigger.Request())
         assert h.spin_until(future.done, 5.0) and future.result().success
         wait_status(h, 'drive', lambda s: s.level == b'\x00', 3.0)
     finally:
+        if arming is not None:
+            arming.stop()
         if sniffer is not None:
             sniffer.shutdown()
         sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)

@@ -141,7 +141,9 @@ def assert_no_setpoint_without_closed_loop(sniffer, node: int, start: int = 0,
         if velocity == 0.0:
             continue
         assert heartbeat == (0, odrive.CLOSED_LOOP_CONTROL), (t, velocity, heartbeat)
-        assert age <= heartbeat_timeout + 0.05, (t, velocity, age)
+        # the drive times the heartbeat from its receipt: a reader late by up to 0.1 s on
+        # a loaded machine makes it that much older as sent
+        assert age <= heartbeat_timeout + 0.1, (t, velocity, age)
 
 
 def test_slow_arming_ramps_from_zero_and_waits_for_closed_loop(robot):

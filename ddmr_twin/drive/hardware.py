@@ -44,9 +44,10 @@ the node), ``ACTIVATING`` (velocity control and CLOSED_LOOP_CONTROL requested, r
 active or latched, each motor's encoder feedback is younger than ``can.feedback_timeout``
 and its status (heartbeat) younger than ``can.heartbeat_timeout``, closed loop, without
 errors, and received after the last feedback gap. Every release from held-at-zero ramps:
-the first set-points start from the measured wheel speeds and change by at most
-``wheel_acceleration`` times one control period per frame until they meet the caller's
-(the node's acceleration limits of ``linear.x`` and ``angular.z`` together).
+the first set-points start from the measured wheel speeds; and no frame's speed is more than
+``wheel_acceleration`` times one control period above the last frame's (the node's
+acceleration limits of ``linear.x`` and ``angular.z`` together, so only a late control tick
+or the release meets this cap; slowing down is the node's limiter's alone).
 
 Faults are records (:class:`FaultRecord`: side, kind, text, since): ``feedback`` (no encoder
 frames, no heartbeat), ``controller`` (errors, left closed loop, a DBC fault code),
@@ -91,6 +92,7 @@ RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
 POLL_AFTER = 2.5                # control periods without a needed feedback: poll it (RTR)
 BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
 REBASE_TOLERANCE = 0.5          # [rev] a position step beyond what the velocity explains
+                                # (plus the distance at that speed: see _check_step)
 DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
 SIDES = ('left', 'right')
 LATCHED = ' (latched until ~/clear_faults)'
@@ -161,8 +163,13 @@ class _Motor:
         self.window_text = ''
 
 
-def _clamp(value: float, low: float, high: float) -> float:
-    return low if value < low else high if value > high else value
+def _speed_up(previous: float, target: float, step: float) -> float:
+    """Return ``target`` with its speed at most ``step`` above ``previous``'s (same sense)."""
+    if target * previous < 0.0:     # reversing: from standstill
+        previous = 0.0
+    if abs(target) <= abs(previous):
+        return target
+    return math.copysign(min(abs(target), abs(previous) + step), target)
 
 
 class CanDrive(DriveInterface):
@@ -205,7 +212,7 @@ class CanDrive(DriveInterface):
         self._setpoint = (0.0, 0.0)
         self._setpoint_stamp = 0
         self._sent_stamp = 0
-        self._ramp = None           # the release ramp's last set-points [rad/s] (None: off)
+        self._ramp = (0.0, 0.0)     # the last set-points sent while driving [rad/s]
         self._ramp_time = 0.0
         self._holding = True        # the last set-points sent were the hold's zero
         self._send_failures = 0     # consecutive failed set-point sends
@@ -257,7 +264,6 @@ class CanDrive(DriveInterface):
         with self._lock:
             self._started = now
             self._setpoint = (0.0, 0.0)
-            self._ramp = None
             self._holding = True
             for motor in self._motors:
                 motor.arming = Arming.WAITING
@@ -276,7 +282,6 @@ class CanDrive(DriveInterface):
             thread.stop()
         with self._lock:
             self._setpoint = (0.0, 0.0)
-            self._ramp = None
             self._holding = True
             for motor in self._motors:
                 motor.arming = Arming.STOPPED
@@ -450,7 +455,10 @@ class CanDrive(DriveInterface):
         dt = max(stamp - then, 0.0)
         expected = before + 0.5 * (speed + velocity) * dt
         step = position - expected
-        if abs(step) <= REBASE_TOLERANCE + 0.5 * abs(velocity - speed) * dt:
+        # from "did not move" to "moved twice as far" is explained: a controller's position
+        # estimate and its velocity disagree that much (the emulator's physics lags the wall
+        # clock on a loaded machine); a reboot to 0 after some travel does not
+        if abs(step) <= REBASE_TOLERANCE + max(abs(speed), abs(velocity)) * dt:
             return
         motor.origin += step            # the wheel angle continues from the expected one
         motor.rebases += 1
@@ -488,7 +496,6 @@ class CanDrive(DriveInterface):
                 holding = self._holding_zero(now)
                 if holding:
                     targets = (0.0, 0.0)
-                    self._ramp = None
                 else:
                     targets = self._release_ramp(now)
                 self._holding = holding
@@ -511,19 +518,23 @@ class CanDrive(DriveInterface):
             return ok
 
     def _release_ramp(self, now: float) -> tuple:
-        """Return the set-points to send while driving: ramped after a hold (under the lock)."""
+        """
+        Return the set-points to send while driving (under the lock).
+
+        A set-point's speed grows by at most ``wheel_acceleration`` times the time since
+        the last frame, one control period at most, from the last one sent, or after a hold
+        from the measured wheel speed. Slowing down passes unchanged (the node's limiter
+        shapes it); so do speed-ups within the node's limits, on time.
+        """
         target = self._setpoint
         if self._holding:           # released: start from the measured wheel speeds
             self._ramp = tuple(self.directions[side] * TWO_PI * motor.velocity / self.gear_ratio
                                for side, motor in enumerate(self._motors))
             self._ramp_time = now - self.period
-        if self._ramp is None:
-            return target
         step = self.wheel_acceleration * min(max(now - self._ramp_time, 0.0), self.period)
-        ramp = tuple(_clamp(target[side], self._ramp[side] - step, self._ramp[side] + step)
-                     for side in (0, 1))
+        ramp = tuple(_speed_up(self._ramp[side], target[side], step) for side in (0, 1))
         self._ramp_time = now
-        self._ramp = None if ramp == target else ramp
+        self._ramp = ramp
         return ramp
 
     # the service loop ------------------------------------------------------------------
