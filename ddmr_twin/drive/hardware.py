@@ -91,8 +91,9 @@ REARM_DELAY = 1.0               # [s] can.fault_recovery auto waits this after a
 RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
 POLL_AFTER = 2.5                # control periods without a needed feedback: poll it (RTR)
 BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
-REBASE_TOLERANCE = 0.5          # [rev] a position step beyond what the velocity explains
-                                # (plus the distance at that speed: see _check_step)
+# [rev] a position step beyond what the velocity explains, plus the distance at that speed
+# (see CanDrive._check_step), is taken for a reboot
+REBASE_TOLERANCE = 0.5
 DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
 SIDES = ('left', 'right')
 LATCHED = ' (latched until ~/clear_faults)'
