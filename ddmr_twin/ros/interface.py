@@ -178,8 +178,9 @@ SERVICES = (
     ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
     ('~/log/start', 'std_srvs/srv/Trigger', 'start recording a new bag (log.* parameters)'),
     ('~/log/stop', 'std_srvs/srv/Trigger', 'finish the bag being recorded'),
-    ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: Clear_Errors '
-     'and re-arm both motor controllers'),
+    ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: the latched '
+     'faults, Clear_Errors and re-arm both motor controllers; success false (with why) while '
+     'a cause is still present'),
 )
 
 DIAGNOSTICS = (
@@ -203,11 +204,15 @@ DIAGNOSTICS = (
      'source (system, /clock, sim), ROS time, real-time factor achieved and target'),
     ('recording', 'ERROR: a bag could not be started or written (disk full, folder not '
      'writable: recording stopped) or messages were dropped because the writer fell behind'),
-    ('CAN bus', 'hardware mode: frames/s per id, malformed/unexpected/dropped counts, send '
-     'errors, error frames, error-passive/bus-off; WARN: bad frames or send errors since the '
-     'last report; ERROR: reader dead or stalled, bus-off, sends failing'),
-    ('left motor, right motor', 'hardware mode: axis state, decoded errors, bus voltage, Iq, '
-     'polling; WARN: arming or recovering; ERROR: no feedback, controller errors'),
+    ('CAN bus', 'hardware mode: frames/s per id, malformed/unexpected/dropped/echo counts, '
+     'send errors, error frames, error-passive/bus-off, faults, recoveries, re-arms; WARN: bad '
+     'frames or send errors since the last report; ERROR: reader dead or stalled, bus-off, '
+     'sends failing, the auto-recovery limit (also when it ended within the report period)'),
+    ('left motor, right motor', 'hardware mode: axis state, arming, decoded errors, bus '
+     'voltage, Iq, polling, faults since start, last fault and its age, re-bases; WARN: '
+     'waiting for the controller, arming, held for an unconfirmed status, recovering; ERROR: '
+     'no feedback, controller errors, rebooted, not armed in time, latched faults, and any of '
+     'them since the last report'),
 )
 
 
