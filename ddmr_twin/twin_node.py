@@ -67,7 +67,8 @@ from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
-from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, loop_rate
+from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, estop, \
+    loop_rate
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
@@ -90,6 +91,7 @@ NODE_NAME = 'ddmr_twin'
 MESSAGE_TYPES = {**msgs.MESSAGE_TYPES, 'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
 # published by this file (not through the channel table); /tf goes through tf2_ros
 _SPECIAL = ('cmd_vel', '/tf', '/clock', '~/cmd_vel_out')
+MOTOR_STATUS_RATE = 10.0        # [Hz] ~/motor_status (hardware mode)
 _stamp = msgs.stamp_from_ns
 
 
@@ -407,6 +409,8 @@ class TwinNode(LifecycleNode):
                 continue
             if topic.sim_only and not self.drive.provides_ground_truth:
                 continue
+            if topic.hardware_only and not hasattr(self.drive, 'motor_status'):
+                continue
             self._topic_publishers[topic.name] = self.create_publisher(
                 MESSAGE_TYPES[topic.type], topic.name, 10, event_callbacks=_no_event_handlers())
         frames = self.frames
@@ -418,7 +422,8 @@ class TwinNode(LifecycleNode):
         self._forces = msgs.ForceMessages(
             [n for n in self._topic_publishers if n not in ('odom', '~/ground_truth',
                                                             'joint_states', '/diagnostics',
-                                                            '~/cmd_vel_out')], frames)
+                                                            '~/cmd_vel_out',
+                                                            '~/motor_status')], frames)
         self._messages = {'odom': msgs.odometry_template(
             frames.odom, frames.base, settings.pose_covariance_diagonal,
             settings.twist_covariance_diagonal)}
@@ -443,6 +448,10 @@ class TwinNode(LifecycleNode):
         self._clear_service = self.create_service(
             Trigger, '~/clear_faults', lambda request, response: clear_faults(self.drive,
                                                                               response))
+        self._estop_service = None
+        if hasattr(self.drive, 'estop'):    # hardware mode
+            self._estop_service = self.create_service(
+                Trigger, '~/estop', lambda request, response: estop(self.drive, response))
         self.tf_broadcaster = None
         if settings.enable_odom_tf:
             try:
@@ -454,8 +463,8 @@ class TwinNode(LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         settings = self.settings
-        self.recorder.activate()    # before the drive's first (arming) frame
         try:
+            self.recorder.activate()    # before the drive's first (arming) frame
             self.drive.start()
         except DdmrError as err:
             self.recorder.deactivate()
@@ -463,23 +472,28 @@ class TwinNode(LifecycleNode):
             if self.log_failures:
                 self.get_logger().error(f'activation failed: {err}')
             return TransitionCallbackReturn.FAILURE
+        except Exception as err:  # noqa: B902 - as below
+            return self._activation_failed(err)
         try:
             self._start_activity(settings)
         except Exception as err:  # noqa: B902 - a half-active node must not pass for active
-            # rclpy's lifecycle would take the exception for an error transition, and the
-            # node would look active with nothing running: stop what started, say why
-            self._active = False
-            self._stop_threads()
-            self.drive.stop()
-            self.recorder.deactivate()
-            self.configure_error = DdmrError(f'activation failed: {type(err).__name__}: {err}')
-            if self.log_failures:
-                self.get_logger().error(str(self.configure_error))
-            return TransitionCallbackReturn.FAILURE
+            return self._activation_failed(err)
         self.get_logger().info(
             f'{settings.mode} mode, robot {self.robot.name}: {drive_summary(settings)}, '
             f'publishing {settings.publish_rate:g} Hz')
         return TransitionCallbackReturn.SUCCESS
+
+    def _activation_failed(self, err: Exception) -> TransitionCallbackReturn:
+        # rclpy's lifecycle would take the exception for an error transition, and the node
+        # would look active with nothing running: stop what started, say why
+        self._active = False
+        self._stop_threads()
+        self.drive.stop()
+        self.recorder.deactivate()
+        self.configure_error = DdmrError(f'activation failed: {type(err).__name__}: {err}')
+        if self.log_failures:
+            self.get_logger().error(str(self.configure_error))
+        return TransitionCallbackReturn.FAILURE
 
     def _start_activity(self, settings: NodeSettings) -> None:
         """Take the drive's state as the start, open the input, start the threads."""
@@ -502,6 +516,10 @@ class TwinNode(LifecycleNode):
             PeriodicThread('ddmr_twin_diagnostics', settings.diagnostics_rate,
                            self._on_diagnostics, on_error=self._thread_failed),
         ]
+        if '~/motor_status' in self._topic_publishers:      # hardware mode
+            self._threads.append(PeriodicThread('ddmr_twin_motor_status', MOTOR_STATUS_RATE,
+                                                self._on_motor_status,
+                                                on_error=self._thread_failed))
 
     def _cmd_vel_failed(self, err: Exception) -> None:
         self.get_logger().error(f'cmd_vel: {type(err).__name__}: {err} (the input goes on)',
@@ -557,9 +575,10 @@ class TwinNode(LifecycleNode):
         if self._service is not None:
             self.destroy_service(self._service)
             self._service = None
-        if getattr(self, '_clear_service', None) is not None:
-            self.destroy_service(self._clear_service)
-            self._clear_service = None
+        for name in ('_clear_service', '_estop_service'):
+            if getattr(self, name, None) is not None:
+                self.destroy_service(getattr(self, name))
+                setattr(self, name, None)
         if self.drive is not None:
             self.drive.close()
             self.drive = None
@@ -808,6 +827,17 @@ class TwinNode(LifecycleNode):
                             self.settings.real_time_factor if source == 'sim' else 1.0,
                             before is not None and now <= before,
                             getattr(self.drive, 'clock_skips', 0))
+
+    def _on_motor_status(self) -> None:
+        """Publish what the motor controllers report (hardware mode)."""
+        array = DiagnosticArray()
+        array.header.stamp = _stamp(self.now_ns())
+        for report in self.drive.motor_status():
+            array.status.append(DiagnosticStatus(
+                level=bytes([int(report.level)]), name=f'{self.status_prefix}: {report.name}',
+                message=report.message, hardware_id=self.hardware_id,
+                values=[KeyValue(key=k, value=v) for k, v in report.values]))
+        self.publish('~/motor_status', array)
 
     def _on_diagnostics(self) -> None:
         take_notices = getattr(self.drive, 'take_notices', None)

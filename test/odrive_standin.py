@@ -121,6 +121,9 @@ class StandIn:
                     axis.closed_loop_at = now + self.arming_delay
             elif cmd == odrive.CLEAR_ERRORS:
                 axis.error = 0
+            elif cmd == odrive.ESTOP:
+                axis.error |= 0x2000000         # ESTOP_REQUESTED
+                axis.state, axis.closed_loop_at = odrive.IDLE, None
 
     def _loop(self) -> None:
         next_encoder = next_heartbeat = time.monotonic()
@@ -195,21 +198,28 @@ class Sniffer:
         return [(t, struct.unpack_from('<f', data)[0])
                 for t, n, data in self.commands(odrive.SET_INPUT_VEL, start) if n == node]
 
-    def setpoints_with_heartbeat(self, node: int, start: int = 0) -> list:
+    def setpoints_with_heartbeat(self, node: int, start: int = 0,
+                                 learning: float = 0.0) -> list:
         """
-        ``(time, velocity, heartbeat, age)`` of each set-point to ``node``.
+        ``(time, velocity, heartbeats)`` of each set-point to ``node``.
 
-        ``heartbeat`` is the last ``(error, state)`` the controller sent before it (None:
-        none yet), ``age`` [s] how long before the set-point it came.
+        ``heartbeats`` are the ``(error, state, age [s])`` the drive may have acted on: the
+        last one sent at least ``learning`` [s] before the set-point (the drive cannot know
+        a later one yet) and those sent since (it may know them already); empty: none yet.
         """
-        out, heartbeat, beat = [], None, None
+        beats = []                  # (time, (error, state))
+        setpoints = []
         for index, (t, m) in enumerate(self.frames):
             if m.is_remote_frame or m.arbitration_id >> 5 != node:
                 continue
             cmd = m.arbitration_id & 0x1F
             if cmd == odrive.HEARTBEAT:
-                heartbeat, beat = struct.unpack_from('<IB', bytes(m.data)), t
+                beats.append((t, struct.unpack_from('<IB', bytes(m.data))))
             elif cmd == odrive.SET_INPUT_VEL and index >= start:
-                out.append((t, struct.unpack_from('<f', bytes(m.data))[0], heartbeat,
-                            None if beat is None else t - beat))
+                setpoints.append((t, struct.unpack_from('<f', bytes(m.data))[0]))
+        out = []
+        for t, velocity in setpoints:
+            known = [beat for beat in beats if beat[0] <= t - learning][-1:]
+            known += [beat for beat in beats if t - learning < beat[0] <= t]
+            out.append((t, velocity, [(*state, t - sent) for sent, state in known]))
         return out

@@ -130,7 +130,27 @@ def test_odrive_host_commands_rtr_other_nodes_and_error_frames_are_not_feedback(
     assert codec.decode(odrive.rtr(1, odrive.GET_IQ)) is None               # a request
     assert codec.decode(frame(5 << 5 | 0x09, bytes(8))) is None              # another node
     assert codec.decode(can.Message(arbitration_id=0x4, is_error_frame=True)) is None
-    assert codec.decode(frame(0x03, bytes(8))) is None                       # Get_Error: known
+    # 0.5: Get_Motor_Error (the id of 0.6's Get_Error) is known, not used
+    assert odrive.OdriveCodec((0, 1), '0.5').decode(frame(0x03, bytes(8))) is None
+
+
+def test_odrive_06_get_error_temperature_limits_and_estop():
+    from ddmr_twin.drive.can.codec import ErrorFeedback, TemperatureFeedback
+    codec = odrive.OdriveCodec((0, 1))
+    # Get_Error: active errors, disarm reason (ODriveError bits)
+    assert codec.decode(odrive.get_error(1, 0x20, 0x1000020)) == \
+        ErrorFeedback(1, ('DRV_FAULT',), ('DRV_FAULT', 'WATCHDOG_TIMER_EXPIRED'))
+    assert codec.decode(odrive.temperature(0, 41.5, math.nan)).fet == 41.5
+    assert math.isnan(codec.decode(odrive.temperature(0, 41.5, math.nan)).motor)
+    assert isinstance(codec.decode(odrive.temperature(0, 1.0, 2.0)), TemperatureFeedback)
+    with pytest.raises(MalformedFrame):
+        codec.decode(odrive.temperature(0, math.inf, 2.0))
+    limits = codec.limits(1, 25.0, 40.0)[0]
+    assert limits.arbitration_id == 1 << 5 | 0x0F
+    assert struct.unpack('<ff', bytes(limits.data)) == (25.0, 40.0)
+    stop = codec.estop(0)[0]
+    assert stop.arbitration_id == 0x02 and bytes(stop.data) == b''
+    assert odrive.decode_command(bytes(limits.data), 0x0F) == ('limits', (25.0, 40.0))
 
 
 def test_odrive_round_trip_through_the_device_encoders():

@@ -64,7 +64,8 @@ class Rig:
         # feedback_timeout 0.25 s: a loaded test machine can stall a thread for 0.1 s
         from dataclasses import replace
         self.settings = replace(settings or CanSettings(feedback_timeout=0.25),
-                                interface='virtual', channel=self.channel)
+                                interface='virtual', channel=self.channel,
+                                heartbeat_timeout=0.5)
         self.emulator = CanEmulator(ROBOT, 'virtual', self.channel, self.settings,
                                     **emulator_options)
         self.emulator.start()
@@ -351,6 +352,15 @@ def test_controller_error_is_named_and_cleared_by_clear_fault(rig):
     r.emulator.inject_error(1)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
     assert 'right motor (node 1): IDLE, errors DRV_FAULT' in r.drive.read().fault
+    # why it disarmed: Get_Error (0.6), read when the axis left closed loop
+    assert wait_for(lambda: '(disarm reason: DRV_FAULT)' in r.drive.read().fault, 1.0)
+    status = {report.name: dict(report.values) for report in r.drive.motor_status()}
+    assert status['right motor']['disarm_reason'] == 'DRV_FAULT'
+    assert status['right motor']['active_errors'] == 'DRV_FAULT'
+    # the temperatures are polled (RTR, about once a second): the emulator's FET at 35 C,
+    # no motor thermistor
+    assert status['left motor']['fet_temperature'] == '35'
+    assert status['left motor']['motor_temperature'] == 'nan'
     time.sleep(0.3)
     assert r.drive.read().fault is not None            # latched: no auto re-arm by default
     r.drive.clear_fault()

@@ -302,7 +302,8 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
 
 def test_dbc_controller_with_the_in_node_emulator(capfd):
     h = Harness(overrides(**COMMON, can__emulator=True, can__protocol='dbc',
-                          can__dbc__file='generic_motor_controller.dbc'), topics=TOPICS)
+                          can__dbc__file='generic_motor_controller.dbc'),
+                topics={**TOPICS, 'ddmr_twin/motor_status': DiagnosticArray})
     try:
         assert h.started, h.node.configure_error
         assert h.wait_for_subscriber()
@@ -321,6 +322,14 @@ def test_dbc_controller_with_the_in_node_emulator(capfd):
         status = statuses(h)
         assert status['CAN bus'].level == b'\x00'
         assert status['left motor'].level == b'\x00', status['left motor'].message
+        # the controllers' own figures at 10 Hz (the emulator's 48 V bus)
+        motors = h.recorder.messages['ddmr_twin/motor_status']
+        assert len(motors) > 15
+        last = {s.name.split(': ', 1)[1]: {v.key: v.value for v in s.values}
+                for s in motors[-1].status}
+        assert set(last) == {'left motor', 'right motor'}
+        assert last['left motor']['bus_voltage'] == '48' and \
+            last['left motor']['arming'] == 'armed'
         # hardware mode times its set-point loop, not a physics loop (start-up line too)
         loop = {v.key: v.value for v in status['loop timing'].values}
         assert loop['control_rate'] == '100' and 'physics_rate' not in loop

@@ -42,9 +42,11 @@ ROBOT = load_robot('nico_bot')
 NODES = (3, 5)
 RATE = 100.0
 ACCELERATION = (1.0, 0.0)       # linear.x, angular.z max_acceleration of the node
+VELOCITY = (1.0, 1.0)           # linear.x, angular.z max_velocity
 WHEEL_ACCELERATION = ACCELERATION[0] / ROBOT.drive_wheels.radius    # [rad/s^2]
 #: [rev/s] the largest step between two set-point frames: one control period at the limit
 MAX_STEP = WHEEL_ACCELERATION * ROBOT.motor.gear_ratio / (2 * math.pi) / RATE
+LEARNING = 0.03                 # [s] see assert_no_setpoint_without_closed_loop
 _channels = itertools.count()
 
 
@@ -70,7 +72,7 @@ class Robot:
         self.standin = None
         self.emulator = None
         self.drive = CanDrive(ROBOT, self.settings, control_rate=RATE,
-                              acceleration_limits=ACCELERATION)
+                              acceleration_limits=ACCELERATION, velocity_limits=VELOCITY)
         self.target = (0.0, 0.0)    # [rad/s] the wheel set-points the loop hands on
         self.drive.open()
         if standin:
@@ -136,14 +138,20 @@ def assert_ramped(setpoints: list, measured: float | None = 0.0) -> None:
 
 def assert_no_setpoint_without_closed_loop(sniffer, node: int, start: int = 0,
                                            heartbeat_timeout: float = 0.3) -> None:
-    """Every nonzero set-point follows a fresh heartbeat that said closed loop, no errors."""
-    for t, velocity, heartbeat, age in sniffer.setpoints_with_heartbeat(node, start):
+    """
+    Every nonzero set-point follows a fresh heartbeat that said closed loop, no errors.
+
+    The heartbeats the drive may have acted on are the last one sent ``LEARNING`` before
+    the set-point and those sent since: the drive cannot know a heartbeat its reader has not
+    taken yet (up to 4 ms of coalescing and a loaded machine's scheduling). Fresh: sent at
+    most the heartbeat timeout before, plus 0.1 s (the drive times it from its receipt).
+    """
+    for t, velocity, heartbeats in sniffer.setpoints_with_heartbeat(node, start, LEARNING):
         if velocity == 0.0:
             continue
-        assert heartbeat == (0, odrive.CLOSED_LOOP_CONTROL), (t, velocity, heartbeat)
-        # the drive times the heartbeat from its receipt: a reader late by up to 0.1 s on
-        # a loaded machine makes it that much older as sent
-        assert age <= heartbeat_timeout + 0.1, (t, velocity, age)
+        assert any((error, state) == (0, odrive.CLOSED_LOOP_CONTROL) and
+                   age <= heartbeat_timeout + 0.1 for error, state, age in heartbeats), \
+            (t, velocity, heartbeats)
 
 
 def test_slow_arming_ramps_from_zero_and_waits_for_closed_loop(robot):
@@ -169,6 +177,17 @@ def test_slow_arming_ramps_from_zero_and_waits_for_closed_loop(robot):
         requests = [t for t, n, data in r.sniffer.commands(odrive.SET_AXIS_STATE)
                     if n == node and struct.unpack_from('<I', data)[0] == 8]
         assert 1 <= len(requests) <= 3
+        # Set_Limits with each request: 1.25 times the top wheel speed (v + b/2 w) / r at
+        # the motor, and the current of the peak torque, T_peak / k_t + I0
+        limits = [struct.unpack('<ff', data) for t, n, data in
+                  r.sniffer.commands(odrive.SET_LIMITS) if n == node]
+        assert len(limits) == len(requests)
+        motor = ROBOT.motor
+        speed = 1.25 * (1.0 + ROBOT.drive_wheels.half_track) / ROBOT.drive_wheels.radius * \
+            motor.gear_ratio / (2 * math.pi)
+        no_load = motor.no_load_current_left if node == 3 else motor.no_load_current_right
+        assert limits[0] == pytest.approx((speed, motor.peak_torque / motor.torque_constant +
+                                           no_load), rel=1e-6)
     notices = r.drive.take_notices()
     assert ('info', 'left motor (node 3): controller heard (IDLE): arming it') in notices
     assert any(level == 'warn' and 'cannot check the ODrive watchdog' in text
@@ -349,3 +368,23 @@ def test_dbc_fault_latches_with_enable_zero_and_an_honest_clear(robot):
     assert wait_for(r.armed, 2.0)
     time.sleep(0.2)
     assert commands(r.sniffer.mark() - 5)[-1][2]       # enabled again
+
+
+def test_estop_sends_estop_to_both_axes_and_latches(robot):
+    r = robot()
+    assert wait_for(r.armed, 2.0)
+    r.drive_at(0.2)
+    time.sleep(0.3)
+    mark = r.sniffer.mark()
+    success, message = r.drive.estop()
+    assert success and message == 'Estop sent to node 3 and node 5; latched until ~/clear_faults'
+    time.sleep(0.4)
+    assert sorted(n for _, n, _ in r.sniffer.commands(odrive.ESTOP, mark)) == [3, 5]
+    estop_time = r.sniffer.commands(odrive.ESTOP, mark)[0][0]
+    for node in NODES:
+        assert all(v == 0.0 for t, v in r.sniffer.setpoints(node, mark) if t >= estop_time)
+    assert 'emergency stop (~/estop)' in r.drive.read().fault
+    assert r.report('left motor').level == DiagnosticLevel.ERROR
+    success, message = r.drive.clear_fault()
+    assert success, message
+    assert wait_for(r.armed, 2.0)

@@ -76,10 +76,11 @@ from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.control.filters import Histogram
 from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.drive.base import DriveInterface, LoopTiming, WheelStates
-from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, MalformedFrame, STATUS, \
-    UnexpectedFrame
+from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, ERROR as ERRORS, MalformedFrame, \
+    STATUS, TEMPERATURE, UnexpectedFrame
 from ddmr_twin.drive.can.settings import CanSettings, create_codec
-from ddmr_twin.drive.can.units import motor_revolutions, TWO_PI, wheel_torque_from_current
+from ddmr_twin.drive.can.units import current_from_wheel_torque, motor_revolutions, TWO_PI, \
+    wheel_torque_from_current
 from ddmr_twin.errors import ConfigError, HardwareError
 
 TIMING_RESOLUTION = 1e-5        # [s] histogram bins
@@ -95,6 +96,7 @@ BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled a
 # (see CanDrive._check_step), is taken for a reboot
 REBASE_TOLERANCE = 0.5
 DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
+VELOCITY_LIMIT_MARGIN = 1.25    # Set_Limits: the node's top wheel speed times this
 SIDES = ('left', 'right')
 LATCHED = ' (latched until ~/clear_faults)'
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
@@ -150,12 +152,17 @@ class _Motor:
         self.gap_end = -math.inf    # monotonic time the last encoder silence ended
         self.voltage = math.nan
         self.bus_current = math.nan
+        self.fet_temperature = math.nan     # [deg C]
+        self.motor_temperature = math.nan
+        self.active_errors = ()     # Get_Error (0.6): active errors
+        self.disarm_reason = ()     # ... and why the axis last disarmed
         self.arming = Arming.STOPPED
         self.arming_since = 0.0
         self.activation_first = 0.0     # the first request of this arming
         self.activation_sent = -math.inf
         self.reboots = []           # FaultRecords queued by the reader (position steps)
         self.fault_record = None    # why the motor is FAULTED
+        self.ask_errors = False     # poll Get_Error once
         self.rebases = 0
         self.faults = 0             # faults of (or holding) this motor since start
         self.last_fault = ''
@@ -178,7 +185,8 @@ class CanDrive(DriveInterface):
 
     def __init__(self, robot: RobotParameters, can: CanSettings | None = None,
                  control_rate: float = 100.0, lateness_limit: float = 0.002,
-                 acceleration_limits: tuple | None = None) -> None:
+                 acceleration_limits: tuple | None = None,
+                 velocity_limits: tuple | None = None) -> None:
         if not (math.isfinite(control_rate) and 1.0 <= control_rate <= 1000.0):
             raise ConfigError(f'control_rate = {control_rate!r}: allowed range is [1, 1000]')
         self.robot = robot
@@ -197,6 +205,19 @@ class CanDrive(DriveInterface):
             angular = 0.0
         wheels = robot.drive_wheels
         self.wheel_acceleration = (linear + wheels.half_track * angular) / wheels.radius
+        # Set_Limits at arming (ODrive): the node's velocity limits with a margin, at the
+        # motor [rev/s], and the current of the robot file's peak torque [A]; none without
+        # a velocity limit
+        linear, angular = velocity_limits or (math.nan, math.nan)
+        angular = angular if math.isfinite(angular) else 0.0
+        self.limits = None
+        if math.isfinite(linear) and linear > 0.0:
+            wheel_speed = (linear + wheels.half_track * abs(angular)) / wheels.radius
+            motor = robot.motor
+            self.limits = tuple(
+                (VELOCITY_LIMIT_MARGIN * motor_revolutions(wheel_speed, self.gear_ratio, 1),
+                 current_from_wheel_torque(motor, side, motor.wheel_peak_torque, 1.0))
+                for side in (0, 1))
         self.interface = 'virtual' if self.settings.emulator else self.settings.interface
         self.channel = f'ddmr_twin_emulator_{id(self):x}' if self.settings.emulator \
             else self.settings.channel
@@ -388,6 +409,38 @@ class CanDrive(DriveInterface):
             return False, f'{what}; still present: {"; ".join(still)}'
         return True, f'{what}; re-arming'
 
+    def estop(self) -> tuple:
+        """
+        Emergency stop: the controllers' Estop frame to both axes, and a latched fault.
+
+        Returns ``(success, message)``; the motors stay at zero until :meth:`clear_fault`.
+        """
+        now = time.monotonic()
+        sent = []
+        frames = [(side, self.codec.estop(side)) for side in (0, 1)]
+        with self._lock:
+            record = FaultRecord(None, 'estop', 'emergency stop (~/estop): both motors held at '
+                                 'zero', now)
+            if record.key not in self._latched:
+                self.counters['faults'] += 1
+                self._note_window(record)
+            self._latched[record.key] = record
+            self._update_fault(now)
+        with self._send_lock:
+            for side, messages in frames:
+                for message in messages:
+                    if self.transport.send(message):
+                        sent.append(self.codec.describe(side))
+            for side in (0, 1):         # zero at once, not at the next control tick
+                self.transport.send(self.codec.velocity_command(side, 0.0, enable=False))
+        if not frames[0][1]:
+            return True, ('latched: zero set-points (with Enable 0); the protocol has no '
+                          'emergency-stop frame; ~/clear_faults to resume')
+        if len(sent) < 2:
+            return False, (f'latched, but the Estop frame went to {" and ".join(sent) or "none"}'
+                           f': {self.transport.last_send_error}')
+        return True, f'Estop sent to {" and ".join(sent)}; latched until ~/clear_faults'
+
     def add_frame_tap(self, tap) -> None:
         """``tap(direction, message)`` for every frame ('rx'/'tx'), called from bus threads."""
         self.transport.add_tap(tap)
@@ -448,6 +501,12 @@ class CanDrive(DriveInterface):
         elif kind is BUS:
             motor.voltage = feedback.voltage
             motor.bus_current = feedback.current
+        elif kind is TEMPERATURE:
+            motor.fet_temperature = feedback.fet
+            motor.motor_temperature = feedback.motor
+        elif kind is ERRORS:
+            motor.active_errors = feedback.active
+            motor.disarm_reason = feedback.disarm_reason
 
     def _check_step(self, side: int, motor: _Motor, position: float, velocity: float,
                     stamp: float, now: float) -> None:
@@ -609,7 +668,10 @@ class CanDrive(DriveInterface):
             if motor.gap_since is None:     # the status must be confirmed after the gap
                 motor.gap_since = now
                 motor.status_trusted = False
-        for kind in (ENCODER, CURRENT, BUS):
+        if motor.ask_errors and not silent:
+            motor.ask_errors = False
+            out.append(codec.poll(side, ERRORS))
+        for kind in (ENCODER, CURRENT, BUS, TEMPERATURE):
             if kind not in codec.kinds:
                 continue
             if silent and kind is not ENCODER:
@@ -617,7 +679,8 @@ class CanDrive(DriveInterface):
                 # starts afresh (else the requests of the gap hid a cyclic frame for seconds)
                 motor.polled.pop(kind, None)
                 continue
-            period = BUS_POLL_PERIOD if kind == BUS else self.period
+            slow = kind in (BUS, TEMPERATURE)
+            period = BUS_POLL_PERIOD if slow else self.period
             seen_kind = motor.received.get(kind, -math.inf)
             asked = motor.polled.get(kind, -math.inf)
             # polling (asked within the last second): ask every period unless the kind
@@ -630,7 +693,7 @@ class CanDrive(DriveInterface):
             if polling:
                 base_polls, base_counts = motor.poll_base.get(kind, (0, 0))
                 cyclic = motor.counts[kind] - base_counts > motor.polls[kind] - base_polls + 1
-                gap = period if kind == BUS else 0.5 * period
+                gap = period if slow else 0.5 * period
                 due = now - asked >= gap and not cyclic
             else:
                 due = now - seen_kind > POLL_AFTER * period
@@ -658,6 +721,8 @@ class CanDrive(DriveInterface):
         motor.fault_record = FaultRecord(side, kind, text, now)
         if kind == 'controller':
             self.counters['controller_faults'] += 1
+        if ERRORS in self.codec.kinds and kind in ('controller', 'reboot', 'arming'):
+            motor.ask_errors = True     # why it disarmed: Get_Error (0.6), next tick
         return [motor.fault_record]
 
     def _transition(self, side: int, motor: _Motor, now: float, out: list) -> list:
@@ -721,6 +786,8 @@ class CanDrive(DriveInterface):
                 if motor.activation_sent == -math.inf:
                     motor.activation_first = now
                 motor.activation_sent = now
+                if self.limits is not None:
+                    out.extend(codec.limits(side, *self.limits[side]))
                 out.extend(codec.activation(side))
             return []
         if state is Arming.ARMED:
@@ -740,6 +807,9 @@ class CanDrive(DriveInterface):
         record = motor.fault_record
         if fresh and motor.errors and record.kind == 'controller':
             record.text = f'{name}: {motor.state}{errors}'
+        answered = motor.received.get(ERRORS, -math.inf) >= record.since
+        if answered and 'disarm reason' not in record.text:     # Get_Error's answer
+            record.text += f' (disarm reason: {", ".join(motor.disarm_reason) or "none"})'
         if self.settings.fault_recovery == 'auto' and now - motor.arming_since >= REARM_DELAY \
                 and not self._latched and self._may_recover(now):
             out.extend(codec.clear_errors(side))
@@ -849,6 +919,45 @@ class CanDrive(DriveInterface):
         if now - self._recovered_at < RECOVERY_WARN:
             return DiagnosticLevel.WARN, f'recovering after: {self._last_fault}'
         return DiagnosticLevel.OK, motor.state
+
+    def motor_status(self) -> list:
+        """
+        Return what each controller reports, one StatusReport per motor (``~/motor_status``).
+
+        Values (key: unit): ``axis_state``, ``arming``, ``iq_setpoint`` and ``iq_measured``
+        [A] (the controller's sense), ``torque_estimate`` [N m] (the wheel torque from Iq in
+        the wheel's forward sense, Sec. 4.3.1.1), ``bus_voltage`` [V], ``bus_current`` [A],
+        ``fet_temperature`` and ``motor_temperature`` [deg C] (NaN: not reported),
+        ``errors`` (of the status frame), ``active_errors`` and ``disarm_reason`` (ODrive 0.6
+        Get_Error, read when the axis leaves closed loop), ``encoder_age`` [s].
+        """
+        now = time.monotonic()
+        motor_parameters = self.robot.motor
+        reports = []
+        with self._lock:
+            for side, motor in enumerate(self._motors):
+                direction = self.directions[side]
+                speed = direction * TWO_PI * motor.velocity / self.gear_ratio
+                torque = wheel_torque_from_current(motor_parameters, side,
+                                                   direction * motor.current, speed)
+                level, text = self._motor_level(side, motor, now)
+                seen = motor.received.get(ENCODER)
+                values = (
+                    ('axis_state', motor.state), ('arming', motor.arming.value),
+                    ('iq_setpoint', f'{motor.current_setpoint:.6g}'),
+                    ('iq_measured', f'{motor.current:.6g}'),
+                    ('torque_estimate', f'{torque:.6g}'),
+                    ('bus_voltage', f'{motor.voltage:.6g}'),
+                    ('bus_current', f'{motor.bus_current:.6g}'),
+                    ('fet_temperature', f'{motor.fet_temperature:.6g}'),
+                    ('motor_temperature', f'{motor.motor_temperature:.6g}'),
+                    ('errors', ', '.join(motor.errors) or 'none'),
+                    ('active_errors', ', '.join(motor.active_errors) or 'none'),
+                    ('disarm_reason', ', '.join(motor.disarm_reason) or 'none'),
+                    ('encoder_age', f'{now - seen:.3f}' if seen is not None else 'inf'),
+                )
+                reports.append(StatusReport(f'{SIDES[side]} motor', level, text, values))
+        return reports
 
     def diagnostic_reports(self) -> list:
         """

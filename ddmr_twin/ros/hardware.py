@@ -27,7 +27,9 @@ def drive_options(settings) -> dict:
         return {'can': settings.can, 'control_rate': settings.control_rate,
                 'lateness_limit': settings.thresholds.loop_lateness_limit,
                 'acceleration_limits': (settings.linear.max_acceleration,
-                                        settings.angular.max_acceleration)}
+                                        settings.angular.max_acceleration),
+                'velocity_limits': (settings.linear.max_velocity,
+                                    settings.angular.max_velocity)}
     return {'physics_rate': settings.physics_rate,
             'controller_bandwidth': settings.controller_bandwidth,
             'controller_damping': settings.controller_damping,
@@ -78,4 +80,18 @@ def clear_faults(drive, response):
     response.success = True
     response.message = (f'cleared: {before}; re-arming' if before else
                         'no fault active; errors cleared and controllers re-armed')
+    return response
+
+
+def estop(drive, response):
+    """Fill a ``std_srvs/Trigger`` response: the drive's emergency stop (latched)."""
+    if drive is None or not hasattr(drive, 'estop'):
+        response.success = False
+        response.message = 'no hardware drive (the node is not configured in hardware mode)'
+        return response
+    try:
+        response.success, response.message = drive.estop()
+    except DdmrError as err:
+        response.success = False
+        response.message = f'emergency stop failed: {err}'
     return response

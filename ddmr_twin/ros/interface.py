@@ -64,6 +64,7 @@ class Topic:
     summary: str
     fields: tuple = ()
     sim_only: bool = False
+    hardware_only: bool = False
 
 
 def _wheel(side: str, index: int) -> Topic:
@@ -168,6 +169,14 @@ TOPICS = (
           'statuses <namespace/node>: traction, motors, chassis, model residual, command '
           'input, loop timing, drive (hardware: CAN bus, left motor, right motor); '
           'hardware_id <tf prefix><robot name>'),
+    Topic('~/motor_status', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'hardware mode, '
+          '10 Hz: what each motor controller reports, one status per motor (`left motor`, '
+          '`right motor`; level and message as on /diagnostics) with the key/values '
+          '`axis_state`, `arming`, `iq_setpoint`, `iq_measured` [A], `torque_estimate` [N m, '
+          'wheel torque from Iq], `bus_voltage` [V], `bus_current` [A], `fet_temperature`, '
+          '`motor_temperature` [deg C, nan: not reported], `errors`, `active_errors`, '
+          '`disarm_reason` (ODrive 0.6 Get_Error, read when an axis leaves closed loop), '
+          '`encoder_age` [s]', hardware_only=True),
     Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
           'importable and enable_odom_tf is true'),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'simulation time, with sim.publish_clock '
@@ -178,6 +187,8 @@ SERVICES = (
     ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
     ('~/log/start', 'std_srvs/srv/Trigger', 'start recording a new bag (log.* parameters)'),
     ('~/log/stop', 'std_srvs/srv/Trigger', 'finish the bag being recorded'),
+    ('~/estop', 'std_srvs/srv/Trigger', 'hardware mode: emergency stop, ODrive Estop to both '
+     'axes (DBC: zero with Enable 0), latched until ~/clear_faults'),
     ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: the latched '
      'faults, Clear_Errors and re-arm both motor controllers; success false (with why) while '
      'a cause is still present'),

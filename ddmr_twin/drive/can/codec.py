@@ -46,6 +46,8 @@ ENCODER = 'encoder'
 CURRENT = 'current'
 STATUS = 'status'
 BUS = 'bus'
+TEMPERATURE = 'temperature'
+ERROR = 'error'
 
 
 class MalformedFrame(HardwareError):
@@ -86,6 +88,26 @@ class StatusFeedback:
     running: bool               # following velocity set-points
     errors: tuple = ()          # decoded error names (empty: none)
     error_code: int = 0         # the raw error bits / code
+
+
+@dataclass(slots=True)
+class TemperatureFeedback:
+    """Temperatures of one controller (ODrive 0.6 Get_Temperature)."""
+
+    kind: ClassVar[str] = TEMPERATURE
+    side: int
+    fet: float                  # [deg C]
+    motor: float                # [deg C] (NaN: no thermistor)
+
+
+@dataclass(slots=True)
+class ErrorFeedback:
+    """Active errors and why the axis last disarmed (ODrive 0.6 Get_Error)."""
+
+    kind: ClassVar[str] = ERROR
+    side: int
+    active: tuple               # decoded names of the active errors
+    disarm_reason: tuple        # decoded names of the errors that disarmed the axis
 
 
 @dataclass(slots=True)
@@ -135,6 +157,14 @@ class HostCodec(abc.ABC):
 
     def clear_errors(self, side: int) -> list:
         """Build the frames that clear the controller's latched errors."""
+        return []
+
+    def estop(self, side: int) -> list:
+        """Build the controller's emergency-stop frames (none: the protocol has none)."""
+        return []
+
+    def limits(self, side: int, velocity: float, current: float) -> list:
+        """Return the limit frames: velocity [rev/s], current [A] (empty: no such frame)."""
         return []
 
     def poll(self, side: int, kind: str):

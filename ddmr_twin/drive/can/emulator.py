@@ -79,6 +79,8 @@ class _Axis:
         self.muted_until = 0.0
         self.enabled = False        # DBC
         self.fault = 0              # DBC fault code
+        self.limits = None          # Set_Limits: (velocity [rev/s], current [A])
+        self.disarm_reason = 0      # the errors of the last disarm (0.6 Get_Error)
 
     @property
     def running(self) -> bool:
@@ -179,6 +181,7 @@ class CanEmulator:
             if self.protocol == 'odrive':
                 axis.error |= bits if bits is not None else 0x20   # DRV_FAULT (0.6)
                 axis.state = odrive.IDLE
+                axis.disarm_reason = axis.error
             else:
                 axis.fault = bits if bits is not None else 1
 
@@ -218,7 +221,8 @@ class CanEmulator:
         with self._lock:
             states = self._sim.read()
             axes = [{'state': odrive.state_name(a.state), 'error': a.error,
-                     'enabled': a.enabled, 'fault': a.fault} for a in self._axes]
+                     'enabled': a.enabled, 'fault': a.fault, 'limits': a.limits}
+                    for a in self._axes]
         truth = states.ground_truth
         return {'x': truth.x, 'y': truth.y, 'yaw': truth.yaw,
                 'forward_speed': truth.forward_speed, 'yaw_rate': truth.yaw_rate,
@@ -261,7 +265,7 @@ class CanEmulator:
         if message.is_remote_frame:
             kind = {odrive.GET_ENCODER_ESTIMATES: 'encoder', odrive.GET_IQ: 'iq',
                     odrive.GET_BUS_VOLTAGE_CURRENT: 'bus', odrive.HEARTBEAT: 'heartbeat',
-                    odrive.GET_ERROR: 'error'}.get(cmd_id)
+                    odrive.GET_ERROR: 'error', odrive.GET_TEMPERATURE: 'temperature'}.get(cmd_id)
             if kind is not None:
                 self._pending.append((side, kind))
             return
@@ -287,9 +291,12 @@ class CanEmulator:
                 axis.state = odrive.IDLE
         elif name == 'clear_errors':
             axis.error = 0
+        elif name == 'limits':
+            axis.limits = values
         elif name == 'estop':
             axis.error |= 0x2000000 if self.firmware == '0.6' else 0x4000
             axis.state = odrive.IDLE
+            axis.disarm_reason = axis.error
 
     def _dbc_frame(self, message) -> None:
         if message.is_remote_frame:
@@ -349,6 +356,7 @@ class CanEmulator:
             if self.protocol == 'odrive' and axis.running:
                 axis.error |= odrive.WATCHDOG_ERROR[self.firmware]
                 axis.state = odrive.IDLE
+                axis.disarm_reason = axis.error
             elif self.protocol == 'dbc' and axis.enabled:
                 axis.fault = 5
                 axis.enabled = False
@@ -413,7 +421,9 @@ class CanEmulator:
             frames.append(odrive.heartbeat(node, axis.error, axis.state, 0, self.firmware,
                                            motor_error_flag=bool(axis.error)))
         if (side, 'error') in requested and self.firmware == '0.6':
-            frames.append(odrive.get_error(node, axis.error, axis.error))
+            frames.append(odrive.get_error(node, axis.error, axis.disarm_reason))
+        if (side, 'temperature') in requested and self.firmware == '0.6':
+            frames.append(odrive.temperature(node, 35.0, math.nan))     # no motor thermistor
         return frames
 
     def _dbc_feedback(self, side, axis, cyclic, requested, position, velocity,

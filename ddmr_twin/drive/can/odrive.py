@@ -41,6 +41,9 @@ cmd     name                      payload (offset: type)
 0x14    Get_Iq                    0: f32 Iq set-point [A], 4: f32 Iq measured [A]
 0x17    Get_Bus_Voltage_Current   0: f32 bus voltage [V], 4: f32 bus current [A]
 0x18    Clear_Errors              0.6: 0: u8 identify (1 byte); 0.5: empty
+0x15    Get_Temperature (0.6)     0: f32 FET temperature, 4: f32 motor temperature [deg C]
+0x0F    Set_Limits                0: f32 velocity limit [rev/s], 4: f32 current limit [A]
+0x02    Estop                     empty: the axis disarms (ESTOP_REQUESTED)
 0x1C    Get_Torques (0.6)         0: f32 torque target, 4: f32 torque estimate [N m]
 ======  ========================  =====================================================
 
@@ -56,7 +59,8 @@ import struct
 
 import can
 from ddmr_twin.drive.can.codec import BUS, BusFeedback, CURRENT, CurrentFeedback, ENCODER, \
-    EncoderFeedback, HostCodec, MalformedFrame, STATUS, StatusFeedback, UnexpectedFrame
+    EncoderFeedback, ERROR, ErrorFeedback, HostCodec, MalformedFrame, STATUS, StatusFeedback, \
+    TEMPERATURE, TemperatureFeedback, UnexpectedFrame
 from ddmr_twin.errors import ConfigError
 
 FIRMWARES = ('0.6', '0.5')
@@ -175,6 +179,21 @@ def set_controller_mode(node_id: int, control_mode: int = VELOCITY_CONTROL,
     return _message(node_id, SET_CONTROLLER_MODE, _U32U32.pack(control_mode, input_mode))
 
 
+def estop(node_id: int) -> can.Message:
+    """Estop: the axis disarms with ESTOP_REQUESTED (latched until Clear_Errors)."""
+    return _message(node_id, ESTOP)
+
+
+def set_limits(node_id: int, velocity_limit: float, current_limit: float) -> can.Message:
+    """Set_Limits: velocity limit [rev/s], current limit [A]."""
+    return _message(node_id, SET_LIMITS, _F32F32.pack(velocity_limit, current_limit))
+
+
+def temperature(node_id: int, fet: float, motor: float) -> can.Message:
+    """Get_Temperature (0.6): FET and motor temperature [deg C]."""
+    return _message(node_id, GET_TEMPERATURE, _F32F32.pack(fet, motor))
+
+
 def clear_errors(node_id: int, firmware: str = '0.6') -> can.Message:
     return _message(node_id, CLEAR_ERRORS, b'\0' if firmware == '0.6' else b'')
 
@@ -223,6 +242,8 @@ def decode_command(data: bytes, cmd_id: int, firmware: str = '0.6'):
         return 'clear_errors', ()
     if cmd_id == ESTOP:
         return 'estop', ()
+    if cmd_id == SET_LIMITS and len(data) == 8:
+        return 'limits', _F32F32.unpack_from(data)
     return None
 
 
@@ -258,6 +279,10 @@ class OdriveCodec(HostCodec):
                               GET_BUS_VOLTAGE_CURRENT}
         self._known = {GET_ERROR, GET_ENCODER_COUNT, GET_TEMPERATURE, GET_POWERS, GET_TORQUES,
                        GET_ENCODER_ERROR, 0x05}   # valid feedback this drive does not use
+        if firmware == '0.6':       # the same ids mean other things on 0.5
+            self._feedback_ids |= {GET_ERROR, GET_TEMPERATURE}
+            self._known -= {GET_ERROR, GET_TEMPERATURE}
+            self.kinds = (ENCODER, CURRENT, STATUS, BUS, TEMPERATURE, ERROR)
         self._heartbeat = _HEARTBEAT_06 if firmware == '0.6' else _HEARTBEAT_05
         self._errors = ERRORS_06 if firmware == '0.6' else ERRORS_05
 
@@ -297,6 +322,15 @@ class OdriveCodec(HostCodec):
             error, state, *_ = self._heartbeat.unpack_from(data)
             return StatusFeedback(side, state_name(state), state == CLOSED_LOOP_CONTROL,
                                   error_names(error, self.firmware), error)
+        if cmd_id == GET_ERROR:
+            active, reason = _U32U32.unpack_from(data)
+            return ErrorFeedback(side, error_names(active, self.firmware),
+                                 error_names(reason, self.firmware))
+        if cmd_id == GET_TEMPERATURE:
+            fet, motor = _F32F32.unpack_from(data)
+            if math.isinf(fet) or math.isinf(motor):
+                raise MalformedFrame(f'temperature: infinite payload ({fet}, {motor})')
+            return TemperatureFeedback(side, fet, motor)    # NaN: no thermistor
         voltage, current = _finite_pair(data, 'bus voltage')
         return BusFeedback(side, voltage, current)
 
@@ -314,7 +348,14 @@ class OdriveCodec(HostCodec):
     def clear_errors(self, side: int) -> list:
         return [clear_errors(self.node_ids[side], self.firmware)]
 
+    def estop(self, side: int) -> list:
+        return [estop(self.node_ids[side])]
+
+    def limits(self, side: int, velocity: float, current: float) -> list:
+        return [set_limits(self.node_ids[side], velocity, current)]
+
     def poll(self, side: int, kind: str):
         cmd_id = {ENCODER: GET_ENCODER_ESTIMATES, CURRENT: GET_IQ, STATUS: HEARTBEAT,
-                  BUS: GET_BUS_VOLTAGE_CURRENT}[kind]
+                  BUS: GET_BUS_VOLTAGE_CURRENT, TEMPERATURE: GET_TEMPERATURE,
+                  ERROR: GET_ERROR}[kind]
         return rtr(self.node_ids[side], cmd_id)
