@@ -235,7 +235,6 @@ class CanDrive(DriveInterface):
         self._setpoint_stamp = 0
         self._sent_stamp = 0
         self._ramp = (0.0, 0.0)     # the last set-points sent while driving [rad/s]
-        self._ramp_time = 0.0
         self._holding = True        # the last set-points sent were the hold's zero
         self._send_failures = 0     # consecutive failed set-point sends
         self._running = False
@@ -581,19 +580,19 @@ class CanDrive(DriveInterface):
         """
         Return the set-points to send while driving (under the lock).
 
-        A set-point's speed grows by at most ``wheel_acceleration`` times the time since
-        the last frame, one control period at most, from the last one sent, or after a hold
-        from the measured wheel speed. Slowing down passes unchanged (the node's limiter
-        shapes it); so do speed-ups within the node's limits, on time.
+        A set-point's speed grows by at most ``wheel_acceleration`` times one control period
+        per frame, from the last one sent, or after a hold from the measured wheel speed.
+        Slowing down passes unchanged (the node's limiter shapes it); so do the node's
+        speed-ups, on time (its on-arrival frame, one period ahead of its last output,
+        included). A frame, not a time, is the unit: the node's limiter, reset to the
+        measured speed while the drive holds, keeps the ramp's rate whatever the frame rate.
         """
         target = self._setpoint
         if self._holding:           # released: start from the measured wheel speeds
             self._ramp = tuple(self.directions[side] * TWO_PI * motor.velocity / self.gear_ratio
                                for side, motor in enumerate(self._motors))
-            self._ramp_time = now - self.period
-        step = self.wheel_acceleration * min(max(now - self._ramp_time, 0.0), self.period)
+        step = self.wheel_acceleration * self.period
         ramp = tuple(_speed_up(self._ramp[side], target[side], step) for side in (0, 1))
-        self._ramp_time = now
         self._ramp = ramp
         return ramp
 
