@@ -67,8 +67,8 @@ from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
-from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, estop, \
-    loop_rate
+from ddmr_twin.ros.hardware import AXIS_REQUESTS, AXIS_SIDES, axis_state, clear_faults, \
+    drive_options, drive_summary, estop, loop_rate
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
@@ -449,9 +449,16 @@ class TwinNode(LifecycleNode):
             Trigger, '~/clear_faults', lambda request, response: clear_faults(self.drive,
                                                                               response))
         self._estop_service = None
+        self._axis_services = []
         if hasattr(self.drive, 'estop'):    # hardware mode
             self._estop_service = self.create_service(
                 Trigger, '~/estop', lambda request, response: estop(self.drive, response))
+            for side, side_name in enumerate(AXIS_SIDES):
+                for state in AXIS_REQUESTS:
+                    self._axis_services.append(self.create_service(
+                        Trigger, f'~/axis_state/{side_name}/{state}',
+                        lambda request, response, side=side, state=state: axis_state(
+                            self.drive, side, state, response)))
         self.tf_broadcaster = None
         if settings.enable_odom_tf:
             try:
@@ -579,6 +586,9 @@ class TwinNode(LifecycleNode):
             if getattr(self, name, None) is not None:
                 self.destroy_service(getattr(self, name))
                 setattr(self, name, None)
+        for service in getattr(self, '_axis_services', []):
+            self.destroy_service(service)
+        self._axis_services = []
         if self.drive is not None:
             self.drive.close()
             self.drive = None

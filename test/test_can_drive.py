@@ -367,6 +367,41 @@ def test_controller_error_is_named_and_cleared_by_clear_fault(rig):
     assert wait_for(lambda: r.drive.read().fault is None and r.armed(), 2.0)
 
 
+def test_axis_state_requests_are_refused_while_driving_and_hold_the_motor(rig):
+    r = rig()
+    sniffer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True)
+    try:
+        assert wait_for(r.armed, 2.0)
+        r.run(2.0, 2.0, 0.3)
+        success, message = r.drive.request_axis_state(0, 'idle')
+        assert not success and message.startswith('refused: the robot is driving')
+        r.run(0.0, 0.0, 0.6)            # stopped
+        while sniffer.recv(0.0) is not None:
+            pass
+        success, message = r.drive.request_axis_state(1, 'full_calibration')
+        assert success, message
+        assert wait_for(lambda: r.emulator.truth()['axes'][1]['state'] ==
+                        'FULL_CALIBRATION_SEQUENCE', 1.0)
+        r.run(2.0, 2.0, 0.5)            # commands: held at zero, no fault
+        frames = []
+        while (frame := sniffer.recv(0.0)) is not None:
+            frames.append(frame)
+        assert (1 << 5 | odrive.SET_AXIS_STATE, struct.pack('<I4x', 3)) in [
+            (f.arbitration_id, bytes(f.data)) for f in frames]
+        velocities = [struct.unpack_from('<f', bytes(f.data))[0] for f in frames
+                      if f.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
+        assert velocities and all(v == 0.0 for v in velocities)
+        assert r.drive.read().fault is None
+        report = {x.name: x for x in r.drive.diagnostic_reports()}['right motor']
+        assert report.level == DiagnosticLevel.WARN and 'by ~/axis_state' in report.message
+        assert r.drive.request_axis_state(1, 'closed_loop')[0]
+        assert wait_for(r.armed, 2.0)
+        assert r.drive.request_axis_state(1, 'reboot')[1].endswith(
+            "unknown state 'reboot': expected idle, closed_loop, full_calibration")
+    finally:
+        sniffer.shutdown()
+
+
 def test_auto_rearm(rig):
     r = rig(CanSettings(fault_recovery='auto', feedback_timeout=0.25))
     assert wait_for(r.armed, 2.0)

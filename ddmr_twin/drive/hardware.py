@@ -97,6 +97,7 @@ BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled a
 REBASE_TOLERANCE = 0.5
 DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
 VELOCITY_LIMIT_MARGIN = 1.25    # Set_Limits: the node's top wheel speed times this
+MOVING_SPEED = 0.05             # [rad/s] a wheel faster than this: ~/axis_state refuses
 SIDES = ('left', 'right')
 LATCHED = ' (latched until ~/clear_faults)'
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
@@ -110,6 +111,7 @@ class Arming(str, enum.Enum):
     ACTIVATING = 'activating'   # closed loop requested, not confirmed yet
     ARMED = 'armed'
     FAULTED = 'faulted'
+    MANUAL = 'manual'           # a state requested by ~/axis_state: not armed by the drive
 
 
 @dataclass
@@ -407,6 +409,45 @@ class CanDrive(DriveInterface):
         if still:
             return False, f'{what}; still present: {"; ".join(still)}'
         return True, f'{what}; re-arming'
+
+    def request_axis_state(self, side: int, state: str) -> tuple:
+        """
+        Put one controller in ``state``: 'idle', 'closed_loop' or 'full_calibration' (ODrive).
+
+        Refused while the robot drives (the last set-points sent nonzero, or a wheel turning
+        faster than ``MOVING_SPEED``). ``idle`` and ``full_calibration`` leave the motor to the user
+        (held at zero, WARN); ``closed_loop`` arms it again. Returns ``(success, message)``.
+        """
+        codec = self.codec
+        name = f'{SIDES[side]} motor ({codec.describe(side)})'
+        states = getattr(codec, 'AXIS_REQUESTS', {})
+        if state not in states:
+            return False, (f'{name}: the {codec.name} protocol has no axis states' if not
+                           states else f'{name}: unknown state {state!r}: expected '
+                           f'{", ".join(states)}')
+        now = time.monotonic()
+        with self._lock:
+            moving = [SIDES[i] for i, motor in enumerate(self._motors)
+                      if abs(TWO_PI * motor.velocity / self.gear_ratio) > MOVING_SPEED]
+            driving = not self._holding and any(v != 0.0 for v in self._ramp)
+            if self._running and (driving or moving):
+                what = ', '.join(moving) or 'set-points'
+                return False, (f'refused: the robot is driving ({what} nonzero); stop it '
+                               'first (zero cmd_vel, or ~/estop)')
+            motor = self._motors[side]
+            if state == 'closed_loop':
+                if motor.arming is Arming.STOPPED:
+                    return False, 'refused: the node is not active'
+                self._rearm(motor, now)
+                return True, f'{name}: arming (closed loop requested)'
+            motor.arming = Arming.MANUAL
+            motor.arming_since = now
+        with self._send_lock:
+            ok = all(self.transport.send(m) for m in codec.axis_state(side, states[state]))
+        if not ok:
+            return False, f'{name}: sending failed: {self.transport.last_send_error}'
+        return True, (f'{name}: {state} requested; the node holds it at zero until '
+                      'closed_loop is requested')
 
     def estop(self) -> tuple:
         """
@@ -734,7 +775,7 @@ class CanDrive(DriveInterface):
         codec = self.codec
         name = f'{SIDES[side]} motor ({codec.describe(side)})'
         state = motor.arming
-        if state is Arming.STOPPED:
+        if state in (Arming.STOPPED, Arming.MANUAL):
             motor.reboots.clear()
             return []
         if motor.reboots:
@@ -910,6 +951,9 @@ class CanDrive(DriveInterface):
             return DiagnosticLevel.WARN, (f'waiting for the controller '
                                           f'({self.codec.describe(side)}): nothing heard yet; '
                                           'it is armed when it appears')
+        if motor.arming is Arming.MANUAL:
+            return DiagnosticLevel.WARN, (f'{motor.state} by ~/axis_state (not armed by the '
+                                          'node: request closed_loop to drive)')
         if motor.arming is Arming.ACTIVATING:
             return DiagnosticLevel.WARN, (f'arming (closed-loop velocity control requested); '
                                           f'heartbeat {motor.state}')

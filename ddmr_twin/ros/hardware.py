@@ -95,3 +95,21 @@ def estop(drive, response):
         response.success = False
         response.message = f'emergency stop failed: {err}'
     return response
+
+
+AXIS_SIDES = ('left', 'right')
+AXIS_REQUESTS = ('idle', 'closed_loop', 'full_calibration')
+
+
+def axis_state(drive, side: int, state: str, response):
+    """Fill a ``std_srvs/Trigger`` response of ``~/axis_state/<side>/<state>``."""
+    if drive is None or not hasattr(drive, 'request_axis_state'):
+        response.success = False
+        response.message = 'no hardware drive (the node is not configured in hardware mode)'
+        return response
+    try:
+        response.success, response.message = drive.request_axis_state(side, state)
+    except DdmrError as err:
+        response.success = False
+        response.message = f'axis state request failed: {err}'
+    return response

@@ -187,6 +187,10 @@ SERVICES = (
     ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
     ('~/log/start', 'std_srvs/srv/Trigger', 'start recording a new bag (log.* parameters)'),
     ('~/log/stop', 'std_srvs/srv/Trigger', 'finish the bag being recorded'),
+    ('~/axis_state/{left,right}/{idle,closed_loop,full_calibration}', 'std_srvs/srv/Trigger',
+     'hardware mode (ODrive): put one controller in IDLE, closed-loop velocity control or a '
+     'full calibration; refused while the robot drives; after idle or full_calibration the '
+     'node holds that motor (and so both) at zero until closed_loop'),
     ('~/estop', 'std_srvs/srv/Trigger', 'hardware mode: emergency stop, ODrive Estop to both '
      'axes (DBC: zero with Enable 0), latched until ~/clear_faults'),
     ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: the latched '

@@ -81,6 +81,7 @@ class _Axis:
         self.fault = 0              # DBC fault code
         self.limits = None          # Set_Limits: (velocity [rev/s], current [A])
         self.disarm_reason = 0      # the errors of the last disarm (0.6 Get_Error)
+        self.calibrated_at = 0.0    # a full calibration ends at this monotonic time
 
     @property
     def running(self) -> bool:
@@ -289,6 +290,9 @@ class CanEmulator:
                     axis.input_velocity = 0.0
             elif values[0] == odrive.IDLE:
                 axis.state = odrive.IDLE
+            elif values[0] == odrive.FULL_CALIBRATION_SEQUENCE and axis.error == 0:
+                axis.state = odrive.FULL_CALIBRATION_SEQUENCE   # 0.3 s, then IDLE
+                axis.calibrated_at = now + 0.3
         elif name == 'clear_errors':
             axis.error = 0
         elif name == 'limits':
@@ -348,6 +352,9 @@ class CanEmulator:
                 next_time = now + period        # a long stall: resynchronise
 
     def _watchdog(self, now: float) -> None:
+        for axis in self._axes:
+            if axis.state == odrive.FULL_CALIBRATION_SEQUENCE and now >= axis.calibrated_at:
+                axis.state = odrive.IDLE
         if self.watchdog_timeout <= 0.0:
             return
         for axis in self._axes:

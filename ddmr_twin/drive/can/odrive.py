@@ -94,6 +94,7 @@ AXIS_STATES = {
     13: 'ENCODER_HALL_PHASE_CALIBRATION', 14: 'ANTICOGGING_CALIBRATION',
 }
 IDLE = 1
+FULL_CALIBRATION_SEQUENCE = 3
 CLOSED_LOOP_CONTROL = 8
 VELOCITY_CONTROL = 2            # ControlMode
 PASSTHROUGH = 1                 # InputMode: the host's limiter shapes the set-points
@@ -347,6 +348,17 @@ class OdriveCodec(HostCodec):
 
     def clear_errors(self, side: int) -> list:
         return [clear_errors(self.node_ids[side], self.firmware)]
+
+    #: the ~/axis_state requests: name -> AxisState
+    AXIS_REQUESTS = {'idle': IDLE, 'closed_loop': CLOSED_LOOP_CONTROL,
+                     'full_calibration': FULL_CALIBRATION_SEQUENCE}
+
+    def axis_state(self, side: int, state: int) -> list:
+        """Build Set_Axis_State (with the velocity-control mode for closed loop)."""
+        node_id = self.node_ids[side]
+        if state == CLOSED_LOOP_CONTROL:
+            return self.activation(side)
+        return [set_axis_state(node_id, state, self.firmware)]
 
     def estop(self, side: int) -> list:
         return [estop(self.node_ids[side])]
