@@ -77,7 +77,8 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
         assert odom[-1].twist.twist.linear.x > 0.1
         live = {}
         expected_count = sum(1 for t in interface.TOPICS
-                             if t.direction == 'pub' and t.name not in ('/tf', '/clock'))
+                             if t.direction == 'pub' and t.name not in ('/tf', '/clock')
+                             and not t.hardware_only)
         for _ in range(100):    # the graph of another process arrives by discovery
             live = dict(node.get_publisher_names_and_types_by_node('ddmr_twin', namespace))
             if len(live) >= expected_count:
@@ -88,7 +89,7 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
         for topic in interface.TOPICS:
             name = topic.name.replace('~', f'{namespace}/ddmr_twin')
             name = name if name.startswith('/') else f'{namespace}/{name}'
-            if topic.name in ('/tf', '/clock'):
+            if topic.name in ('/tf', '/clock') or topic.hardware_only:
                 continue        # tf2_ros is not installed here; /clock: sim.publish_clock
             expected[name] = (topic.direction, topic.type)
         published = {n: t for n, t in live.items()

@@ -412,11 +412,12 @@ class CanDrive(DriveInterface):
 
     def request_axis_state(self, side: int, state: str) -> tuple:
         """
-        Put one controller in ``state``: 'idle', 'closed_loop' or 'full_calibration' (ODrive).
+        Put one controller in ``state``: 'idle', 'closed_loop', 'full_calibration' (ODrive).
 
         Refused while the robot drives (the last set-points sent nonzero, or a wheel turning
-        faster than ``MOVING_SPEED``). ``idle`` and ``full_calibration`` leave the motor to the user
-        (held at zero, WARN); ``closed_loop`` arms it again. Returns ``(success, message)``.
+        faster than ``MOVING_SPEED``). ``idle`` and ``full_calibration`` leave the motor to
+        the user (held at zero, WARN); ``closed_loop`` arms it again. Returns ``(success,
+        message)``.
         """
         codec = self.codec
         name = f'{SIDES[side]} motor ({codec.describe(side)})'
