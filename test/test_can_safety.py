@@ -388,3 +388,24 @@ def test_estop_sends_estop_to_both_axes_and_latches(robot):
     success, message = r.drive.clear_fault()
     assert success, message
     assert wait_for(r.armed, 2.0)
+
+
+def test_rebasing_continues_the_wheel_angle_by_the_trapezoid_of_the_velocities():
+    # the reader's rule by hand (no bus): a position step the velocity does not explain
+    # moves the origin so the angle continues by (v0 + v1) / 2 dt; a lagging position
+    # between regular frames (the emulator on a loaded machine) is not a reboot
+    from ddmr_twin.drive.can.codec import EncoderFeedback
+    drive = CanDrive(ROBOT, CanSettings(interface='virtual', channel='test_can_safety_rebase'))
+    scale = 2 * math.pi / ROBOT.motor.gear_ratio
+    with drive._lock:
+        drive._apply(EncoderFeedback(0, 3.0, 20.0), 100.00, 1.0)
+        drive._apply(EncoderFeedback(0, 3.0, 20.0), 100.09, 1.09)   # lagging 1.8 rev
+        assert drive._motors[0].rebases == 0
+        before = drive._motors[0].position - drive._motors[0].origin
+        drive._apply(EncoderFeedback(0, 0.0, 0.0), 101.09, 2.09)    # 1 s gap, back at 0
+    assert drive._motors[0].rebases == 1
+    assert drive.read().position[0] == pytest.approx(scale * (before + 0.5 * 20.0 * 1.0))
+    assert 'rebooted' in drive._motors[0].reboots[0].text
+    with drive._lock:                       # and on from there, as the encoder moves
+        drive._apply(EncoderFeedback(0, 0.06, 6.0), 101.10, 2.10)
+    assert drive.read().position[0] == pytest.approx(scale * (before + 10.0 + 0.06))

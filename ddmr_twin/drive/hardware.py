@@ -556,10 +556,15 @@ class CanDrive(DriveInterface):
         dt = max(stamp - then, 0.0)
         expected = before + 0.5 * (speed + velocity) * dt
         step = position - expected
-        # from "did not move" to "moved twice as far" is explained: a controller's position
-        # estimate and its velocity disagree that much (the emulator's physics lags the wall
-        # clock on a loaded machine); a reboot to 0 after some travel does not
-        if abs(step) <= REBASE_TOLERANCE + max(abs(speed), abs(velocity)) * dt:
+        # across a feedback gap any speed between the two readings explains a distance
+        # within half their difference of the trapezoid; between regular frames, anything
+        # from "did not move" to "moved twice as far" (the emulator's physics lags the wall
+        # clock on a loaded machine); a reboot to 0 after some travel is neither
+        if dt > self.settings.feedback_timeout:
+            spread = 0.5 * abs(velocity - speed)
+        else:
+            spread = max(abs(speed), abs(velocity))
+        if abs(step) <= REBASE_TOLERANCE + spread * dt:
             return
         motor.origin += step            # the wheel angle continues from the expected one
         motor.rebases += 1
