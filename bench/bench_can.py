@@ -135,7 +135,8 @@ def netns_run(duration: float) -> None:
          '-p', 'can.interface:=udp_multicast', '-p', f'can.channel:={group}',
          # the loss count mutes the feedback once: the automatic policy resumes after it
          # (the default latches until ~/clear_faults)
-         '-p', 'can.fault_recovery:=auto', '-p', 'enable_odom_tf:=false'], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+         '-p', 'can.fault_recovery:=auto', '-p', 'enable_odom_tf:=false'], cwd=REPO, env=env,
+        stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE, text=True)
     rclpy.init()
     client = rclpy.create_node('bench_can_driver')

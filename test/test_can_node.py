@@ -307,7 +307,8 @@ def test_dbc_controller_with_the_in_node_emulator(capfd):
     try:
         assert h.started, h.node.configure_error
         assert h.wait_for_subscriber()
-        h.drive(0.6, 0.0, 2.0)
+        # 2.5 s: the ramp starts when the controllers are armed, not before
+        h.drive(0.6, 0.0, 2.5)
         h.drive(0.0, 0.0, 0.8)
         truth = h.node.drive.emulator.truth()
         assert h.wait_recorded()        # at rest: odometry of now is that of the truth
