@@ -251,6 +251,29 @@ def test_without_a_caller_no_set_point_goes_out_and_the_watchdog_acts(rig):
     assert wait_for(lambda: 'WATCHDOG_TIMER_EXPIRED' in (r.drive.read().fault or ''), 1.0)
 
 
+def test_the_watchdog_setting_is_read_at_arming_when_its_endpoint_is_known(rig):
+    # 0.6 Read_Endpoint of <axis>.config.enable_watchdog (can.odrive.watchdog_endpoint, the
+    # id of the firmware's flat_endpoints.json): a WARN naming the motor when it is off
+    for timeout, level, text in ((0.0, 'warn', 'the watchdog is off'),
+                                 (5.0, 'info', 'watchdog enabled')):
+        r = rig(CanSettings(feedback_timeout=0.25, odrive_watchdog_endpoint=321),
+                watchdog_timeout=timeout)
+        assert wait_for(r.armed, 2.0)
+        notices = []
+        assert wait_for(lambda: notices.extend(r.drive.take_notices()) or
+                        sum(text in t for _, t in notices) == 2, 2.0), notices
+        assert (level, next(t for _, t in notices if text in t)) in notices
+        assert not any('cannot check' in t for _, t in notices)
+        reads = [m for m in r.tx if m.arbitration_id & 0x1F == odrive.RX_SDO]
+        assert len(reads) == 2 and struct.unpack('<BHB4x', bytes(reads[0].data)) == (0, 321, 0)
+    # unknown endpoint (the default): it says it cannot check, once
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    notices = []
+    assert wait_for(lambda: notices.extend(r.drive.take_notices()) or
+                    any('cannot check the ODrive watchdog' in t for _, t in notices), 1.0)
+
+
 def test_late_answers_arriving_together_do_not_stop_the_polling():
     # the service step driven by hand (no thread) at 100 Hz: Iq answers come two at a time
     # every other period (a slow controller or a loaded machine). Comparing with the last

@@ -76,8 +76,8 @@ from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.control.filters import Histogram
 from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.drive.base import DriveInterface, LoopTiming, WheelStates
-from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, ERROR as ERRORS, MalformedFrame, \
-    STATUS, TEMPERATURE, UnexpectedFrame
+from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, ENDPOINT, ERROR as ERRORS, \
+    MalformedFrame, STATUS, TEMPERATURE, UnexpectedFrame
 from ddmr_twin.drive.can.settings import CanSettings, create_codec
 from ddmr_twin.drive.can.units import current_from_wheel_torque, motor_revolutions, TWO_PI, \
     wheel_torque_from_current
@@ -98,6 +98,7 @@ REBASE_TOLERANCE = 0.5
 DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
 VELOCITY_LIMIT_MARGIN = 1.25    # Set_Limits: the node's top wheel speed times this
 MOVING_SPEED = 0.05             # [rad/s] a wheel faster than this: ~/axis_state refuses
+WATCHDOG_ANSWER_TIMEOUT = 1.0   # [s] Read_Endpoint of enable_watchdog unanswered: cannot check
 SIDES = ('left', 'right')
 LATCHED = ' (latched until ~/clear_faults)'
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
@@ -165,6 +166,8 @@ class _Motor:
         self.reboots = []           # FaultRecords queued by the reader (position steps)
         self.fault_record = None    # why the motor is FAULTED
         self.ask_errors = False     # poll Get_Error once
+        self.watchdog_asked = None  # monotonic time of the Read_Endpoint of enable_watchdog
+        self.watchdog_on = None     # its answer (None: none yet)
         self.rebases = 0
         self.faults = 0             # faults of (or holding) this motor since start
         self.last_fault = ''
@@ -548,6 +551,9 @@ class CanDrive(DriveInterface):
         elif kind is ERRORS:
             motor.active_errors = feedback.active
             motor.disarm_reason = feedback.disarm_reason
+        elif kind is ENDPOINT:
+            if feedback.endpoint == getattr(self.codec, 'watchdog_endpoint', None):
+                motor.watchdog_on = feedback.value[0] != 0
 
     def _check_step(self, side: int, motor: _Motor, position: float, velocity: float,
                     stamp: float, now: float) -> None:
@@ -814,13 +820,18 @@ class CanDrive(DriveInterface):
                     seen > motor.activation_first and motor.running and not motor.errors:
                 motor.arming = Arming.ARMED
                 motor.gap_since = None
-                if not self._watchdog_noted:
+                query = codec.watchdog_query(side)
+                if query and motor.watchdog_asked is None:
+                    motor.watchdog_asked = now
+                    out.extend(query)
+                elif not query and not self._watchdog_noted:
                     self._watchdog_noted = True
                     self._notices.append((
-                        'warn', 'cannot check the ODrive watchdog over CAN Simple: make sure '
-                        '<axis>.config.enable_watchdog = True and <axis>.config.'
-                        'watchdog_timeout is about 0.2 s on both axes, or the controllers '
-                        'keep the last set-point if this node dies'))
+                        'warn', 'cannot check the ODrive watchdog over CAN Simple (set '
+                        'can.odrive.watchdog_endpoint on 0.6): make sure <axis>.config.'
+                        'enable_watchdog = True and <axis>.config.watchdog_timeout is about '
+                        '0.2 s on both axes, or the controllers keep the last set-point if '
+                        'this node dies'))
                 return []
             if now - motor.arming_since > ACTIVATION_TIMEOUT:
                 heard = (f'last heartbeat {motor.state}{errors}, {now - seen:.2f} s ago'
@@ -837,6 +848,7 @@ class CanDrive(DriveInterface):
                 out.extend(codec.activation(side))
             return []
         if state is Arming.ARMED:
+            self._check_watchdog(name, motor, now)
             if fresh and (motor.errors or not motor.running):
                 if motor.gap_since is not None and not motor.errors:
                     return self._fault_motor(side, motor, 'reboot', f'{name} rebooted (or '
@@ -863,6 +875,26 @@ class CanDrive(DriveInterface):
             self._rearm(motor, now)
             return []
         return [record]
+
+    def _check_watchdog(self, name: str, motor: _Motor, now: float) -> None:
+        """Say once what the Read_Endpoint of ``enable_watchdog`` found (under the lock)."""
+        if motor.watchdog_asked is None or motor.watchdog_asked is False:
+            return
+        if motor.watchdog_on is True:
+            self._notices.append(('info', f'{name}: watchdog enabled'))
+        elif motor.watchdog_on is False:
+            self._notices.append(('warn', f'{name}: the watchdog is off (<axis>.config.'
+                                  'enable_watchdog = False): the controller keeps the last '
+                                  'set-point if this node dies; enable it (watchdog_timeout '
+                                  'about 0.2 s)'))
+        elif now - motor.watchdog_asked > WATCHDOG_ANSWER_TIMEOUT:
+            self._notices.append(('warn', f'{name}: no answer to Read_Endpoint '
+                                  f'{self.settings.odrive_watchdog_endpoint} (enable_watchdog)'
+                                  ': cannot check the watchdog; is can.odrive.watchdog_endpoint '
+                                  "the id of this firmware's flat_endpoints.json?"))
+        else:
+            return
+        motor.watchdog_asked = False        # said once
 
     def _may_recover(self, now: float) -> bool:
         window = self.settings.auto_recovery_window

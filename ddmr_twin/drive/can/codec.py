@@ -48,6 +48,7 @@ STATUS = 'status'
 BUS = 'bus'
 TEMPERATURE = 'temperature'
 ERROR = 'error'
+ENDPOINT = 'endpoint'
 
 
 class MalformedFrame(HardwareError):
@@ -111,6 +112,16 @@ class ErrorFeedback:
 
 
 @dataclass(slots=True)
+class EndpointFeedback:
+    """An endpoint's value read with Read_Endpoint (ODrive 0.6 TxSdo)."""
+
+    kind: ClassVar[str] = ENDPOINT
+    side: int
+    endpoint: int               # endpoint id
+    value: bytes                # its 4 value bytes, little-endian as the endpoint's type
+
+
+@dataclass(slots=True)
 class BusFeedback:
     """DC bus of one controller."""
 
@@ -161,6 +172,10 @@ class HostCodec(abc.ABC):
 
     def estop(self, side: int) -> list:
         """Build the controller's emergency-stop frames (none: the protocol has none)."""
+        return []
+
+    def watchdog_query(self, side: int) -> list:
+        """Build the frames reading whether the controller's watchdog is on (none: cannot)."""
         return []
 
     def limits(self, side: int, velocity: float, current: float) -> list:

@@ -297,6 +297,9 @@ class CanEmulator:
             axis.error = 0
         elif name == 'limits':
             axis.limits = values
+        elif name == 'read_endpoint' and values[0] == self.settings.odrive_watchdog_endpoint \
+                and values[0]:
+            self._pending.append((side, 'watchdog'))    # <axis>.config.enable_watchdog
         elif name == 'estop':
             axis.error |= 0x2000000 if self.firmware == '0.6' else 0x4000
             axis.state = odrive.IDLE
@@ -429,6 +432,9 @@ class CanEmulator:
                                            motor_error_flag=bool(axis.error)))
         if (side, 'error') in requested and self.firmware == '0.6':
             frames.append(odrive.get_error(node, axis.error, axis.disarm_reason))
+        if (side, 'watchdog') in requested:
+            frames.append(odrive.endpoint_value(node, self.settings.odrive_watchdog_endpoint,
+                                                bytes([self.watchdog_timeout > 0.0])))
         if (side, 'temperature') in requested and self.firmware == '0.6':
             frames.append(odrive.temperature(node, 35.0, math.nan))     # no motor thermistor
         return frames

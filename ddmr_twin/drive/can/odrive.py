@@ -44,6 +44,8 @@ cmd     name                      payload (offset: type)
 0x15    Get_Temperature (0.6)     0: f32 FET temperature, 4: f32 motor temperature [deg C]
 0x0F    Set_Limits                0: f32 velocity limit [rev/s], 4: f32 current limit [A]
 0x02    Estop                     empty: the axis disarms (ESTOP_REQUESTED)
+0x04    RxSdo (0.6)               0: u8 opcode (0 read), 1: u16 endpoint id, 4: value
+0x05    TxSdo (0.6)               1: u16 endpoint id, 4: value (the answer to a read)
 0x1C    Get_Torques (0.6)         0: f32 torque target, 4: f32 torque estimate [N m]
 ======  ========================  =====================================================
 
@@ -59,8 +61,8 @@ import struct
 
 import can
 from ddmr_twin.drive.can.codec import BUS, BusFeedback, CURRENT, CurrentFeedback, ENCODER, \
-    EncoderFeedback, ERROR, ErrorFeedback, HostCodec, MalformedFrame, STATUS, StatusFeedback, \
-    TEMPERATURE, TemperatureFeedback, UnexpectedFrame
+    EncoderFeedback, EndpointFeedback, ERROR, ErrorFeedback, HostCodec, MalformedFrame, \
+    STATUS, StatusFeedback, TEMPERATURE, TemperatureFeedback, UnexpectedFrame
 from ddmr_twin.errors import ConfigError
 
 FIRMWARES = ('0.6', '0.5')
@@ -68,7 +70,9 @@ FIRMWARES = ('0.6', '0.5')
 HEARTBEAT = 0x01
 ESTOP = 0x02
 GET_ERROR = 0x03                # 0.6; Get_Motor_Error in 0.5
-GET_ENCODER_ERROR = 0x04        # 0.5
+GET_ENCODER_ERROR = 0x04        # 0.5; RxSdo (Read_Endpoint / Write_Endpoint) in 0.6
+RX_SDO = 0x04                   # 0.6
+TX_SDO = 0x05                   # 0.6: the answer to a Read_Endpoint
 SET_AXIS_NODE_ID = 0x06
 SET_AXIS_STATE = 0x07
 GET_ENCODER_ESTIMATES = 0x09
@@ -127,6 +131,7 @@ _F32F32 = struct.Struct('<ff')
 _HEARTBEAT_06 = struct.Struct('<IBBBx')
 _HEARTBEAT_05 = struct.Struct('<IBBBB')
 _U64 = struct.Struct('<Q')
+_SDO = struct.Struct('<BHB4s')
 
 
 def arbitration_id(node_id: int, cmd_id: int) -> int:
@@ -190,6 +195,16 @@ def set_limits(node_id: int, velocity_limit: float, current_limit: float) -> can
     return _message(node_id, SET_LIMITS, _F32F32.pack(velocity_limit, current_limit))
 
 
+def read_endpoint(node_id: int, endpoint: int) -> can.Message:
+    """Read_Endpoint, an RxSdo (0.6): opcode 0, endpoint id (u16), reserved, value 0."""
+    return _message(node_id, RX_SDO, _SDO.pack(0, endpoint, 0, b'\0\0\0\0'))
+
+
+def endpoint_value(node_id: int, endpoint: int, value: bytes) -> can.Message:
+    """Answer a Read_Endpoint (0.6 TxSdo): reserved, endpoint id, reserved, 4 value bytes."""
+    return _message(node_id, TX_SDO, _SDO.pack(0, endpoint, 0, bytes(value).ljust(4, b'\0')))
+
+
 def temperature(node_id: int, fet: float, motor: float) -> can.Message:
     """Get_Temperature (0.6): FET and motor temperature [deg C]."""
     return _message(node_id, GET_TEMPERATURE, _F32F32.pack(fet, motor))
@@ -245,6 +260,9 @@ def decode_command(data: bytes, cmd_id: int, firmware: str = '0.6'):
         return 'estop', ()
     if cmd_id == SET_LIMITS and len(data) == 8:
         return 'limits', _F32F32.unpack_from(data)
+    if cmd_id == RX_SDO and firmware == '0.6' and len(data) == 8:
+        opcode, endpoint, _, value = _SDO.unpack_from(data)
+        return ('read_endpoint' if opcode == 0 else 'write_endpoint'), (endpoint, value)
     return None
 
 
@@ -262,7 +280,8 @@ class OdriveCodec(HostCodec):
     name = 'odrive'
     kinds = (ENCODER, CURRENT, STATUS, BUS)
 
-    def __init__(self, node_ids: tuple = (0, 1), firmware: str = '0.6') -> None:
+    def __init__(self, node_ids: tuple = (0, 1), firmware: str = '0.6',
+                 watchdog_endpoint: int = 0) -> None:
         if firmware not in FIRMWARES:
             raise ConfigError(f"can.odrive.firmware = {firmware!r}: expected '0.6' or '0.5'")
         for side, node_id in enumerate(node_ids):
@@ -280,9 +299,10 @@ class OdriveCodec(HostCodec):
                               GET_BUS_VOLTAGE_CURRENT}
         self._known = {GET_ERROR, GET_ENCODER_COUNT, GET_TEMPERATURE, GET_POWERS, GET_TORQUES,
                        GET_ENCODER_ERROR, 0x05}   # valid feedback this drive does not use
+        self.watchdog_endpoint = watchdog_endpoint if firmware == '0.6' else 0
         if firmware == '0.6':       # the same ids mean other things on 0.5
-            self._feedback_ids |= {GET_ERROR, GET_TEMPERATURE}
-            self._known -= {GET_ERROR, GET_TEMPERATURE}
+            self._feedback_ids |= {GET_ERROR, GET_TEMPERATURE, TX_SDO}
+            self._known -= {GET_ERROR, GET_TEMPERATURE, TX_SDO}
             self.kinds = (ENCODER, CURRENT, STATUS, BUS, TEMPERATURE, ERROR)
         self._heartbeat = _HEARTBEAT_06 if firmware == '0.6' else _HEARTBEAT_05
         self._errors = ERRORS_06 if firmware == '0.6' else ERRORS_05
@@ -323,6 +343,9 @@ class OdriveCodec(HostCodec):
             error, state, *_ = self._heartbeat.unpack_from(data)
             return StatusFeedback(side, state_name(state), state == CLOSED_LOOP_CONTROL,
                                   error_names(error, self.firmware), error)
+        if cmd_id == TX_SDO:
+            _, endpoint, _, value = _SDO.unpack_from(data)
+            return EndpointFeedback(side, endpoint, value)
         if cmd_id == GET_ERROR:
             active, reason = _U32U32.unpack_from(data)
             return ErrorFeedback(side, error_names(active, self.firmware),
@@ -362,6 +385,11 @@ class OdriveCodec(HostCodec):
 
     def estop(self, side: int) -> list:
         return [estop(self.node_ids[side])]
+
+    def watchdog_query(self, side: int) -> list:
+        if not self.watchdog_endpoint:
+            return []
+        return [read_endpoint(self.node_ids[side], self.watchdog_endpoint)]
 
     def limits(self, side: int, velocity: float, current: float) -> list:
         return [set_limits(self.node_ids[side], velocity, current)]

@@ -95,6 +95,7 @@ class CanSettings:
     directions: tuple = (1, -1)         # can.left.direction, can.right.direction
     feedback_timeout: float = 0.1       # [s]
     odrive_firmware: str = '0.6'        # can.odrive.firmware
+    odrive_watchdog_endpoint: int = 0   # can.odrive.watchdog_endpoint (0: not read)
     heartbeat_timeout: float = 0.3      # [s]
     fault_recovery: str = 'latch'       # 'latch' or 'auto'
     auto_recovery_limit: int = 3
@@ -126,6 +127,8 @@ class CanSettings:
                 raise ConfigError(f'{name} = {value!r}: allowed range is [{low:g}, {high:g}] s')
         _integer('can.auto_recovery_limit', self.auto_recovery_limit,
                  *RANGES['can.auto_recovery_limit'])
+        _integer('can.odrive.watchdog_endpoint', self.odrive_watchdog_endpoint,
+                 *RANGES['can.odrive.watchdog_endpoint'])
         if self.odrive_firmware not in ('0.6', '0.5'):
             raise ConfigError(f'can.odrive.firmware = {self.odrive_firmware!r}: expected '
                               "'0.6' or '0.5'")
@@ -142,7 +145,8 @@ def create_codec(settings: CanSettings):
     """Build the host codec of ``settings.protocol`` (its module imported now)."""
     if settings.protocol == 'odrive':
         from ddmr_twin.drive.can.odrive import OdriveCodec
-        return OdriveCodec(settings.node_ids, settings.odrive_firmware)
+        return OdriveCodec(settings.node_ids, settings.odrive_firmware,
+                           settings.odrive_watchdog_endpoint)
     from ddmr_twin.drive.can.dbc import DbcCodec
     return DbcCodec(settings.dbc)
 
@@ -177,6 +181,10 @@ CAN_PARAMETERS = (
      86400.0),
     ('can.odrive.firmware', '0.6', "ODrive frame layouts: '0.6' (Pro, S1, Micro) or '0.5' "
      '(v3.6); the numbers 0.6 and 0.5 are accepted too', ''),
+    ('can.odrive.watchdog_endpoint', 0, 'endpoint id of <axis>.config.enable_watchdog in '
+     "the firmware's flat_endpoints.json (0.6): read at arming (Read_Endpoint), a WARN when "
+     'the watchdog is off; 0: not read (the ids depend on the firmware build), a WARN that '
+     'it cannot be checked', '', 0, 65535),
     ('can.auto_rearm', False, "deprecated: true is can.fault_recovery 'auto' (with a WARN)",
      ''),
     ('can.emulator', False, 'run the CAN emulator in the node on a virtual bus (no '
@@ -266,6 +274,7 @@ def can_settings_from_values(values: dict) -> CanSettings:
         directions=(merged['can.left.direction'], merged['can.right.direction']),
         feedback_timeout=merged['can.feedback_timeout'],
         odrive_firmware=merged['can.odrive.firmware'],
+        odrive_watchdog_endpoint=merged['can.odrive.watchdog_endpoint'],
         heartbeat_timeout=merged['can.heartbeat_timeout'],
         fault_recovery='auto' if merged['can.auto_rearm'] else merged['can.fault_recovery'],
         auto_recovery_limit=merged['can.auto_recovery_limit'],
