@@ -69,7 +69,8 @@ from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
     report_tf_unavailable, run_node, tf_unavailable_message
 from ddmr_twin.ros.foxglove_server import FoxgloveBridge
-from ddmr_twin.ros.hardware import clear_faults, drive_options, drive_summary, loop_rate
+from ddmr_twin.ros.hardware import AXIS_REQUESTS, AXIS_SIDES, axis_state, clear_faults, \
+    drive_options, drive_summary, estop, loop_rate
 from ddmr_twin.ros.interface import TOPICS
 from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
 from ddmr_twin.ros.markers import ForceMarkers
@@ -94,12 +95,14 @@ MESSAGE_TYPES = {**msgs.MESSAGE_TYPES, 'diagnostic_msgs/msg/DiagnosticArray': Di
 # published by this file (not through the channel table); /tf goes through tf2_ros
 _SPECIAL = ('cmd_vel', '/tf', '/clock', '~/cmd_vel_out', '~/force_markers',
             'robot_description')
+MOTOR_STATUS_RATE = 10.0        # [Hz] ~/motor_status (hardware mode)
 _stamp = msgs.stamp_from_ns
 
 
 def _descriptor(spec) -> ParameterDescriptor:
     text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
-    descriptor = ParameterDescriptor(description=text, read_only=spec.read_only)
+    descriptor = ParameterDescriptor(description=text, read_only=spec.read_only,
+                                     dynamic_typing=spec.any_type)
     if isinstance(spec.default, int) and not isinstance(spec.default, bool) and \
             spec.low is not None:
         descriptor.integer_range = [IntegerRange(from_value=int(spec.low),
@@ -415,6 +418,8 @@ class TwinNode(LifecycleNode):
                 continue
             if topic.sim_only and not self.drive.provides_ground_truth:
                 continue
+            if topic.hardware_only and not hasattr(self.drive, 'motor_status'):
+                continue
             self._topic_publishers[topic.name] = self.create_publisher(
                 MESSAGE_TYPES[topic.type], topic.name, 10, event_callbacks=_no_event_handlers())
         frames = self.frames
@@ -426,7 +431,8 @@ class TwinNode(LifecycleNode):
         self._forces = msgs.ForceMessages(
             [n for n in self._topic_publishers if n not in ('odom', '~/ground_truth',
                                                             'joint_states', '/diagnostics',
-                                                            '~/cmd_vel_out')], frames)
+                                                            '~/cmd_vel_out',
+                                                            '~/motor_status')], frames)
         self._messages = {'odom': msgs.odometry_template(
             frames.odom, frames.base, settings.pose_covariance_diagonal,
             settings.twist_covariance_diagonal)}
@@ -451,6 +457,17 @@ class TwinNode(LifecycleNode):
         self._clear_service = self.create_service(
             Trigger, '~/clear_faults', lambda request, response: clear_faults(self.drive,
                                                                               response))
+        self._estop_service = None
+        self._axis_services = []
+        if hasattr(self.drive, 'estop'):    # hardware mode
+            self._estop_service = self.create_service(
+                Trigger, '~/estop', lambda request, response: estop(self.drive, response))
+            for side, side_name in enumerate(AXIS_SIDES):
+                for state in AXIS_REQUESTS:
+                    self._axis_services.append(self.create_service(
+                        Trigger, f'~/axis_state/{side_name}/{state}',
+                        lambda request, response, side=side, state=state: axis_state(
+                            self.drive, side, state, response)))
         self.tf_broadcaster = None
         if settings.enable_odom_tf:
             try:
@@ -464,28 +481,36 @@ class TwinNode(LifecycleNode):
     def on_activate(self, state) -> TransitionCallbackReturn:
         settings = self.settings
         try:
+            self.recorder.activate()    # before the drive's first (arming) frame
             self.drive.start()
         except DdmrError as err:
+            self.recorder.deactivate()
             self.configure_error = err
             if self.log_failures:
                 self.get_logger().error(f'activation failed: {err}')
             return TransitionCallbackReturn.FAILURE
+        except Exception as err:  # noqa: B902 - as below
+            return self._activation_failed(err)
         try:
             self._start_activity(settings)
         except Exception as err:  # noqa: B902 - a half-active node must not pass for active
-            # rclpy's lifecycle would take the exception for an error transition, and the
-            # node would look active with nothing running: stop what started, say why
-            self._active = False
-            self._stop_threads()
-            self.drive.stop()
-            self.configure_error = DdmrError(f'activation failed: {type(err).__name__}: {err}')
-            if self.log_failures:
-                self.get_logger().error(str(self.configure_error))
-            return TransitionCallbackReturn.FAILURE
+            return self._activation_failed(err)
         self.get_logger().info(
             f'{settings.mode} mode, robot {self.robot.name}: {drive_summary(settings)}, '
             f'publishing {settings.publish_rate:g} Hz')
         return TransitionCallbackReturn.SUCCESS
+
+    def _activation_failed(self, err: Exception) -> TransitionCallbackReturn:
+        # rclpy's lifecycle would take the exception for an error transition, and the node
+        # would look active with nothing running: stop what started, say why
+        self._active = False
+        self._stop_threads()
+        self.drive.stop()
+        self.recorder.deactivate()
+        self.configure_error = DdmrError(f'activation failed: {type(err).__name__}: {err}')
+        if self.log_failures:
+            self.get_logger().error(str(self.configure_error))
+        return TransitionCallbackReturn.FAILURE
 
     def _start_activity(self, settings: NodeSettings) -> None:
         """Take the drive's state as the start, open the input, start the threads."""
@@ -499,7 +524,6 @@ class TwinNode(LifecycleNode):
             self.gate.reset()       # nothing heard before activation is applied
         self._active = True
         speed = settings.real_time_factor if settings.publish_clock else 1.0
-        self.recorder.activate()            # before the first message goes out
         self.markers.reset()
         self.foxglove.start(self.markers.urdf)
         self._threads = [
@@ -511,6 +535,10 @@ class TwinNode(LifecycleNode):
             PeriodicThread('ddmr_twin_diagnostics', settings.diagnostics_rate,
                            self._on_diagnostics, on_error=self._thread_failed),
         ]
+        if '~/motor_status' in self._topic_publishers:      # hardware mode
+            self._threads.append(PeriodicThread('ddmr_twin_motor_status', MOTOR_STATUS_RATE,
+                                                self._on_motor_status,
+                                                on_error=self._thread_failed))
 
     def _cmd_vel_failed(self, err: Exception) -> None:
         self.get_logger().error(f'cmd_vel: {type(err).__name__}: {err} (the input goes on)',
@@ -527,7 +555,6 @@ class TwinNode(LifecycleNode):
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         self._active = False        # deaf from now on
         self._stop_threads()
-        self.recorder.deactivate()
         self.foxglove.stop()
         if self.markers is not None:
             self.markers.clear(_stamp(self.now_ns()))
@@ -535,9 +562,10 @@ class TwinNode(LifecycleNode):
             self.destroy_timer(timer)
         self._twin_timers = []
         if self.drive is not None:
-            self.drive.stop()
+            self.drive.stop()       # its zero and IDLE frames are still recorded
             with self._command_lock:
                 self.gate.reset()
+        self.recorder.deactivate()
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
@@ -553,6 +581,8 @@ class TwinNode(LifecycleNode):
     def _release(self) -> None:
         self._active = False
         self._stop_threads()
+        if self.drive is not None:
+            self.drive.stop()       # safe state first, and its frames still in the bag
         self.recorder.release()
         self.foxglove.stop()
         self.markers = None
@@ -569,9 +599,13 @@ class TwinNode(LifecycleNode):
         if self._service is not None:
             self.destroy_service(self._service)
             self._service = None
-        if getattr(self, '_clear_service', None) is not None:
-            self.destroy_service(self._clear_service)
-            self._clear_service = None
+        for name in ('_clear_service', '_estop_service'):
+            if getattr(self, name, None) is not None:
+                self.destroy_service(getattr(self, name))
+                setattr(self, name, None)
+        for service in getattr(self, '_axis_services', []):
+            self.destroy_service(service)
+        self._axis_services = []
         if self.drive is not None:
             self.drive.close()
             self.drive = None
@@ -640,12 +674,22 @@ class TwinNode(LifecycleNode):
         now_ns = self.now_ns()
         if self._clock_publisher is not None:
             self.publish('/clock', Clock(clock=_stamp(now_ns)))
+        holding = getattr(drive, 'holding', False)     # hardware: held at zero now
         with self._command_lock:    # one writer at a time: set-points stay in order
+            if holding:             # the ramps restart from the measured motion
+                self.gate.hold(*self._measured_motion(drive))
             command = self.gate.update(now_ns, self._steady_ns())
             self._send_command(drive, command)
             if self._cmd_vel_out is not None:
                 self.publish('~/cmd_vel_out', msgs.twist_stamped(
                     _stamp(now_ns), self.frames.base, command.linear, command.angular))
+
+    def _measured_motion(self, drive) -> tuple:
+        """Return (v [m/s], omega [rad/s]) from the drive's measured wheel speeds."""
+        left, right = drive.read().velocity
+        radii = self.wheel_radii
+        return (0.5 * (radii[0] * left + radii[1] * right),
+                (radii[1] * right - radii[0] * left) / self.wheel_separation)
 
     def _send_command(self, drive, command) -> None:
         """Hand the limited (v, w) to the drive as wheel set-points (under the command lock)."""
@@ -826,7 +870,25 @@ class TwinNode(LifecycleNode):
                             before is not None and now <= before,
                             getattr(self.drive, 'clock_skips', 0))
 
+    def _on_motor_status(self) -> None:
+        """Publish what the motor controllers report (hardware mode)."""
+        array = DiagnosticArray()
+        array.header.stamp = _stamp(self.now_ns())
+        for report in self.drive.motor_status():
+            array.status.append(DiagnosticStatus(
+                level=bytes([int(report.level)]), name=f'{self.status_prefix}: {report.name}',
+                message=report.message, hardware_id=self.hardware_id,
+                values=[KeyValue(key=k, value=v) for k, v in report.values]))
+        self.publish('~/motor_status', array)
+
     def _on_diagnostics(self) -> None:
+        take_notices = getattr(self.drive, 'take_notices', None)
+        if take_notices is not None:
+            for level, notice in take_notices():    # hardware: arming, the watchdog, a latch
+                if level == 'info':
+                    self.get_logger().info(notice)
+                else:
+                    self.get_logger().warning(notice)
         if self._subscription is not None:
             for warning in self._twist_watch.check(
                     self.get_publishers_info_by_topic(self._subscription.topic_name)):

@@ -35,7 +35,7 @@ from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.emulator import CanEmulator
 from ddmr_twin.drive.can.settings import CanSettings
 from ddmr_twin.drive.can.transport import CanTransport
-from ddmr_twin.drive.hardware import CanDrive
+from ddmr_twin.drive.hardware import Arming, CanDrive
 from ddmr_twin.errors import HardwareError
 import pytest
 
@@ -64,11 +64,13 @@ class Rig:
         # feedback_timeout 0.25 s: a loaded test machine can stall a thread for 0.1 s
         from dataclasses import replace
         self.settings = replace(settings or CanSettings(feedback_timeout=0.25),
-                                interface='virtual', channel=self.channel)
+                                interface='virtual', channel=self.channel,
+                                heartbeat_timeout=0.5)
         self.emulator = CanEmulator(ROBOT, 'virtual', self.channel, self.settings,
                                     **emulator_options)
         self.emulator.start()
-        self.drive = CanDrive(ROBOT, self.settings)
+        # a fast release ramp (30 rad/s^2 at the wheels): the tests drive at once
+        self.drive = CanDrive(ROBOT, self.settings, acceleration_limits=(5.0, 0.0))
         self.tx = []
         self.drive.add_frame_tap(lambda direction, m: direction == 'tx' and self.tx.append(m))
         self.drive.open()
@@ -209,6 +211,69 @@ def test_cyclic_iq_needs_no_polling(rig):
     assert all(m.polls['current'] - b <= 3 for m, b in zip(r.drive._motors, before))
 
 
+def test_cyclic_iq_is_not_polled_during_and_after_a_feedback_gap(rig):
+    # a silent controller answers no request; afterwards its cyclic Iq needs none either
+    # (the requests of the gap used to hide the cyclic frames for about 3 s)
+    r = rig(iq_rate=100.0)
+    assert wait_for(r.armed, 2.0)
+    r.run(1.0, 1.0, 0.2)
+    motor = r.drive._motors[0]
+    r.emulator.mute(0, 0.4)
+    assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
+    before = motor.polls['current']
+    assert wait_for(lambda: time.monotonic() - motor.received['encoder'] < 0.05, 1.0)
+    r.run(0.0, 0.0, 0.6)
+    assert motor.polls['current'] - before <= 3
+
+
+def test_without_a_caller_no_set_point_goes_out_and_the_watchdog_acts(rig):
+    # one writer: the service thread sends no set-points, so a node that stops (or dies)
+    # leaves the controllers to their watchdog; the emulator's is off by default as on a
+    # real ODrive, on here
+    from ddmr_twin.drive.can.emulator import _parser
+    assert _parser().parse_args([]).watchdog_timeout == 0.0
+    assert CanEmulator(ROBOT).watchdog_timeout == 0.0
+    r = rig(watchdog_timeout=0.2)
+    sniffer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True)
+    try:
+        assert wait_for(r.armed, 2.0)
+        r.run(1.0, 1.0, 0.3)
+        while sniffer.recv(0.0) is not None:
+            pass
+        time.sleep(0.4)
+        frames = []
+        while (frame := sniffer.recv(0.0)) is not None:
+            frames.append(frame)
+    finally:
+        sniffer.shutdown()
+    assert not [f for f in frames if f.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
+    assert [a['state'] for a in r.emulator.truth()['axes']] == ['IDLE', 'IDLE']
+    assert wait_for(lambda: 'WATCHDOG_TIMER_EXPIRED' in (r.drive.read().fault or ''), 1.0)
+
+
+def test_the_watchdog_setting_is_read_at_arming_when_its_endpoint_is_known(rig):
+    # 0.6 Read_Endpoint of <axis>.config.enable_watchdog (can.odrive.watchdog_endpoint, the
+    # id of the firmware's flat_endpoints.json): a WARN naming the motor when it is off
+    for timeout, level, text in ((0.0, 'warn', 'the watchdog is off'),
+                                 (5.0, 'info', 'watchdog enabled')):
+        r = rig(CanSettings(feedback_timeout=0.25, odrive_watchdog_endpoint=321),
+                watchdog_timeout=timeout)
+        assert wait_for(r.armed, 2.0)
+        notices = []
+        assert wait_for(lambda: notices.extend(r.drive.take_notices()) or
+                        sum(text in t for _, t in notices) == 2, 2.0), notices
+        assert (level, next(t for _, t in notices if text in t)) in notices
+        assert not any('cannot check' in t for _, t in notices)
+        reads = [m for m in r.tx if m.arbitration_id & 0x1F == odrive.RX_SDO]
+        assert len(reads) == 2 and struct.unpack('<BHB4x', bytes(reads[0].data)) == (0, 321, 0)
+    # unknown endpoint (the default): it says it cannot check, once
+    r = rig()
+    assert wait_for(r.armed, 2.0)
+    notices = []
+    assert wait_for(lambda: notices.extend(r.drive.take_notices()) or
+                    any('cannot check the ODrive watchdog' in t for _, t in notices), 1.0)
+
+
 def test_late_answers_arriving_together_do_not_stop_the_polling():
     # the service step driven by hand (no thread) at 100 Hz: Iq answers come two at a time
     # every other period (a slow controller or a loaded machine). Comparing with the last
@@ -221,6 +286,7 @@ def test_late_answers_arriving_together_do_not_stop_the_polling():
     drive.open()
     try:
         motor = drive._motors[0]
+        motor.arming = Arming.ARMED         # started (a stopped drive polls nothing)
         for step in range(40):
             now = 100.0 + 0.01 * step
             with drive._lock:
@@ -242,25 +308,27 @@ def test_late_answers_arriving_together_do_not_stop_the_polling():
         drive.close()
 
 
-def test_feedback_timeout_zeroes_both_motors_and_recovers_by_itself(rig):
+def test_feedback_timeout_zeroes_both_motors_and_latches_until_cleared(rig):
     r = rig()
     assert wait_for(r.armed, 2.0)
     r.run(3.0, 3.0, 0.3)
-    r.emulator.mute(0, 0.6)
+    r.emulator.mute(0, 0.4)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
     fault = r.drive.read().fault
     assert 'left motor (node 0): no encoder feedback' in fault
     r.tx.clear()
-    r.run(3.0, 3.0, 0.1)
+    r.run(3.0, 3.0, 0.6)                # the feedback returns: latched all the same
     velocities = [struct.unpack('<ff', bytes(m.data))[0] for m in r.tx
                   if m.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
-    assert velocities and all(v == 0.0 for v in velocities)   # no non-zero set-point
+    assert len(velocities) > 60 and all(v == 0.0 for v in velocities)
+    assert 'latched' in r.drive.read().fault
     reports = {report.name: report for report in r.drive.diagnostic_reports()}
     assert reports['left motor'].level == DiagnosticLevel.ERROR
-    assert wait_for(lambda: r.drive.read().fault is None, 1.5)
-    reports = {report.name: report for report in r.drive.diagnostic_reports()}
-    assert reports['left motor'].level == DiagnosticLevel.WARN
-    assert 'recovering' in reports['left motor'].message
+    assert reports['left motor'].value('faults') == '1'
+    success, message = r.drive.clear_fault()
+    assert success and 'cleared: left motor (node 0): no encoder feedback' in message
+    assert 'Clear_Errors sent to node 0 and node 1' in message
+    assert wait_for(lambda: r.drive.read().fault is None and r.armed(), 1.5)
     r.run(3.0, 3.0, 0.3)
     assert r.drive.read().velocity[0] > 1.0
 
@@ -289,11 +357,15 @@ def test_send_errors_are_counted_then_an_error_then_recovery(rig):
     # after the first fails (python-can's virtual bus raises CanOperationError)
     peer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True, rx_queue_size=1)
     try:
+        r.run(1.0, 1.0, 0.1)
         assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
         assert 'CAN send failing' in r.drive.read().fault
         assert r.drive.transport.counters['send_errors'] >= 5
     finally:
         peer.shutdown()
+    r.run(1.0, 1.0, 0.1)
+    assert 'latched' in r.drive.read().fault
+    assert r.drive.clear_fault()[0]
     assert wait_for(lambda: r.drive.read().fault is None, 1.0)
 
 
@@ -303,14 +375,58 @@ def test_controller_error_is_named_and_cleared_by_clear_fault(rig):
     r.emulator.inject_error(1)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
     assert 'right motor (node 1): IDLE, errors DRV_FAULT' in r.drive.read().fault
+    # why it disarmed: Get_Error (0.6), read when the axis left closed loop
+    assert wait_for(lambda: '(disarm reason: DRV_FAULT)' in r.drive.read().fault, 1.0)
+    status = {report.name: dict(report.values) for report in r.drive.motor_status()}
+    assert status['right motor']['disarm_reason'] == 'DRV_FAULT'
+    assert status['right motor']['active_errors'] == 'DRV_FAULT'
+    # the temperatures are polled (RTR, about once a second): the emulator's FET at 35 C,
+    # no motor thermistor
+    assert status['left motor']['fet_temperature'] == '35'
+    assert status['left motor']['motor_temperature'] == 'nan'
     time.sleep(0.3)
     assert r.drive.read().fault is not None            # latched: no auto re-arm by default
     r.drive.clear_fault()
     assert wait_for(lambda: r.drive.read().fault is None and r.armed(), 2.0)
 
 
+def test_axis_state_requests_are_refused_while_driving_and_hold_the_motor(rig):
+    r = rig()
+    sniffer = can.Bus(interface='virtual', channel=r.channel, ignore_config=True)
+    try:
+        assert wait_for(r.armed, 2.0)
+        r.run(2.0, 2.0, 0.3)
+        success, message = r.drive.request_axis_state(0, 'idle')
+        assert not success and message.startswith('refused: the robot is driving')
+        r.run(0.0, 0.0, 0.6)            # stopped
+        while sniffer.recv(0.0) is not None:
+            pass
+        success, message = r.drive.request_axis_state(1, 'full_calibration')
+        assert success, message
+        assert wait_for(lambda: r.emulator.truth()['axes'][1]['state'] ==
+                        'FULL_CALIBRATION_SEQUENCE', 1.0)
+        r.run(2.0, 2.0, 0.5)            # commands: held at zero, no fault
+        frames = []
+        while (frame := sniffer.recv(0.0)) is not None:
+            frames.append(frame)
+        assert (1 << 5 | odrive.SET_AXIS_STATE, struct.pack('<I4x', 3)) in [
+            (f.arbitration_id, bytes(f.data)) for f in frames]
+        velocities = [struct.unpack_from('<f', bytes(f.data))[0] for f in frames
+                      if f.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
+        assert velocities and all(v == 0.0 for v in velocities)
+        assert r.drive.read().fault is None
+        report = {x.name: x for x in r.drive.diagnostic_reports()}['right motor']
+        assert report.level == DiagnosticLevel.WARN and 'by ~/axis_state' in report.message
+        assert r.drive.request_axis_state(1, 'closed_loop')[0]
+        assert wait_for(r.armed, 2.0)
+        assert r.drive.request_axis_state(1, 'reboot')[1].endswith(
+            "unknown state 'reboot': expected idle, closed_loop, full_calibration")
+    finally:
+        sniffer.shutdown()
+
+
 def test_auto_rearm(rig):
-    r = rig(CanSettings(auto_rearm=True, feedback_timeout=0.25))
+    r = rig(CanSettings(fault_recovery='auto', feedback_timeout=0.25))
     assert wait_for(r.armed, 2.0)
     r.emulator.inject_error(0)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)

@@ -28,6 +28,7 @@ import os
 import struct
 import subprocess
 import sys
+import threading
 import time
 
 import can
@@ -50,7 +51,7 @@ GROUP = f'239.74.{os.getpid() % 250}.{os.getpid() // 250 % 250 + 1}'
 COMMON = {'mode': 'hardware', 'robot_preset': 'nico_bot', 'enable_odom_tf': False,
           'diagnostics_rate': 5.0, 'publish_rate': 50.0,
           # a loaded test machine can stall a process for 0.1 s: no spurious timeouts
-          'can.feedback_timeout': 0.3}
+          'can.feedback_timeout': 0.3, 'can.heartbeat_timeout': 0.5}
 
 
 def statuses(harness) -> dict:
@@ -77,9 +78,44 @@ def drain(bus, seconds: float = 1.0) -> list:
     return frames
 
 
+def drain_for(bus, seconds: float) -> list:
+    """Return every frame received on ``bus`` for ``seconds``, stamped on the monotonic clock."""
+    frames = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        frame = bus.recv(0.01)
+        if frame is not None:
+            frame.timestamp = time.monotonic()
+            frames.append(frame)
+    return frames
+
+
 def pose_error(odom, truth) -> float:
     p = odom.pose.pose.position
     return math.hypot(p.x - truth['x'], p.y - truth['y'])
+
+
+class Sniff:
+    """A bus of the test's own reading every frame in a thread, until :meth:`stop`."""
+
+    def __init__(self) -> None:
+        self.bus = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
+        self.frames = []
+        self.running = True
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        while self.running:
+            frame = self.bus.recv(0.01)
+            if frame is not None:
+                self.frames.append(frame)
+
+    def stop(self) -> list:
+        self.running = False
+        self.thread.join(1.0)
+        self.bus.shutdown()
+        return self.frames
 
 
 class Emulator:
@@ -115,6 +151,7 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
     emulator = Emulator('--robot', 'nico_bot', '--interface', 'udp_multicast',
                         '--channel', GROUP)
     sniffer = None
+    arming = Sniff()                    # every frame from before the node starts
     h = Harness(overrides(**COMMON, can__interface='udp_multicast', can__channel=GROUP),
                 topics=TOPICS)
     try:
@@ -125,6 +162,44 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         assert h.wait_for_subscriber()
         # drive an arc through cmd_vel, stop, compare with the emulator's ground truth
         h.drive(0.5, 0.4, 1.5)          # up to speed (0.5 s at 1 m/s^2) and settled
+        # cmd_vel streamed while the controllers armed: the set-points ramp from zero, at
+        # most one control period of the acceleration limits per frame, and none is nonzero
+        # before a closed-loop heartbeat
+        drive = h.node.drive
+        limit = drive.wheel_acceleration * drive.gear_ratio / (2 * math.pi) * drive.period
+        for node in (0, 1):
+            previous, closed_loop = 0.0, False
+            for frame in arming.frames:
+                if frame.arbitration_id == node << 5 | odrive.HEARTBEAT:
+                    error, state = struct.unpack_from('<IB', bytes(frame.data))
+                    closed_loop = error == 0 and state == odrive.CLOSED_LOOP_CONTROL
+                elif frame.arbitration_id == node << 5 | odrive.SET_INPUT_VEL:
+                    velocity = struct.unpack_from('<f', bytes(frame.data))[0]
+                    assert velocity == 0.0 or closed_loop
+                    assert abs(velocity) - abs(previous) <= limit * 1.001 + 1e-6
+                    previous = velocity
+            assert abs(previous) > 5.0          # and it got going (0.5 m/s: 14 rev/s)
+        arming.stop()
+        arming = None
+        # one set-point writer: the control rate plus one frame per cmd_vel that arrived
+        sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
+        frames = []
+        reading = threading.Thread(target=lambda: frames.extend(drain_for(sniffer, 1.3)))
+        reading.start()
+        time.sleep(0.1)
+        accepted = h.node.gate.statistics.accepted
+        start = time.monotonic()
+        h.drive(0.5, 0.4, 1.0)
+        elapsed = time.monotonic() - start
+        arrived = h.node.gate.statistics.accepted - accepted
+        reading.join()
+        sniffer.shutdown()
+        sniffer = None
+        frames = [f for f in frames if start <= f.timestamp <= start + elapsed]
+        for node in (0, 1):
+            count = sum(1 for f in frames if f.arbitration_id == node << 5 | odrive.SET_INPUT_VEL)
+            expected = 100.0 * elapsed + arrived
+            assert 0.85 * expected <= count <= 1.05 * expected + 2, (count, expected, arrived)
         first = len(h.recorder.messages.get('joint_states', []))
         applied = []                    # the emulator's wheel torques while cruising
         for _ in range(5):
@@ -156,9 +231,13 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         status = statuses(h)
         assert status['left motor'].level == b'\x00', status['left motor'].message
         assert status['CAN bus'].level == b'\x00', status['CAN bus'].message
+        # udp_multicast loops the node's own frames back: dropped, counted, not received
+        values = {v.key: v.value for v in status['CAN bus'].values}
+        assert int(values['rx_echo']) > 100
+        assert f'0x{odrive.SET_INPUT_VEL:x}:' not in values['rx_by_id']
 
-        # feedback timeout: the left controller falls silent
-        emulator.tell('mute left 1.2')
+        # feedback timeout: the left controller falls silent; latched by default
+        emulator.tell('mute left 0.6')
         drive = wait_status(h, 'drive', lambda s: s.level == b'\x02', 2.0)
         assert 'left motor (node 0): no encoder feedback' in drive.message
         sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
@@ -169,9 +248,16 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
         velocities = [struct.unpack('<ff', bytes(f.data))[0] for f in frames
                       if f.arbitration_id & 0x1F == odrive.SET_INPUT_VEL]
         assert velocities and all(v == 0.0 for v in velocities)
-        wait_status(h, 'left motor', lambda s: s.level == b'\x01' and 'recovering' in
-                    s.message, 3.0)
-        h.drive(0.0, 0.0, 0.6)
+        h.drive(0.0, 0.0, 0.5)          # the feedback is back: still latched
+        left = wait_status(h, 'left motor', lambda s: s.level == b'\x02', 1.0)
+        assert 'latched until ~/clear_faults' in left.message
+        client = h.client.create_client(Trigger, 'ddmr_twin/clear_faults')
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert h.spin_until(future.done, 5.0) and future.result().success, future.result()
+        assert 'cleared: left motor (node 0): no encoder feedback' in future.result().message
+        wait_status(h, 'drive', lambda s: s.level == b'\x00', 3.0)
+        h.drive(0.0, 0.0, 0.3)
         # odometry continued from the absolute encoder positions across the gap
         truth = emulator.ask('truth')
         h.spin_for(0.1)
@@ -188,14 +274,16 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
 
         # a controller error: ERROR with its name until ~/clear_faults re-arms
         emulator.tell('error right')
-        right = wait_status(h, 'right motor', lambda s: s.level == b'\x02', 2.0)
-        assert 'DRV_FAULT' in right.message
-        client = h.client.create_client(Trigger, 'ddmr_twin/clear_faults')
-        assert client.wait_for_service(timeout_sec=5.0)
+        # (a loaded machine can stall the emulator into a feedback fault as well: latched
+        # faults are all listed)
+        wait_status(h, 'right motor', lambda s: s.level == b'\x02' and 'DRV_FAULT' in
+                    s.message, 2.0)
         future = client.call_async(Trigger.Request())
         assert h.spin_until(future.done, 5.0) and future.result().success
         wait_status(h, 'drive', lambda s: s.level == b'\x00', 3.0)
     finally:
+        if arming is not None:
+            arming.stop()
         if sniffer is not None:
             sniffer.shutdown()
         sniffer = can.Bus(interface='udp_multicast', channel=GROUP, ignore_config=True)
@@ -214,11 +302,13 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
 
 def test_dbc_controller_with_the_in_node_emulator(capfd):
     h = Harness(overrides(**COMMON, can__emulator=True, can__protocol='dbc',
-                          can__dbc__file='generic_motor_controller.dbc'), topics=TOPICS)
+                          can__dbc__file='generic_motor_controller.dbc'),
+                topics={**TOPICS, 'ddmr_twin/motor_status': DiagnosticArray})
     try:
         assert h.started, h.node.configure_error
         assert h.wait_for_subscriber()
-        h.drive(0.6, 0.0, 2.0)
+        # 2.5 s: the ramp starts when the controllers are armed, not before
+        h.drive(0.6, 0.0, 2.5)
         h.drive(0.0, 0.0, 0.8)
         truth = h.node.drive.emulator.truth()
         assert h.wait_recorded()        # at rest: odometry of now is that of the truth
@@ -233,6 +323,14 @@ def test_dbc_controller_with_the_in_node_emulator(capfd):
         status = statuses(h)
         assert status['CAN bus'].level == b'\x00'
         assert status['left motor'].level == b'\x00', status['left motor'].message
+        # the controllers' own figures at 10 Hz (the emulator's 48 V bus)
+        motors = h.recorder.messages['ddmr_twin/motor_status']
+        assert len(motors) > 15
+        last = {s.name.split(': ', 1)[1]: {v.key: v.value for v in s.values}
+                for s in motors[-1].status}
+        assert set(last) == {'left motor', 'right motor'}
+        assert last['left motor']['bus_voltage'] == '48' and \
+            last['left motor']['arming'] == 'armed'
         # hardware mode times its set-point loop, not a physics loop (start-up line too)
         loop = {v.key: v.value for v in status['loop timing'].values}
         assert loop['control_rate'] == '100' and 'physics_rate' not in loop

@@ -25,7 +25,11 @@ def drive_options(settings) -> dict:
     """Keyword arguments of ``create_drive`` for the node's ``NodeSettings``."""
     if settings.mode == 'hardware':
         return {'can': settings.can, 'control_rate': settings.control_rate,
-                'lateness_limit': settings.thresholds.loop_lateness_limit}
+                'lateness_limit': settings.thresholds.loop_lateness_limit,
+                'acceleration_limits': (settings.linear.max_acceleration,
+                                        settings.angular.max_acceleration),
+                'velocity_limits': (settings.linear.max_velocity,
+                                    settings.angular.max_velocity)}
     return {'physics_rate': settings.physics_rate,
             'controller_bandwidth': settings.controller_bandwidth,
             'controller_damping': settings.controller_damping,
@@ -66,12 +70,47 @@ def clear_faults(drive, response):
         return response
     before = drive.read().fault
     try:
-        drive.clear_fault()
+        result = drive.clear_fault()
     except DdmrError as err:
         response.success = False
         response.message = f'clearing faults failed: {err}'
         return response
+    if isinstance(result, tuple):           # the drive says what it did (hardware)
+        response.success, response.message = bool(result[0]), str(result[1])
+        return response
     response.success = True
     response.message = (f'cleared: {before}; re-arming' if before else
                         'no fault active; errors cleared and controllers re-armed')
+    return response
+
+
+def estop(drive, response):
+    """Fill a ``std_srvs/Trigger`` response: the drive's emergency stop (latched)."""
+    if drive is None or not hasattr(drive, 'estop'):
+        response.success = False
+        response.message = 'no hardware drive (the node is not configured in hardware mode)'
+        return response
+    try:
+        response.success, response.message = drive.estop()
+    except DdmrError as err:
+        response.success = False
+        response.message = f'emergency stop failed: {err}'
+    return response
+
+
+AXIS_SIDES = ('left', 'right')
+AXIS_REQUESTS = ('idle', 'closed_loop', 'full_calibration')
+
+
+def axis_state(drive, side: int, state: str, response):
+    """Fill a ``std_srvs/Trigger`` response of ``~/axis_state/<side>/<state>``."""
+    if drive is None or not hasattr(drive, 'request_axis_state'):
+        response.success = False
+        response.message = 'no hardware drive (the node is not configured in hardware mode)'
+        return response
+    try:
+        response.success, response.message = drive.request_axis_state(side, state)
+    except DdmrError as err:
+        response.success = False
+        response.message = f'axis state request failed: {err}'
     return response

@@ -64,6 +64,7 @@ class Topic:
     summary: str
     fields: tuple = ()
     sim_only: bool = False
+    hardware_only: bool = False
 
 
 def _wheel(side: str, index: int) -> Topic:
@@ -195,6 +196,14 @@ TOPICS = (
           'per m; colours: README, Live force monitoring'),
     Topic('robot_description', 'std_msgs/msg/String', 'pub', 'URDF of the robot with the '
           "node's joint and frame names (transient local, published at configure)"),
+    Topic('~/motor_status', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'hardware mode, '
+          '10 Hz: what each motor controller reports, one status per motor (`left motor`, '
+          '`right motor`; level and message as on /diagnostics) with the key/values '
+          '`axis_state`, `arming`, `iq_setpoint`, `iq_measured` [A], `torque_estimate` [N m, '
+          'wheel torque from Iq], `bus_voltage` [V], `bus_current` [A], `fet_temperature`, '
+          '`motor_temperature` [deg C, nan: not reported], `errors`, `active_errors`, '
+          '`disarm_reason` (ODrive 0.6 Get_Error, read when an axis leaves closed loop), '
+          '`encoder_age` [s]', hardware_only=True),
     Topic('/tf', 'tf2_msgs/msg/TFMessage', 'pub', 'odom -> base_link, when tf2_ros is '
           'importable and enable_odom_tf is true'),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'simulation time, with sim.publish_clock '
@@ -205,8 +214,15 @@ SERVICES = (
     ('~/reset_odometry', 'std_srvs/srv/Trigger', 'odometry pose and energies back to zero'),
     ('~/log/start', 'std_srvs/srv/Trigger', 'start recording a new bag (log.* parameters)'),
     ('~/log/stop', 'std_srvs/srv/Trigger', 'finish the bag being recorded'),
-    ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: Clear_Errors '
-     'and re-arm both motor controllers'),
+    ('~/axis_state/{left,right}/{idle,closed_loop,full_calibration}', 'std_srvs/srv/Trigger',
+     'hardware mode (ODrive): put one controller in IDLE, closed-loop velocity control or a '
+     'full calibration; refused while the robot drives; after idle or full_calibration the '
+     'node holds that motor (and so both) at zero until closed_loop'),
+    ('~/estop', 'std_srvs/srv/Trigger', 'hardware mode: emergency stop, ODrive Estop to both '
+     'axes (DBC: zero with Enable 0), latched until ~/clear_faults'),
+    ('~/clear_faults', 'std_srvs/srv/Trigger', 'clear the drive faults; hardware: the latched '
+     'faults, Clear_Errors and re-arm both motor controllers; success false (with why) while '
+     'a cause is still present'),
 )
 
 DIAGNOSTICS = (
@@ -232,11 +248,15 @@ DIAGNOSTICS = (
      'could not start (port taken, foxglove-sdk missing); the node runs on without it'),
     ('recording', 'ERROR: a bag could not be started or written (disk full, folder not '
      'writable: recording stopped) or messages were dropped because the writer fell behind'),
-    ('CAN bus', 'hardware mode: frames/s per id, malformed/unexpected/dropped counts, send '
-     'errors, error frames, error-passive/bus-off; WARN: bad frames or send errors since the '
-     'last report; ERROR: reader dead or stalled, bus-off, sends failing'),
-    ('left motor, right motor', 'hardware mode: axis state, decoded errors, bus voltage, Iq, '
-     'polling; WARN: arming or recovering; ERROR: no feedback, controller errors'),
+    ('CAN bus', 'hardware mode: frames/s per id, malformed/unexpected/dropped/echo counts, '
+     'send errors, error frames, error-passive/bus-off, faults, recoveries, re-arms; WARN: bad '
+     'frames or send errors since the last report; ERROR: reader dead or stalled, bus-off, '
+     'sends failing, the auto-recovery limit (also when it ended within the report period)'),
+    ('left motor, right motor', 'hardware mode: axis state, arming, decoded errors, bus '
+     'voltage, Iq, polling, faults since start, last fault and its age, re-bases; WARN: '
+     'waiting for the controller, arming, held for an unconfirmed status, recovering; ERROR: '
+     'no feedback, controller errors, rebooted, not armed in time, latched faults, and any of '
+     'them since the last report'),
 )
 
 

@@ -46,6 +46,9 @@ ENCODER = 'encoder'
 CURRENT = 'current'
 STATUS = 'status'
 BUS = 'bus'
+TEMPERATURE = 'temperature'
+ERROR = 'error'
+ENDPOINT = 'endpoint'
 
 
 class MalformedFrame(HardwareError):
@@ -89,6 +92,36 @@ class StatusFeedback:
 
 
 @dataclass(slots=True)
+class TemperatureFeedback:
+    """Temperatures of one controller (ODrive 0.6 Get_Temperature)."""
+
+    kind: ClassVar[str] = TEMPERATURE
+    side: int
+    fet: float                  # [deg C]
+    motor: float                # [deg C] (NaN: no thermistor)
+
+
+@dataclass(slots=True)
+class ErrorFeedback:
+    """Active errors and why the axis last disarmed (ODrive 0.6 Get_Error)."""
+
+    kind: ClassVar[str] = ERROR
+    side: int
+    active: tuple               # decoded names of the active errors
+    disarm_reason: tuple        # decoded names of the errors that disarmed the axis
+
+
+@dataclass(slots=True)
+class EndpointFeedback:
+    """An endpoint's value read with Read_Endpoint (ODrive 0.6 TxSdo)."""
+
+    kind: ClassVar[str] = ENDPOINT
+    side: int
+    endpoint: int               # endpoint id
+    value: bytes                # its 4 value bytes, little-endian as the endpoint's type
+
+
+@dataclass(slots=True)
 class BusFeedback:
     """DC bus of one controller."""
 
@@ -117,8 +150,13 @@ class HostCodec(abc.ABC):
         """Decode one received frame into feedback (None: not feedback)."""
 
     @abc.abstractmethod
-    def velocity_command(self, side: int, velocity: float):
-        """Build the set-point frame: motor velocity [rev/s] in the controller's sense."""
+    def velocity_command(self, side: int, velocity: float, enable: bool = True):
+        """
+        Build the set-point frame: motor velocity [rev/s] in the controller's sense.
+
+        ``enable`` False: the motors are held (a fault, not armed yet); a protocol with an
+        enable signal sends it as 0, others ignore it.
+        """
 
     def activation(self, side: int) -> list:
         """Build the frames that put the controller in velocity control and arm it."""
@@ -130,6 +168,18 @@ class HostCodec(abc.ABC):
 
     def clear_errors(self, side: int) -> list:
         """Build the frames that clear the controller's latched errors."""
+        return []
+
+    def estop(self, side: int) -> list:
+        """Build the controller's emergency-stop frames (none: the protocol has none)."""
+        return []
+
+    def watchdog_query(self, side: int) -> list:
+        """Build the frames reading whether the controller's watchdog is on (none: cannot)."""
+        return []
+
+    def limits(self, side: int, velocity: float, current: float) -> list:
+        """Return the limit frames: velocity [rev/s], current [A] (empty: no such frame)."""
         return []
 
     def poll(self, side: int, kind: str):

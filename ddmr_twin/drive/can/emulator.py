@@ -26,14 +26,15 @@ ODrive (0.6 or 0.5 layouts of :mod:`~ddmr_twin.drive.can.odrive`): heartbeat and
 estimates at ODrive's default rates (100 ms, 10 ms), Iq and bus voltage/current cyclic only
 when their rates are set (else on RTR only, as a real ODrive), the axis state machine (IDLE
 -> CLOSED_LOOP_CONTROL on Set_Axis_State, velocity control mode required), errors cleared by
-Clear_Errors, and the watchdog: without Set_Input_Vel for ``watchdog_timeout`` an armed axis
-reports WATCHDOG_TIMER_EXPIRED and goes IDLE. An axis that is not in closed loop holds zero
+Clear_Errors, and the watchdog, off by default as on a real ODrive: with ``watchdog_timeout``
+> 0 (``--watchdog-timeout``) an armed axis without Set_Input_Vel for that long reports
+WATCHDOG_TIMER_EXPIRED and goes IDLE. An axis that is not in closed loop holds zero
 speed in the emulation (a real one coasts).
 
 DBC (:mod:`~ddmr_twin.drive.can.dbc`): the command frame's velocity and enable signals, the
-feedback and status messages of the mapping, at ``encoder_rate`` and 10 Hz; without a
-command for ``watchdog_timeout`` the controller reports fault code 5 and holds zero until
-commands return.
+feedback and status messages of the mapping, at ``encoder_rate`` and 10 Hz; with a
+``watchdog_timeout`` > 0, without a command for that long the controller reports fault code 5
+and holds zero until commands return.
 
 The reported current (Iq, or the DBC current signal) is the mean of the motor law's current
 (:mod:`ddmr_twin.model.motor`) since that motor's previous current report, as a
@@ -83,6 +84,9 @@ class _Axis:
         self.muted_until = 0.0
         self.enabled = False        # DBC
         self.fault = 0              # DBC fault code
+        self.limits = None          # Set_Limits: (velocity [rev/s], current [A])
+        self.disarm_reason = 0      # the errors of the last disarm (0.6 Get_Error)
+        self.calibrated_at = 0.0    # a full calibration ends at this monotonic time
 
     @property
     def running(self) -> bool:
@@ -96,7 +100,7 @@ class CanEmulator:
                  settings: CanSettings | None = None, noise: float = 0.0,
                  drop_rate: float = 0.0, encoder_rate: float = 100.0,
                  heartbeat_rate: float = 10.0, iq_rate: float = 0.0, bus_rate: float = 0.0,
-                 watchdog_timeout: float = 0.5, physics_rate: float = 1000.0,
+                 watchdog_timeout: float = 0.0, physics_rate: float = 1000.0,
                  controller_bandwidth: float = 10.0, bus_voltage: float = 48.0,
                  encoder_offsets: tuple = (12.25, -3.5), seed: int = 0,
                  bus_options: dict | None = None) -> None:
@@ -188,6 +192,7 @@ class CanEmulator:
             if self.protocol == 'odrive':
                 axis.error |= bits if bits is not None else 0x20   # DRV_FAULT (0.6)
                 axis.state = odrive.IDLE
+                axis.disarm_reason = axis.error
             else:
                 axis.fault = bits if bits is not None else 1
 
@@ -227,7 +232,8 @@ class CanEmulator:
         with self._lock:
             states = self._sim.read()
             axes = [{'state': odrive.state_name(a.state), 'error': a.error,
-                     'enabled': a.enabled, 'fault': a.fault} for a in self._axes]
+                     'enabled': a.enabled, 'fault': a.fault, 'limits': a.limits}
+                    for a in self._axes]
         truth = states.ground_truth
         return {'x': truth.x, 'y': truth.y, 'yaw': truth.yaw,
                 'forward_speed': truth.forward_speed, 'yaw_rate': truth.yaw_rate,
@@ -270,7 +276,7 @@ class CanEmulator:
         if message.is_remote_frame:
             kind = {odrive.GET_ENCODER_ESTIMATES: 'encoder', odrive.GET_IQ: 'iq',
                     odrive.GET_BUS_VOLTAGE_CURRENT: 'bus', odrive.HEARTBEAT: 'heartbeat',
-                    odrive.GET_ERROR: 'error'}.get(cmd_id)
+                    odrive.GET_ERROR: 'error', odrive.GET_TEMPERATURE: 'temperature'}.get(cmd_id)
             if kind is not None:
                 self._pending.append((side, kind))
             return
@@ -294,11 +300,20 @@ class CanEmulator:
                     axis.input_velocity = 0.0
             elif values[0] == odrive.IDLE:
                 axis.state = odrive.IDLE
+            elif values[0] == odrive.FULL_CALIBRATION_SEQUENCE and axis.error == 0:
+                axis.state = odrive.FULL_CALIBRATION_SEQUENCE   # 0.3 s, then IDLE
+                axis.calibrated_at = now + 0.3
         elif name == 'clear_errors':
             axis.error = 0
+        elif name == 'limits':
+            axis.limits = values
+        elif name == 'read_endpoint' and values[0] == self.settings.odrive_watchdog_endpoint \
+                and values[0]:
+            self._pending.append((side, 'watchdog'))    # <axis>.config.enable_watchdog
         elif name == 'estop':
             axis.error |= 0x2000000 if self.firmware == '0.6' else 0x4000
             axis.state = odrive.IDLE
+            axis.disarm_reason = axis.error
 
     def _dbc_frame(self, message) -> None:
         if message.is_remote_frame:
@@ -359,6 +374,9 @@ class CanEmulator:
                 self._epoch = time.time() - self._ticks * self._sim.dt
 
     def _watchdog(self, now: float) -> None:
+        for axis in self._axes:
+            if axis.state == odrive.FULL_CALIBRATION_SEQUENCE and now >= axis.calibrated_at:
+                axis.state = odrive.IDLE
         if self.watchdog_timeout <= 0.0:
             return
         for axis in self._axes:
@@ -367,6 +385,7 @@ class CanEmulator:
             if self.protocol == 'odrive' and axis.running:
                 axis.error |= odrive.WATCHDOG_ERROR[self.firmware]
                 axis.state = odrive.IDLE
+                axis.disarm_reason = axis.error
             elif self.protocol == 'dbc' and axis.enabled:
                 axis.fault = 5
                 axis.enabled = False
@@ -453,7 +472,12 @@ class CanEmulator:
             frames.append(odrive.heartbeat(node, axis.error, axis.state, 0, self.firmware,
                                            motor_error_flag=bool(axis.error)))
         if (side, 'error') in requested and self.firmware == '0.6':
-            frames.append(odrive.get_error(node, axis.error, axis.error))
+            frames.append(odrive.get_error(node, axis.error, axis.disarm_reason))
+        if (side, 'watchdog') in requested:
+            frames.append(odrive.endpoint_value(node, self.settings.odrive_watchdog_endpoint,
+                                                bytes([self.watchdog_timeout > 0.0])))
+        if (side, 'temperature') in requested and self.firmware == '0.6':
+            frames.append(odrive.temperature(node, 35.0, math.nan))     # no motor thermistor
         return frames
 
     def _dbc_feedback(self, side, axis, cyclic, requested, position, velocity,
@@ -507,8 +531,9 @@ def _parser() -> argparse.ArgumentParser:
                         default=0.0,
                         help='cyclic bus voltage/current rate [Hz] (0: RTR only)')
     parser.add_argument('--watchdog-timeout', type=real('s', at_least=0.0, at_most=60.0),
-                        default=0.5,
-                        help='[s] without set-points an armed axis faults (0: off)')
+                        default=0.0,
+                        help='[s] without set-points for this an armed axis faults and goes '
+                             'IDLE (default 0: off, as a real ODrive ships)')
     parser.add_argument('--duration', type=real('s', at_least=0.0, at_most=1e7,
                                                 why='0 runs until stopped'),
                         default=0.0,
