@@ -39,6 +39,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- Optional at run time: without numba the model runs the same code as plain Python. -->
   <exec_depend>python3-numba</exec_depend>
+  <!-- Parallel calibration and design studies (ddmr_twin/parallel.py): Dask distributed
+       (Debian/Ubuntu python3-distributed; PyPI dask[distributed]). -->
+  <exec_depend>python3-distributed</exec_depend>
   <!-- MCAP logging. rosdistro has no python3-mcap key; its key mcap-ros2-support is a pip
        key (PyPI mcap-ros2-support, which pulls in PyPI mcap). -->
   <exec_depend>mcap-ros2-support</exec_depend>

@@ -13,3 +13,6 @@
 # limitations under the License.
 
 """Digital twin of a differential-drive mobile robot with casters on sloped ground."""
+
+# the release (package.xml <version>, setup.py version); parallel workers must match it
+__version__ = '0.1.0'
