@@ -36,6 +36,7 @@ propagates: the commands exit with 130). A scheduler nobody answers at gives one
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 from typing import Callable, Sequence
@@ -166,10 +167,11 @@ class Executor:
                     raise ParallelError('--dashboard needs bokeh (pip install bokeh)')
                 dashboard = '127.0.0.1:0'
             try:
-                self._cluster = LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True,
-                    host='127.0.0.1', scheduler_port=0, dashboard_address=dashboard,
-                    silence_logs=logging.CRITICAL)
+                with _workers_ignore_ctrl_c():
+                    self._cluster = LocalCluster(
+                        n_workers=self.workers, threads_per_worker=1, processes=True,
+                        host='127.0.0.1', scheduler_port=0, dashboard_address=dashboard,
+                        silence_logs=logging.CRITICAL)
             except (RuntimeError, OSError, TimeoutError) as err:
                 raise ParallelError(f'cannot start a local Dask cluster of {self.workers} '
                                     f'processes: {" ".join(str(err).split())}') from None
@@ -296,6 +298,28 @@ class Executor:
                     thing.close(timeout=10)
                 except Exception:  # noqa: B902 - already gone, or interrupted again
                     pass
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """
+    Start processes that ignore SIGINT: Ctrl-C on a terminal is this process's to handle.
+
+    A terminal sends SIGINT to the whole process group; the local workers would each print a
+    KeyboardInterrupt traceback. An ignored signal stays ignored across the exec of a
+    spawned worker (and Python and asyncio then install no handler of their own); this
+    process cancels the work and closes the cluster, which stops them.
+    """
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _accepts_n_workers() -> bool:

@@ -116,7 +116,7 @@ def test_ctrl_c_stops_a_study_sweep_and_its_workers(tmp_path):
     # item 10: Ctrl-C on `study sweep` printed a 26-line KeyboardInterrupt traceback
     process, _, out, err = _interrupt_when_busy(
         ['study', 'sweep', '--robot', 'nico_bot', '--workers', '2', '--no-plot', '--out',
-         str(tmp_path / 'sweep')], 4.0, tmp_path, processes=4)   # + forkserver, 2 workers
+         str(tmp_path / 'sweep')], 4.0, tmp_path, processes=3)   # + 2 Dask worker processes
     assert process.returncode == 130, err
     assert err == 'interrupted\n', err
     with pytest.raises(ProcessLookupError):        # no worker of the group is left

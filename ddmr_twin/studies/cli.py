@@ -32,7 +32,7 @@ import sys
 import time
 from typing import Sequence
 
-from ddmr_twin.arguments import (ArgumentParser, integer, number_list, output_directory,
+from ddmr_twin.arguments import (ArgumentParser, number_list, output_directory,
                                  output_file, pop_debug, real, run_guarded)
 from ddmr_twin.errors import DdmrError
 
@@ -93,7 +93,7 @@ def _sensitivity(args) -> int:
     robot = _robot(args.robot)
     dim = common.resolve_dimension(args.dimension)
     values = [v for group in args.values for v in group] if args.values else None
-    result = sweep(robot, args.trajectory, dim, values, workers=args.workers,
+    result = sweep(robot, args.trajectory, dim, values, workers=args.executor,
                    progress=_Progress('sensitivity', args.quiet))
     stem = f'{robot.name}_t{args.trajectory}_{_safe(dim.name)}'
     files = [common.write_json(out / f'{stem}.json', result.as_dict()),
@@ -146,7 +146,7 @@ def _sweep(args) -> int:
     trajectories = args.trajectories or list(TRAJECTORIES)
     symbols = args.dimensions or list(common.SYMBOLS)
     start = time.monotonic()
-    results = full_study(robot, trajectories, symbols, workers=args.workers,
+    results = full_study(robot, trajectories, symbols, workers=args.executor,
                          progress=_Progress('sweep', args.quiet))
     wall = time.monotonic() - start
     files = [common.write_json(out / f'{robot.name}.json', {
@@ -182,7 +182,7 @@ def _table(args) -> int:
     out = common.output_dir(args.out, 'table')   # before any work
     robot = _robot(args.robot)
     trajectories = args.trajectories or list(TRAJECTORIES)
-    table = summary_table(robot, trajectories, args.step, workers=args.workers,
+    table = summary_table(robot, trajectories, args.step, workers=args.executor,
                           progress=_Progress('table', args.quiet))
     files = [common.write_json(out / f'{robot.name}.json', table.as_dict())]
     csv_rows = []
@@ -235,7 +235,7 @@ def _compare_scale(args) -> int:
     from ddmr_twin.studies.compare_scale import AXIS_LABELS, compare_scale
     out = common.output_dir(args.out, 'compare-scale')   # before any work
     large, small = _robot(args.large), _robot(args.small)
-    result = compare_scale(large, small, args.trajectory, workers=args.workers,
+    result = compare_scale(large, small, args.trajectory, workers=args.executor,
                            progress=_Progress('compare-scale', args.quiet))
     data = {'large': large.name, 'small': small.name, 'trajectory': result['trajectory'],
             'influence': result['influence'], 'curves': {}}
@@ -448,7 +448,7 @@ def _case_study(args) -> int:
             'trajectories': [r.summary() for r in runs]}
     files = []
     if not all(r.passes for r in runs):
-        fixes = case_study.find_fixes(robot, workers=args.workers,
+        fixes = case_study.find_fixes(robot, workers=args.executor,
                                       progress=_Progress('case-study fixes', args.quiet))
         data['fixes'] = fixes
         print()
@@ -602,7 +602,6 @@ def _solidworks(args) -> int:
 
 # --- parser ------------------------------------------------------------------------------
 
-MAX_WORKERS = 64
 MAX_RUN_DURATION = 1000.0       # [s] of a study's run: the motion is held in memory
 
 
@@ -643,16 +642,15 @@ def _run_duration(default: float):
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``python -m ddmr_twin study``."""
     from ddmr_twin.model.trajectories import TRAJECTORIES
-    from ddmr_twin.studies.common import default_workers, DIMENSIONS
+    from ddmr_twin.studies.common import DIMENSIONS
     common = ArgumentParser(add_help=False)
     common.add_argument('--out', metavar='DIR', type=output_directory,
                         help='results folder, created if needed (default out/<command>/)')
     common.add_argument('--quiet', action='store_true', help='no progress on stderr')
     common.add_argument('--no-plot', action='store_true', help='do not draw the PNG plots')
     pool = ArgumentParser(add_help=False)
-    pool.add_argument('--workers', type=integer(at_least=1, at_most=MAX_WORKERS),
-                      default=default_workers(),
-                      help='worker processes for the inverse-dynamics runs (default: %(default)s)')
+    from ddmr_twin.parallel import add_arguments
+    add_arguments(pool, 'the inverse-dynamics runs (blocks of variants)')
     parser = ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
     sub = parser.add_subparsers(dest='command', metavar='command')
     sub.required = True
@@ -743,7 +741,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run(argv: list) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    if not hasattr(args, 'workers'):
+        return args.func(args)
+    from ddmr_twin.parallel import from_arguments
+    with from_arguments(args, quiet=args.quiet) as executor:
+        args.executor = executor
+        return args.func(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

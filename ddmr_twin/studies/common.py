@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Shared pieces of the design studies: dimensions, value ranges, the parallel runner, output.
+Shared pieces of the design studies: dimensions, value ranges, the case runner, output.
 
 The five key dimensions of Sec. 5.3 are addressed by their thesis symbols or their
 configuration names (see :data:`DIMENSIONS`):
@@ -31,13 +31,11 @@ symbol      configuration key             meaning (thesis sign)
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 import csv
 from dataclasses import dataclass
 import functools
 import json
 import math
-import multiprocessing
 import os
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -225,81 +223,52 @@ def warm_up() -> None:
 
 
 def default_workers() -> int:
-    """Worker processes: 2 on this project's target machine, never more than the CPUs."""
-    return max(1, min(2, os.cpu_count() or 1))
+    """Worker processes by default: the CPUs (:func:`ddmr_twin.parallel.default_workers`)."""
+    from ddmr_twin.parallel import default_workers as cpus
+    return cpus()
 
 
-def run_trajectory_cases(cases: Sequence[tuple], dt: float = 1e-3, workers: int = 1,
+def run_trajectory_cases(cases: Sequence[tuple], dt: float = 1e-3, workers=1,
                          progress: Progress | None = None, chunk: int | None = None) -> list:
     """
     Run ``cases`` of (trajectory number, [robot variants]) with the inverse model.
 
     Each variant must already carry the trajectory's slope. Returns, per case, the list of
-    :class:`~ddmr_twin.model.FiguresOfMerit`. With ``workers`` > 1 the chunks of at most
-    ``chunk`` variants (default: about four chunks per worker, at most 8) run in a
-    :class:`concurrent.futures.ProcessPoolExecutor`. Its workers come from a fork server (a
-    fresh process, not a fork of this one, which may run DDS or other threads) and load the
-    compiled kernels from the numba cache (``NUMBA_CACHE_DIR``) that the warm-up here fills.
+    :class:`~ddmr_twin.model.FiguresOfMerit`. ``workers`` is a
+    :class:`ddmr_twin.parallel.Executor` (the command's: a local or remote Dask cluster) or
+    a number of local processes (1: this process). One task is a block of at most ``chunk``
+    variants through the batch kernel (default: about four blocks per worker thread, at
+    most 8 variants); the kernels are deterministic, so the figures are bit for bit those of
+    one process. Dask workers load the compiled kernels from the numba cache
+    (``NUMBA_CACHE_DIR``) that the warm-up here fills.
     """
     from ddmr_twin.model import pack_many
+    from ddmr_twin.parallel import Executor
+    own = None
+    executor = workers
+    if not isinstance(executor, Executor):
+        executor = own = Executor(workers=int(workers))
     total = sum(len(robots) for _, robots in cases)
-    if chunk is None:
-        chunk = max(1, min(8, -(-total // (4 * max(1, workers)))))
-    tasks = []   # (case index, start, trajectory, parameter rows)
-    for index, (number, robots) in enumerate(cases):
-        for start in range(0, len(robots), chunk):
-            tasks.append((index, start, number, pack_many(robots[start:start + chunk])))
-    results = [[None] * len(robots) for _, robots in cases]
-    done = 0
-    if progress:
-        progress(0, total)
-
-    def store(task, summaries):
-        nonlocal done
-        index, start = task[0], task[1]
-        results[index][start:start + len(summaries)] = summaries
-        done += len(summaries)
-        if progress:
-            progress(done, total)
-
-    warm_up()
-    if workers <= 1 or len(tasks) <= 1:
-        for task in tasks:
-            store(task, _summaries(task[2], task[3], dt))
-        return results
-    context = multiprocessing.get_context('forkserver')
-    context.set_forkserver_preload(['ddmr_twin.model'])
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                               initializer=_ignore_interrupts)
-    futures = []
     try:
-        futures = [(task, pool.submit(_summaries, task[2], task[3], dt)) for task in tasks]
-        for task, future in futures:
-            store(task, future.result())
-    except BaseException:
-        # Ctrl-C (or an error): do not wait for the running chunks, stop the workers now
-        _stop_pool(pool, [future for _, future in futures])
-        raise
-    pool.shutdown()
+        if chunk is None:
+            slots = executor.slots() if executor.distributed else 1
+            chunk = max(1, min(8, -(-total // (4 * slots))))
+        tasks = []   # (case index, start, trajectory, parameter rows)
+        for index, (number, robots) in enumerate(cases):
+            for start in range(0, len(robots), chunk):
+                tasks.append((index, start, number, pack_many(robots[start:start + chunk])))
+        warm_up()
+        if len(tasks) <= 1 and executor.scheduler is None:
+            executor = Executor(workers=1)      # one block: no cluster to start for it
+        blocks = executor.map(_summaries, [(number, ps, dt) for _, _, number, ps in tasks],
+                              progress, sizes=[ps.shape[0] for _, _, _, ps in tasks])
+    finally:
+        if own is not None:
+            own.close()
+    results = [[None] * len(robots) for _, robots in cases]
+    for (index, start, _, _), summaries in zip(tasks, blocks):
+        results[index][start:start + len(summaries)] = summaries
     return results
-
-
-def _ignore_interrupts() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle (no traceback per worker)."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _stop_pool(pool: ProcessPoolExecutor, futures: list) -> None:
-    processes = list((getattr(pool, '_processes', None) or {}).values())
-    for future in futures:
-        future.cancel()
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(timeout=1.0)
 
 
 # --- output ------------------------------------------------------------------------------

@@ -133,8 +133,8 @@ def full_study(robot: RobotParameters, trajectories: Sequence[int] = tuple(TRAJE
     Every dimension of ``symbols`` over its range on every trajectory (Table 5.4 / 5.7).
 
     Returns {(trajectory, symbol): SensitivityResult}. This is the study the benchmark
-    times: the (trajectory, dimension) cases are split into chunks and run in a process
-    pool of ``workers``.
+    times: the (trajectory, dimension) cases are split into blocks of variants and run on
+    ``workers`` (an :class:`ddmr_twin.parallel.Executor` or a number of local processes).
     """
     keys, cases, value_lists = [], [], []
     for number in trajectories:
