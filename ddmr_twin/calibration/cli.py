@@ -27,13 +27,12 @@ from __future__ import annotations
 import datetime
 import json
 import math
-import os
 from pathlib import Path
 import sys
 import time
 from typing import Sequence
 
-from ddmr_twin.arguments import ArgumentParser, integer, number_list, output_file, real
+from ddmr_twin.arguments import ArgumentParser, number_list, output_file, real
 from ddmr_twin.errors import CalibrationError, ConfigError
 
 
@@ -62,6 +61,16 @@ def _add_input_options(parser: ArgumentParser) -> None:
     parser.add_argument('--topic', default=None,
                         help='JointState topic (default /joint_states, or the only '
                              '*joint_states topic of the bag)')
+
+
+def _add_parallel_options(parser: ArgumentParser) -> None:
+    """--workers, --scheduler, --dashboard (:mod:`ddmr_twin.parallel`), with the bag rule."""
+    from ddmr_twin.parallel import add_arguments
+    add_arguments(parser, "the bags (or the forward method's windows): each reads its "
+                          'share once and shares every model evaluation')
+    parser.epilog = ((parser.epilog or '') + ' On a Dask cluster (--scheduler) the workers read '
+                     'the bags: the paths must be readable by them, at the same absolute '
+                     'path (a shared file system).').strip()
 
 
 def _robot_source(text: str) -> tuple:
@@ -191,23 +200,28 @@ def _per_bag(values, count: int, option: str, parser) -> list:
     return list(values)
 
 
-def load_datasets(paths, joints, topic, robot, options, slopes, headings, pool,
-                  progress: _Progress, recorded_with=None) -> list:
-    """Read and prepare every bag: here, or in the workers of ``pool`` (which keep them)."""
-    from ddmr_twin.calibration.bag import read_drive_log
-    from ddmr_twin.calibration.fit import prepare
-    jobs = [(str(p), joints, topic, robot, options, s, h, recorded_with)
+def load_datasets(paths, joints, topic, robot, options, slopes, headings, executor,
+                  progress: _Progress, recorded_with=None):
+    """
+    Read and prepare every bag: here (a list of datasets), or on the Dask workers.
+
+    With a distributed ``executor`` and work to share (several bags, or the forward method)
+    the bags are read and kept on the workers
+    (:class:`~ddmr_twin.calibration.remote.RemoteData`); otherwise here.
+    """
+    from ddmr_twin.calibration.remote import BagJob, load, read_and_prepare
+    jobs = [BagJob(str(Path(p).resolve()) if executor is not None and executor.distributed
+                   else str(p), joints, topic, robot, options, s, h, recorded_with)
             for p, s, h in zip(paths, slopes, headings)]
-    if pool is not None:
-        progress.show(f'reading {len(jobs)} bags in {pool.workers} processes', force=True)
-        return pool.load(jobs)
+    if executor is not None and executor.distributed and \
+            (len(jobs) > 1 or options.method == 'forward' or executor.scheduler):
+        where = executor.scheduler or f'{executor.workers} local processes'
+        progress.show(f'reading {len(jobs)} bags on the Dask workers ({where})', force=True)
+        return load(executor, jobs, options.method)
     out = []
-    for i, (path, joints, topic, robot, options, slope, heading, recorder) in enumerate(jobs):
-        progress.show(f'reading bag {i + 1}/{len(jobs)}: {path}', force=True)
-        log = read_drive_log(path, joints, topic)
-        dataset = prepare(log, robot, options, slope, None, heading, recorder)
-        dataset.warnings.extend(log.warnings)
-        out.append(dataset)
+    for i, job in enumerate(jobs):
+        progress.show(f'reading bag {i + 1}/{len(jobs)}: {job.path}', force=True)
+        out.append(read_and_prepare(job))
     return out
 
 
@@ -241,12 +255,6 @@ def calibrate_main(argv: Sequence[str]) -> int:
                         help='calibrated robot file to write')
     parser.add_argument('--report', type=output_file(('.png', '.pdf', '.svg')), default=None,
                         help='plot of measured vs model drive forces and the residuals')
-    parser.add_argument('--workers', type=integer(at_least=1, at_most=256),
-                        default=min(2, os.cpu_count() or 1),
-                        help='processes that read the bags and share each model evaluation '
-                             "(bags, or the forward method's windows, split among them); "
-                             'default min(2, CPUs); one bag with the inverse method runs in '
-                             'this process')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     parser.add_argument('--slope-deg', type=number_list('deg', at_least=-45.0, at_most=45.0),
                         default=None, metavar='DEG[,DEG...]',
@@ -270,6 +278,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
                         help='forward method: shooting window [s] (default 2)')
     parser.add_argument('--quiet', action='store_true', help='no progress line')
     _add_input_options(parser)
+    _add_parallel_options(parser)
     args = parser.parse_args(argv)
     robot, robot_path = _robot_source(args.robot)
     recorded_with = _robot_source(args.recorded_with)[0] if args.recorded_with else None
@@ -286,21 +295,19 @@ def calibrate_main(argv: Sequence[str]) -> int:
                          torque_source=args.torque_from, window=args.window)
     progress = _Progress(not args.quiet and not args.json)
     start = time.monotonic()
-    pool = None
-    if args.workers > 1 and (len(args.bags) > 1 or args.method == 'forward'):
-        from ddmr_twin.calibration.workers import WorkerPool
-        pool = WorkerPool(args.workers)
-    try:
-        datasets = load_datasets(args.bags, args.joints, args.topic, robot, options, slopes,
-                                 headings, pool, progress, recorded_with)
-        read_time = time.monotonic() - start
-        result = calibrate(datasets, robot, keys, options,
-                           progress=lambda n: progress.show(f'fitting: {n} model evaluations'),
-                           pool=pool)
-    finally:
-        progress.done()
-        if pool is not None:
-            pool.close()
+    from ddmr_twin.parallel import from_arguments
+    with from_arguments(args, quiet=args.quiet) as executor:
+        try:
+            datasets = load_datasets(args.bags, args.joints, args.topic, robot, options,
+                                     slopes, headings, executor, progress, recorded_with)
+            read_time = time.monotonic() - start
+            result = calibrate(datasets, robot, keys, options, progress=lambda n: progress.show(
+                f'fitting: {n} model evaluations'))
+        finally:
+            progress.done()
+        if not isinstance(datasets, list):
+            summaries = datasets.summaries
+            datasets = datasets.datasets() if args.report is not None else summaries
     elapsed = time.monotonic() - start
     text = robot_path.read_text(encoding='utf-8')
     values = result.fitted_values()
@@ -341,7 +348,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
                     'report': str(args.report) if args.report else None})
         print(json.dumps(out))
         return 0
-    duration = sum(float(d.time[-1]) for d in datasets)
+    duration = sum(getattr(d, 'duration', None) or float(d.time[-1]) for d in datasets)
     print(f'calibrated {robot.name} from {len(datasets)} bag(s) ({duration:.1f} s, '
           f'{result.samples} samples used), method {result.method}: {result.evaluations} '
           f'model evaluations, {elapsed:.1f} s')

@@ -564,11 +564,32 @@ class CalibrationResult:
         }
 
 
-class _Problem:
-    """Residuals of every dataset for a vector of normalised parameters."""
+def block_length(durations: Sequence[float], options: FitOptions) -> float:
+    """
+    Length [s] of the blocks of the cluster-robust covariance, for logs of ``durations``.
 
-    def __init__(self, datasets, robot, parameters, options, progress=None, pool=None,
-                 windows=None):
+    Blocks are ``options.block`` seconds long, shorter (down to 1 s) when the logs hold
+    fewer than ``options.min_blocks`` of them: the cluster-robust covariance needs many
+    blocks, and residuals decorrelate within the smoothing window (0.3 s).
+    """
+    total = sum(float(d) for d in durations)
+    return min(options.block, max(1.0, total / options.min_blocks))
+
+
+def block_labels(dataset: Dataset, windows, length: float, index: int) -> np.ndarray:
+    """Block label of every residual of one dataset (``windows``: the forward method's)."""
+    if windows is not None:
+        rows = (windows.starts[:, None] + np.arange(windows.length)[None, :])[windows.mask]
+    else:
+        rows = np.flatnonzero(dataset.mask)
+    block = np.floor(dataset.time[rows] / length).astype(np.int64)
+    return np.repeat(block + index * 10_000_000, 2)
+
+
+class _Problem:
+    """Residuals of every dataset for a vector of normalised parameters, in this process."""
+
+    def __init__(self, datasets, robot, parameters, options, progress=None, windows=None):
         self.datasets = datasets
         self.robot = robot
         self.parameters = parameters
@@ -579,41 +600,30 @@ class _Problem:
         self.windows = windows
         if options.method == 'forward' and windows is None:
             self.windows = [shooting_windows(d, robot, options) for d in datasets]
-        self.pool = pool
-        if pool is not None:
-            pool.setup(datasets, robot, parameters, options, self.windows)
 
     def groups(self) -> np.ndarray:
-        """
-        Block label of every residual, per dataset.
-
-        Blocks are ``options.block`` seconds long, shorter (down to 1 s) when the logs hold
-        fewer than ``options.min_blocks`` of them: the cluster-robust covariance needs many
-        blocks, and residuals decorrelate within the smoothing window (0.3 s).
-        """
-        total = sum(float(d.time[-1]) for d in self.datasets)
-        length = min(self.options.block, max(1.0, total / self.options.min_blocks))
-        labels = []
-        for i, dataset in enumerate(self.datasets):
-            if self.options.method == 'forward':
-                w = self.windows[i]
-                rows = (w.starts[:, None] + np.arange(w.length)[None, :])[w.mask]
-            else:
-                rows = np.flatnonzero(dataset.mask)
-            block = np.floor(dataset.time[rows] / length).astype(np.int64)
-            labels.append(np.repeat(block + i * 10_000_000, 2))
-        return np.concatenate(labels)
+        """Block label of every residual (:func:`block_length`, :func:`block_labels`)."""
+        length = block_length([d.time[-1] for d in self.datasets], self.options)
+        windows = self.windows if self.options.method == 'forward' else \
+            [None] * len(self.datasets)
+        return np.concatenate([block_labels(d, w, length, i) for i, (d, w)
+                               in enumerate(zip(self.datasets, windows))])
 
     def values(self, u):
         return np.asarray(u) * self.scale
 
+    def many(self, us) -> list:
+        """Residuals per dataset of each parameter vector of ``us`` (one round)."""
+        out = []
+        for u in us:
+            self.evaluations += 1
+            if self.progress is not None:
+                self.progress(self.evaluations)
+            out.append(self.local(u))
+        return out
+
     def per_dataset(self, u) -> list:
-        self.evaluations += 1
-        if self.progress is not None:
-            self.progress(self.evaluations)
-        if self.pool is not None:
-            return self.pool.evaluate(u)
-        return self.local(u)
+        return self.many([u])[0]
 
     def local(self, u) -> list:
         robot, scales = apply(self.robot, self.parameters, self.values(u))
@@ -626,47 +636,106 @@ class _Problem:
         return np.concatenate([r.ravel() for r in self.per_dataset(u)])
 
 
-def _jacobian(problem: _Problem, u: np.ndarray, low: np.ndarray, high: np.ndarray,
-              r0: np.ndarray | None = None) -> tuple:
-    """Forward-difference Jacobian of the residuals in the normalised parameters."""
-    if r0 is None:
-        r0 = problem(u)
-    jac = np.empty((r0.size, u.size))
-    for j in range(u.size):
-        h = 1e-4 * max(1.0, abs(u[j]))
-        step = h if u[j] + h <= high[j] else -h
+def _flat(parts: list) -> np.ndarray:
+    return np.concatenate([r.ravel() for r in parts])
+
+
+def _steps(u: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """
+    Forward-difference steps: scipy's ``2-point`` rule (``least_squares`` default).
+
+    ``sqrt(eps) max(1, |u|)``, with the sign of u, turned round where it would leave the
+    bounds (or cut to the room there is) as ``scipy.optimize._numdiff`` does: the fit takes
+    the same path as with ``jac='2-point'``, with all columns in one round.
+    """
+    sign = (u >= 0).astype(float) * 2 - 1
+    h = np.finfo(float).eps ** 0.5 * sign * np.maximum(1.0, np.abs(u))
+    lower, upper = u - low, high - u
+    x = u + h
+    violated = (x < low) | (x > high)
+    fitting = np.abs(h) <= np.maximum(lower, upper)
+    h[violated & fitting] *= -1
+    forward = (upper >= lower) & ~fitting
+    h[forward] = upper[forward]
+    backward = (upper < lower) & ~fitting
+    h[backward] = -lower[backward]
+    return h
+
+
+def _jacobian(problem, u: np.ndarray, low: np.ndarray, high: np.ndarray,
+              r0: np.ndarray | None = None, columns: np.ndarray | None = None,
+              divide: float = 1.0, relative_step: float | None = 1e-4) -> tuple:
+    """
+    Forward-difference Jacobian of the residuals (/ ``divide``) in the normalised parameters.
+
+    Steps of ``relative_step`` max(1, |u|) (backwards at the upper bound), or with None
+    scipy's rule (:func:`_steps`). All the vectors (u itself unless ``r0`` is given, and
+    one per column) go to ``problem.many`` at once: one round trip to the workers for the
+    whole Jacobian.
+    """
+    columns = np.arange(u.size) if columns is None else np.asarray(columns)
+    if relative_step is None:
+        h = _steps(u, low, high)
+    else:
+        h = relative_step * np.maximum(1.0, np.abs(u))
+        h = np.where(u + h <= high, h, -h)
+    vectors = [] if r0 is not None else [u.copy()]
+    for j in columns:
         uj = u.copy()
-        uj[j] += step
-        jac[:, j] = (problem(uj) - r0) / step
+        uj[j] = u[j] + h[j]
+        vectors.append(uj)
+    replies = [_flat(parts) / divide for parts in problem.many(vectors)]
+    if r0 is None:
+        r0 = replies.pop(0)
+    jac = np.empty((r0.size, columns.size))
+    for c, (j, r) in enumerate(zip(columns, replies)):
+        # scipy's rule divides by the step as represented (x + h - x), the other by h
+        dx = vectors[-columns.size + c][j] - u[j] if relative_step is None else h[j]
+        jac[:, c] = (r - r0) / dx
     return r0, jac
 
 
-def calibrate(datasets: Sequence[Dataset], robot: RobotParameters, keys: Sequence[str],
+def calibrate(datasets, robot: RobotParameters, keys: Sequence[str],
               options: FitOptions = FitOptions(),
               progress: Callable[[int], None] | None = None,
-              workers: int = 1, pool=None) -> CalibrationResult:
+              workers=1) -> CalibrationResult:
     """
     Fit ``keys`` of ``robot`` to the datasets (see the module docstring).
 
-    With ``workers`` > 1 and several datasets (or the forward method, whose windows are
-    independent), each model evaluation is split across that many worker processes
-    (:class:`~ddmr_twin.calibration.workers.WorkerPool`); ``pool`` is a pool to use (the
-    CLI's, which read the bags). Raises CalibrationError when nothing can be fitted (no key has
-    any effect on the data).
+    ``datasets`` are :class:`Dataset` objects, or bags read and prepared on Dask workers
+    (:func:`ddmr_twin.calibration.remote.load`, which the CLI uses: the data stay there and
+    each model evaluation is one round of parameter vectors out, residuals back). With
+    ``workers`` > 1 (or an :class:`ddmr_twin.parallel.Executor`) and several datasets (or
+    the forward method, whose windows are independent), datasets prepared here are sent to
+    the workers first. Raises CalibrationError when nothing can be fitted (no key has any
+    effect on the data).
     """
     if options.method not in METHODS:
         raise CalibrationError(f'method {options.method!r}: expected one of {", ".join(METHODS)}')
-    own_pool = None
-    if pool is None and workers > 1 and (len(datasets) > 1 or options.method == 'forward'):
-        from ddmr_twin.calibration.workers import WorkerPool
-        pool = own_pool = WorkerPool(workers)
+    parameters = fit_parameters(robot, keys)
+    own = remote = None
     try:
-        parameters = fit_parameters(robot, keys)
-        problem = _Problem(list(datasets), robot, parameters, options, progress, pool)
+        if hasattr(datasets, 'problem'):
+            remote = datasets
+        else:
+            datasets = list(datasets)
+            from ddmr_twin.parallel import Executor
+            executor = workers
+            if not isinstance(executor, Executor):
+                executor = Executor(workers=int(workers)) if int(workers) > 1 else None
+                own = executor
+            if executor is not None and executor.distributed and \
+                    (len(datasets) > 1 or options.method == 'forward'):
+                from ddmr_twin.calibration.remote import scatter
+                remote = scatter(executor, datasets, options.method)
+        if remote is not None:
+            problem = remote.problem(robot, parameters, options, progress)
+            return _calibrate(problem, remote.summaries, robot, parameters, options)
+        problem = _Problem(datasets, robot, parameters, options, progress)
         return _calibrate(problem, datasets, robot, parameters, options)
     finally:
-        if own_pool is not None:
-            own_pool.close()
+        if own is not None:
+            own.close()
 
 
 def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResult:
@@ -705,13 +774,26 @@ def _calibrate(problem, datasets, robot, parameters, options) -> CalibrationResu
 
     sigma0 = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-12)
 
+    last: list = [None, None]       # the last vector least_squares evaluated, its residuals
+
     def scaled(ua):
-        return problem(full(ua)) / sigma
+        r = problem(full(ua)) / sigma
+        last[:] = [np.array(ua), r]
+        return r
+
+    def scaled_jacobian(ua):
+        # least_squares asks for the Jacobian where it evaluated last: reuse those residuals
+        r0 = last[1] if last[0] is not None and np.array_equal(last[0], ua) else None
+        _, jac_a = _jacobian(problem, full(ua), low, high, r0, columns=index, divide=sigma,
+                             relative_step=None)
+        return jac_a
 
     ua = u0[index]
     for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
         sigma = sigma0
-        solution = least_squares(scaled, ua, bounds=(low[index], high[index]),
+        last[:] = [None, None]
+        solution = least_squares(scaled, ua, jac=scaled_jacobian,
+                                 bounds=(low[index], high[index]),
                                  loss=options.loss, f_scale=options.loss_scale,
                                  x_scale=1.0, max_nfev=options.max_evaluations,
                                  method='trf', ftol=options.tolerance,
