@@ -49,6 +49,8 @@ DELEGATED = {
                'recompute the node estimates from a bag'),
     'calibrate': ('ddmr_twin.calibration.cli', 'calibrate_main',
                   'fit robot parameters to logged drives'),
+    'calibrate-fleet': ('ddmr_twin.calibration.fleet', 'fleet_main',
+                        'calibrate every robot of a fleet, on a Dask cluster'),
     'urdf': ('ddmr_twin.ros.robot_description', 'urdf_command', 'URDF of a robot file'),
 }
 

@@ -39,6 +39,7 @@ import argparse
 import contextlib
 import logging
 import os
+import threading
 from typing import Callable, Sequence
 
 from ddmr_twin.errors import DdmrError
@@ -115,6 +116,7 @@ class Executor:
         self._client = None
         self._cluster = None
         self._futures: set = set()
+        self._lock = threading.Lock()
 
     @property
     def distributed(self) -> bool:
@@ -132,8 +134,9 @@ class Executor:
     @property
     def client(self):
         """The Dask client (connects, or starts the local cluster, on first use)."""
-        if self._client is None:
-            self._start()
+        with self._lock:            # threads of one command (calibrate-fleet) share it
+            if self._client is None:
+                self._start()
         return self._client
 
     def _start(self) -> None:
@@ -170,7 +173,7 @@ class Executor:
                 with _workers_ignore_ctrl_c():
                     self._cluster = LocalCluster(
                         n_workers=self.workers, threads_per_worker=1, processes=True,
-                        host='127.0.0.1', scheduler_port=0, dashboard_address=dashboard,
+                        host='127.0.0.1', scheduler_port=0, dashboard_address=dashboard or '127.0.0.1:0',
                         silence_logs=logging.CRITICAL)
             except (RuntimeError, OSError, TimeoutError) as err:
                 raise ParallelError(f'cannot start a local Dask cluster of {self.workers} '

@@ -24,7 +24,6 @@ calibration").
 
 from __future__ import annotations
 
-import datetime
 import json
 import math
 from pathlib import Path
@@ -33,7 +32,7 @@ import time
 from typing import Sequence
 
 from ddmr_twin.arguments import ArgumentParser, number_list, output_file, real
-from ddmr_twin.errors import CalibrationError, ConfigError
+from ddmr_twin.errors import ConfigError
 
 
 def _path_exists(text: str) -> Path:
@@ -234,7 +233,7 @@ def _format(value: float) -> str:
 def calibrate_main(argv: Sequence[str]) -> int:
     """``calibrate``: fit robot parameters to logs; write the calibrated robot file."""
     from ddmr_twin.calibration.fit import calibrate, FitOptions, fit_parameters, METHODS
-    from ddmr_twin.calibration.robot_file import header_comment, replace_values
+    from ddmr_twin.calibration.robot_file import calibrated_text
 
     parser = ArgumentParser(
         prog='python -m ddmr_twin calibrate',
@@ -309,30 +308,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
             summaries = datasets.summaries
             datasets = datasets.datasets() if args.report is not None else summaries
     elapsed = time.monotonic() - start
-    text = robot_path.read_text(encoding='utf-8')
-    values = result.fitted_values()
-    stamp = datetime.datetime.now().isoformat(timespec='seconds')
-    lines = [f'calibrated {stamp} by python -m ddmr_twin calibrate --method {result.method}',
-             f'from {", ".join(str(b) for b in args.bags)} ({result.samples} samples); '
-             f'initial values: {robot_path.name}']
-    for p in result.parameters:
-        if p.identifiable:
-            lines.append(f'  {p.key}: {_format(p.initial)} -> {_format(p.fitted)} '
-                         f'(95 % [{_format(p.interval[0])}, {_format(p.interval[1])}])')
-        else:
-            lines.append(f'  {p.key}: not identifiable from these logs, unchanged')
-    lines.append(f'RMS residual {result.rms_before:.4g} -> {result.rms_after:.4g} '
-                 f'{result.unit}')
-    scales = [p for p in result.parameters if p.key.startswith('torque_scale') and
-              p.identifiable]
-    if scales:
-        lines.append('torque scales are not robot parameters: multiply the logged wheel '
-                     'torque of that wheel by them')
-    try:
-        calibrated = replace_values(text, values)
-    except CalibrationError as err:
-        raise CalibrationError(f'{robot_path}: {err}') from err
-    calibrated = header_comment(lines) + calibrated
+    calibrated = calibrated_text(robot_path, args.bags, result)
     args.out.write_text(calibrated, encoding='utf-8')
     from ddmr_twin.config import load_robot
     load_robot(args.out)                    # the file must load back like any robot file

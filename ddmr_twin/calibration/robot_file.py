@@ -123,4 +123,44 @@ def header_comment(lines: list) -> str:
     return ''.join(f'# {line}\n' if line else '#\n' for line in lines)
 
 
-__all__ = ['header_comment', 'replace_values', 'yaml_float']
+def _format(value: float) -> str:
+    import math
+    return f'{value:.6g}' if math.isfinite(value) else '-'
+
+
+def calibrated_text(robot_path, bags, result, command: str = 'calibrate') -> str:
+    """
+    The calibrated robot file: ``robot_path``'s text with the fitted values, and a header.
+
+    The header says when, by which command and method, from which bags, and each
+    parameter's change with its 95 % interval (``result``: a CalibrationResult).
+    """
+    import datetime
+    from pathlib import Path
+    robot_path = Path(robot_path)
+    text = robot_path.read_text(encoding='utf-8')
+    stamp = datetime.datetime.now().isoformat(timespec='seconds')
+    lines = [f'calibrated {stamp} by python -m ddmr_twin {command} --method {result.method}',
+             f'from {", ".join(str(b) for b in bags)} ({result.samples} samples); '
+             f'initial values: {robot_path.name}']
+    for p in result.parameters:
+        if p.identifiable:
+            lines.append(f'  {p.key}: {_format(p.initial)} -> {_format(p.fitted)} '
+                         f'(95 % [{_format(p.interval[0])}, {_format(p.interval[1])}])')
+        else:
+            lines.append(f'  {p.key}: not identifiable from these logs, unchanged')
+    lines.append(f'RMS residual {result.rms_before:.4g} -> {result.rms_after:.4g} '
+                 f'{result.unit}')
+    scales = [p for p in result.parameters if p.key.startswith('torque_scale') and
+              p.identifiable]
+    if scales:
+        lines.append('torque scales are not robot parameters: multiply the logged wheel '
+                     'torque of that wheel by them')
+    try:
+        calibrated = replace_values(text, result.fitted_values())
+    except CalibrationError as err:
+        raise CalibrationError(f'{robot_path}: {err}') from err
+    return header_comment(lines) + calibrated
+
+
+__all__ = ['calibrated_text', 'header_comment', 'replace_values', 'yaml_float']
