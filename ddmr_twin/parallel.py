@@ -117,6 +117,7 @@ class Executor:
         self._cluster = None
         self._futures: set = set()
         self._lock = threading.Lock()
+        self._tracking = threading.Lock()      # _futures, added to from several threads
 
     @property
     def distributed(self) -> bool:
@@ -219,19 +220,26 @@ class Executor:
         """``client.submit`` (never pure: every call runs), remembered for cancelling."""
         kwargs.setdefault('pure', False)
         future = self.client.submit(function, *args, **kwargs)
-        self._futures.add(future)
+        with self._tracking:
+            self._futures.add(future)
         return future
 
     def gather(self, futures: Sequence, release: bool = True) -> list:
         """Results of ``futures`` in order; Ctrl-C cancels all work; a lost worker: error."""
         from distributed.scheduler import KilledWorker
+        futures = list(futures)
         try:
-            return self.client.gather(list(futures))
+            return self.client.gather(futures)
         except KilledWorker as err:
-            raise ParallelError(f'the Dask workers running {err.args[0] if err.args else "a task"} '
-                                'died repeatedly (out of memory, or killed)') from None
+            self.cancel(futures)
+            task = err.args[0] if err.args else 'a task'
+            raise ParallelError(f'the Dask workers running {task} died repeatedly (out of '
+                                'memory, or killed)') from None
+        except Exception:
+            self.cancel(futures)        # a task failed: the rest of this round is moot
+            raise
         except BaseException:
-            self.cancel()
+            self.cancel()               # Ctrl-C: all the work of this command
             raise
         finally:
             if release:
@@ -239,8 +247,9 @@ class Executor:
 
     def forget(self, futures: Sequence) -> None:
         """Stop tracking ``futures`` (their results on the workers are released)."""
-        for future in futures:
-            self._futures.discard(future)
+        with self._tracking:
+            for future in futures:
+                self._futures.discard(future)
 
     def map(self, function: Callable, tasks: Sequence[tuple],
             progress: Callable[[int, int], None] | None = None,
@@ -280,9 +289,14 @@ class Executor:
             raise
         return out
 
-    def cancel(self) -> None:
-        """Cancel every future submitted through this executor."""
-        futures, self._futures = list(self._futures), set()
+    def cancel(self, futures: Sequence | None = None) -> None:
+        """Cancel ``futures``, by default every future submitted through this executor."""
+        if futures is None:
+            with self._tracking:
+                futures, self._futures = list(self._futures), set()
+        else:
+            futures = list(futures)
+            self.forget(futures)
         if self._client is not None and futures:
             try:
                 self._client.cancel(futures, force=True)
