@@ -83,7 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser, what: str = 'the work') -> No
 
 
 def from_arguments(args: argparse.Namespace, quiet: bool = False) -> 'Executor':
-    """The executor of parsed :func:`add_arguments` options."""
+    """Return the executor of parsed :func:`add_arguments` options."""
     return Executor(workers=getattr(args, 'workers', 1),
                     scheduler=getattr(args, 'scheduler', None),
                     dashboard=getattr(args, 'dashboard', False), quiet=quiet)
@@ -134,7 +134,7 @@ class Executor:
 
     @property
     def client(self):
-        """The Dask client (connects, or starts the local cluster, on first use)."""
+        """Return the Dask client, connected (or its local cluster started) on first use."""
         with self._lock:            # threads of one command (calibrate-fleet) share it
             if self._client is None:
                 self._start()
@@ -174,7 +174,11 @@ class Executor:
                 with _workers_ignore_ctrl_c():
                     self._cluster = LocalCluster(
                         n_workers=self.workers, threads_per_worker=1, processes=True,
-                        host='127.0.0.1', scheduler_port=0, dashboard_address=dashboard or '127.0.0.1:0',
+                        host='127.0.0.1', scheduler_port=0,
+                        # the scheduler's HTTP server (health, metrics; the dashboard
+                        # with --dashboard) on a free port of 127.0.0.1 as well
+                        dashboard_address=dashboard or '127.0.0.1:0',
+                        scheduler_kwargs={'dashboard': bool(self.dashboard)},
                         silence_logs=logging.CRITICAL)
             except (RuntimeError, OSError, TimeoutError) as err:
                 raise ParallelError(f'cannot start a local Dask cluster of {self.workers} '
@@ -251,7 +255,7 @@ class Executor:
             for future in futures:
                 self._futures.discard(future)
 
-    def map(self, function: Callable, tasks: Sequence[tuple],
+    def map(self, function: Callable, tasks: Sequence[tuple],  # noqa: A003 - as Client.map
             progress: Callable[[int, int], None] | None = None,
             sizes: Sequence[int] | None = None) -> list:
         """

@@ -132,7 +132,7 @@ def _listening(pids) -> list:
 
 @pytest.fixture(scope='module')
 def local_cluster():
-    """The local default (a LocalCluster of two processes), shared by this module."""
+    """Start the local default (a LocalCluster of two processes) for this module."""
     executor = Executor(workers=2)
     executor.client
     yield executor
@@ -183,7 +183,7 @@ class _RemoteCluster:
 
 @pytest.fixture(scope='module')
 def remote_cluster():
-    """A scheduler and two workers as separate processes (TCP on 127.0.0.1)."""
+    """Start a scheduler and two workers as separate processes (TCP on 127.0.0.1)."""
     cluster = _RemoteCluster()
     yield cluster
     cluster.stop()

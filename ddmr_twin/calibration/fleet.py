@@ -58,7 +58,7 @@ def _is_bag_directory(path: Path) -> bool:
 
 def find_bags(inputs: Sequence[Path]) -> list:
     """
-    The bags of ``inputs``: bags as given, folders searched (sorted, each bag once).
+    Return the bags of ``inputs``: bags as given, folders searched (each bag once).
 
     A folder with ``metadata.yaml`` is one rosbag2 bag; in any other folder every ``.mcap``
     file is a bag of its own, and the subfolders are searched.
@@ -87,7 +87,7 @@ def find_bags(inputs: Sequence[Path]) -> list:
 
 
 def recorded_robot_name(bag: Path) -> str | None:
-    """The ``robot_name`` of the bag's ``ddmr_twin`` metadata record, or None."""
+    """Return the ``robot_name`` of the bag's ``ddmr_twin`` metadata record, or None."""
     from mcap.reader import make_reader
     from ddmr_twin.calibration.bag import bag_files
     try:
@@ -122,7 +122,7 @@ def group_bags(bags: Sequence[Path], group_by: str = 'auto') -> dict:
 
 
 def safe_name(robot: str) -> str:
-    """A robot name as a file name (``DIR/<robot>.yaml``)."""
+    """Turn a robot name into a file name (``DIR/<robot>.yaml``)."""
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', robot).strip('.') or 'robot'
 
 
@@ -307,7 +307,7 @@ def _input_path(text: str) -> Path:
 
 
 def build_parser():
-    """The parser of ``python -m ddmr_twin calibrate-fleet``."""
+    """Build the parser of ``python -m ddmr_twin calibrate-fleet``."""
     from ddmr_twin.arguments import ArgumentParser, output_directory, real
     from ddmr_twin.calibration.cli import _add_input_options, _add_parallel_options
     from ddmr_twin.calibration.fit import METHODS
@@ -330,7 +330,7 @@ def build_parser():
                         help='folder of the calibrated robot files, fleet.csv and fleet.png')
     parser.add_argument('--group-by', choices=GROUPINGS, default='auto',
                         help='robot: the robot name the ddmr_twin node records in the bag; '
-                             'folder: the bag\'s parent folder; auto (default): the recorded '
+                             "folder: the bag's parent folder; auto (default): the recorded "
                              'name where a bag has one, else the folder')
     parser.add_argument('--method', choices=METHODS, default='inverse',
                         help='inverse (default) or forward')

@@ -215,7 +215,7 @@ class RemoteData:
         self.summaries = [found[i] for i in range(count)]
 
     def datasets(self) -> list:
-        """The prepared datasets, brought here (for the report plot)."""
+        """Bring the prepared datasets here (for the report plot)."""
         found: dict = {}
         for part in self.executor.gather([self.executor.submit(_datasets, s)
                                           for s in self.shares]):
@@ -223,7 +223,7 @@ class RemoteData:
         return [found[i] for i in range(len(self.jobs))]
 
     def problem(self, robot, parameters, options, progress=None) -> 'RemoteProblem':
-        """The fit problem of these data (see :class:`RemoteProblem`)."""
+        """Return the fit problem of these data (see :class:`RemoteProblem`)."""
         return RemoteProblem(self, robot, parameters, options, progress)
 
     def close(self) -> None:

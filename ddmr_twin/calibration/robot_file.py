@@ -130,7 +130,7 @@ def _format(value: float) -> str:
 
 def calibrated_text(robot_path, bags, result, command: str = 'calibrate') -> str:
     """
-    The calibrated robot file: ``robot_path``'s text with the fitted values, and a header.
+    Return the calibrated robot file: ``robot_path``'s text with the fitted values, a header.
 
     The header says when, by which command and method, from which bags, and each
     parameter's change with its 95 % interval (``result``: a CalibrationResult).
