@@ -19,17 +19,28 @@ Target: 4 parameters from a 5-minute recording at 50 Hz in <= 10 s wall with ``i
 and <= 60 s with ``forward``, on the 2-core development machine. Each figure is the wall
 time of the command as a user runs it (a fresh interpreter: imports, reading the bag,
 preparing, fitting, writing the YAML). Scaling: the same fit on 1, 2.5 and 5 minutes of the
-recording, and 1, 2 and 4 parameters; ``forward`` with the default workers (min(2, CPUs),
-sharing the shooting windows) and with ``--workers 1``; several bags with ``--workers 1``
-and ``2``. The
-baseline, measured in the same run, is ``replay`` of the 5-minute bag (read it, run the
-node's estimation chain once): the ratios say how many "passes over the bag" a fit costs.
+recording, and 1, 2 and 4 parameters; ``forward`` with the default workers (the CPUs,
+sharing the shooting windows) and with ``--workers 1``. The baseline, measured in the same
+run, is ``replay`` of the 5-minute bag (read it, run the node's estimation chain once): the
+ratios say how many "passes over the bag" a fit costs.
+
+Fleet (issue 18, Dask): 20 bags of 5 minutes (``--fleet-bags``, ``--fleet-minutes``),
+inverse and forward, 4 parameters: ``--workers 1`` (this process), ``--workers 2`` (the
+local default: a LocalCluster of two processes, started by the command) and
+``--scheduler`` of a ``dask scheduler`` with two ``dask worker`` processes that the
+benchmark starts over TCP on 127.0.0.1 (an existing cluster: the command only connects).
+Targets: ``--workers 2`` at least 1.7x faster than ``--workers 1``; TCP within 15 % of the
+LocalCluster. Then, in this process against the TCP cluster with the 20 bags on its
+workers: the round trip of one model evaluation against the compute it carries (the
+per-evaluation overhead), the batched Jacobian round against one vector, and from these
+and the per-bag costs a paper estimate of a month of a fleet (57,000 five-minute
+segments) on 64 and 512 workers.
 
 The recording is synthetic: Nico Bot with other rolling resistances, yaw inertia and
 drive scrub-torque scale driving a mixed profile through the sim drive's physics, sampled
 at 50 Hz with sensor noise (``ddmr_twin.calibration.synthetic``).
 
-Usage: python bench/bench_calibration.py [--json] [--quick]
+Usage: python bench/bench_calibration.py [--json] [--quick] [--no-fleet]
 """
 
 import argparse
@@ -41,33 +52,27 @@ import tempfile
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'bench'))
 KEYS = ['drive_wheels.rolling_resistance_left', 'drive_wheels.rolling_resistance_right',
         'body.yaw_inertia', 'drive_wheels.scrub_torque_scale']
 TRUTH = {KEYS[0]: 0.12, KEYS[1]: 0.15, KEYS[2]: 16.0, KEYS[3]: 0.6}
 
 
-def make_bags(directory: Path, minutes: float, fleet: int, fleet_minutes: float) -> dict:
-    """Write the 5-minute bag, its 1- and 2.5-minute beginnings and a few fleet bags."""
+def make_bags(directory: Path, minutes: float) -> dict:
+    """Write the 5-minute bag and its 1- and 2.5-minute beginnings."""
     import dataclasses
     from ddmr_twin.calibration import synthetic as syn
     from ddmr_twin.config import load_robot
     truth = load_robot('nico_bot').replace(**TRUTH)
-
-    def drive(seed, duration):
-        commands = syn.command_series(syn.mixed_profile(seed=seed, duration=duration))
-        return syn.synthesize(truth, commands, velocity_noise=0.01, effort_noise=0.5,
-                              seed=seed + 100).log
-
-    full = drive(1, minutes * 60.0)
+    commands = syn.command_series(syn.mixed_profile(seed=1, duration=minutes * 60.0))
+    full = syn.synthesize(truth, commands, velocity_noise=0.01, effort_noise=0.5,
+                          seed=101).log
     bags = {}
     for fraction, name in ((0.2, 'first_1min'), (0.5, 'first_2_5min'), (1.0, 'full')):
         n = int(full.time.size * fraction)
         part = dataclasses.replace(full, time=full.time[:n], position=full.position[:n],
                                    velocity=full.velocity[:n], effort=full.effort[:n])
         bags[name] = syn.write_joint_state_bag(directory, name, part)
-    bags['fleet'] = [syn.write_joint_state_bag(directory, f'fleet{i}',
-                                               drive(10 + i, fleet_minutes * 60.0))
-                     for i in range(fleet)]
     return bags
 
 
@@ -83,11 +88,158 @@ def run(*args) -> tuple:
 
 
 def calibrate(bags, keys, method, out: Path, workers=None) -> tuple:
-    """Wall time and JSON of ``calibrate`` (``workers`` None: the command's default)."""
+    """Wall time and JSON of ``calibrate`` (``workers``: a count, a list of options, None)."""
     bags = bags if isinstance(bags, list) else [bags]
-    extra = [] if workers is None else ['--workers', workers]
+    extra = [] if workers is None else workers if isinstance(workers, list) else \
+        ['--workers', workers]
     return run('calibrate', *bags, '--robot', 'nico_bot', '--fit', ','.join(keys),
                '--method', method, '--out', out, '--json', *extra)
+
+
+def _timed_evaluate(problem, us, repeat):
+    """On a worker: seconds per vector of its share's evaluation (pickled by value)."""
+    import time as clock
+    start = clock.perf_counter()
+    for _ in range(repeat):
+        problem.evaluate(us)
+    return (clock.perf_counter() - start) / (repeat * len(us))
+
+
+def _noop(problem):
+    return None
+
+
+def round_trips(address: str, bags: list, keys: list, method: str) -> dict:
+    """Per-evaluation round trip against its compute, on the cluster at ``address``."""
+    import statistics
+    from ddmr_twin.calibration import fit, remote
+    from ddmr_twin.calibration.bag import DEFAULT_JOINTS
+    from ddmr_twin.config import load_robot
+    from ddmr_twin.parallel import Executor
+    import numpy as np
+    robot = load_robot('nico_bot')
+    options = fit.FitOptions(method=method)
+    jobs = [remote.BagJob(str(b), DEFAULT_JOINTS, None, robot, options) for b in bags]
+
+    def best(function, count):
+        times = []
+        for _ in range(count):
+            start = time.perf_counter()
+            function()
+            times.append(time.perf_counter() - start)
+        return statistics.median(times)
+
+    with Executor(scheduler=address) as executor:
+        data = remote.load(executor, jobs, method)
+        parameters = fit.fit_parameters(robot, keys)
+        problem = data.problem(robot, parameters, options)
+        u = np.array([p.initial for p in parameters]) / problem.scale
+        residuals = problem.many([u])[0]
+        one = best(lambda: problem.many([u]), 7)
+        jacobian = best(lambda: problem.many([u] * (len(keys) + 1)), 3)
+        compute = executor.gather([executor.submit(_timed_evaluate, f, np.array([u]), 3)
+                                   for f in problem.problems])
+        null = best(lambda: executor.gather([executor.submit(_noop, f)
+                                             for f in problem.problems]), 11)
+        # a whole fit with these data: how many rounds it takes
+        made = []
+        original = data.problem
+
+        def counting(*args, **kwargs):
+            made.append(original(*args, **kwargs))
+            return made[-1]
+
+        data.problem = counting
+        start = time.perf_counter()
+        result = fit.calibrate(data, robot, keys, options)
+        fit_wall = time.perf_counter() - start
+    return {'round_s': one, 'compute_per_share_s': compute, 'null_round_s': null,
+            'overhead_s': one - max(compute), 'jacobian_round_s': jacobian,
+            'residual_mb_per_vector': sum(r.nbytes for r in residuals) / 1e6,
+            'per_bag_evaluation_s': sum(compute) / len(bags),
+            'fit_rounds': made[0].rounds, 'fit_evaluations': result.evaluations,
+            'fit_wall_s': fit_wall}
+
+
+def fleet_estimate(per_bag_read: float, per_bag_evaluation: float, evaluations: int,
+                   rounds: int, overhead: float, segments: int, workers: int) -> float:
+    """Wall [s]: read/prepare + every evaluation's compute over the workers + round trips."""
+    share = segments / workers
+    return per_bag_read * share + evaluations * per_bag_evaluation * share + rounds * overhead
+
+
+def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> None:
+    """The Dask fleet figures (module docstring) into ``figures``."""
+    from _common import TcpCluster
+    start = time.perf_counter()
+    bags = make_fleet(tmp, count, minutes)
+    figures['fleet_synthesis_s'] = time.perf_counter() - start
+    figures['fleet_bags'], figures['fleet_minutes'] = count, minutes
+    out = tmp / 'fleet.yaml'
+    for method in ('inverse', 'forward'):
+        for workers in (1, 2):
+            elapsed, result = calibrate(bags, KEYS, method, out, workers)
+            figures[f'fleet_{method}_workers_{workers}_s'] = elapsed
+            figures[f'fleet_{method}_workers_{workers}_read_s'] = result['read_seconds']
+            figures[f'fleet_{method}_evaluations'] = result['evaluations']
+        with TcpCluster(2) as cluster:
+            figures[f'fleet_{method}_tcp_2_s'], _ = calibrate(
+                bags, KEYS, method, out, ['--scheduler', cluster.address])
+            figures[f'fleet_{method}_round_trip'] = round_trips(cluster.address, bags, KEYS,
+                                                                method)
+        w1 = figures[f'fleet_{method}_workers_1_s']
+        w2 = figures[f'fleet_{method}_workers_2_s']
+        figures[f'fleet_{method}_speed_up_2_workers'] = w1 / w2
+        figures[f'fleet_{method}_tcp_to_local'] = figures[f'fleet_{method}_tcp_2_s'] / w2
+        trip = figures[f'fleet_{method}_round_trip']
+        per_bag_read = figures[f'fleet_{method}_workers_1_read_s'] / count
+        figures[f'fleet_{method}_estimate_57000_segments_s'] = {
+            workers: fleet_estimate(per_bag_read * 5.0 / minutes,
+                                    trip['per_bag_evaluation_s'] * 5.0 / minutes,
+                                    trip['fit_evaluations'], trip['fit_rounds'],
+                                    trip['overhead_s'], 57_000, workers)
+            for workers in (64, 512)}
+
+
+def make_fleet(directory: Path, count: int, minutes: float) -> list:
+    """``count`` bags of ``minutes``, each its own drive of the truth (seeds 10, 11, ...)."""
+    from ddmr_twin.calibration import synthetic as syn
+    from ddmr_twin.config import load_robot
+    truth = load_robot('nico_bot').replace(**TRUTH)
+    bags = []
+    for i in range(count):
+        commands = syn.command_series(syn.mixed_profile(seed=10 + i, duration=minutes * 60.0))
+        log = syn.synthesize(truth, commands, velocity_noise=0.01, effort_noise=0.5,
+                             seed=110 + i).log
+        bags.append(syn.write_joint_state_bag(directory, f'fleet{i:02d}', log))
+    return bags
+
+
+def print_fleet(figures: dict) -> None:
+    """The fleet lines of the report."""
+    count, minutes = figures['fleet_bags'], figures['fleet_minutes']
+    print(f'  fleet: {count} bags of {minutes:g} min, 4 parameters (synthesis '
+          f'{figures["fleet_synthesis_s"]:.0f} s)')
+    for method in ('inverse', 'forward'):
+        w1, w2 = figures[f'fleet_{method}_workers_1_s'], figures[f'fleet_{method}_workers_2_s']
+        tcp = figures[f'fleet_{method}_tcp_2_s']
+        speed_up = w1 / w2
+        ratio = tcp / w2
+        print(f'    {method:<8} --workers 1 {w1:6.1f} s, --workers 2 {w2:6.1f} s: speed-up '
+              f'{speed_up:.2f}x (target >= 1.7x: {"met" if speed_up >= 1.7 else "MISSED"}); '
+              f'TCP scheduler + 2 workers {tcp:6.1f} s = {ratio:.2f} x LocalCluster (target '
+              f'within 15 %: {"met" if abs(ratio - 1.0) <= 0.15 else "MISSED"})')
+        trip = figures[f'fleet_{method}_round_trip']
+        print(f'             one evaluation round {1e3 * trip["round_s"]:.1f} ms for '
+              f'{1e3 * max(trip["compute_per_share_s"]):.1f} ms of compute per worker: '
+              f'overhead {1e3 * trip["overhead_s"]:.1f} ms (empty round '
+              f'{1e3 * trip["null_round_s"]:.1f} ms, {trip["residual_mb_per_vector"]:.2f} MB '
+              f'of residuals back); Jacobian of {len(KEYS) + 1} vectors in one round '
+              f'{1e3 * trip["jacobian_round_s"]:.1f} ms')
+        estimate = figures[f'fleet_{method}_estimate_57000_segments_s']
+        print(f'             a fit: {trip["fit_evaluations"]} evaluations in '
+              f'{trip["fit_rounds"]} rounds; paper estimate for 57,000 segments of 5 min: '
+              + ', '.join(f'{w} workers {estimate[w] / 60.0:.0f} min' for w in (64, 512)))
 
 
 def main() -> int:
@@ -95,13 +247,18 @@ def main() -> int:
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     parser.add_argument('--quick', action='store_true',
                         help='1-minute recording, no scaling runs (a smoke test)')
+    parser.add_argument('--no-fleet', action='store_true', help='skip the Dask fleet runs')
+    parser.add_argument('--fleet-bags', type=int, default=None,
+                        help='bags of the fleet runs (default 20, 4 with --quick)')
+    parser.add_argument('--fleet-minutes', type=float, default=None,
+                        help='minutes per fleet bag (default 5, 1 with --quick)')
     args = parser.parse_args()
     minutes = 1.0 if args.quick else 5.0
     figures: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         start = time.perf_counter()
-        bags = make_bags(tmp, minutes, 2 if args.quick else 4, 0.5 if args.quick else 1.5)
+        bags = make_bags(tmp, minutes)
         figures['synthesis_s'] = time.perf_counter() - start
         out = tmp / 'calibrated.yaml'
         run('replay', bags['full'], '--robot', 'nico_bot', '--json')     # warm the caches
@@ -125,15 +282,13 @@ def main() -> int:
             for count in (1, 2):
                 figures[f'inverse_{count}_params_s'], _ = calibrate(bags['full'], KEYS[:count],
                                                                     'inverse', out)
-        for workers in (1, 2):
-            figures[f'fleet_forward_workers_{workers}_s'], _ = calibrate(
-                bags['fleet'], KEYS, 'forward', out, workers)
+        if not args.no_fleet:
+            fleet_benchmark(tmp, args.fleet_bags or (4 if args.quick else 20),
+                            args.fleet_minutes or (1.0 if args.quick else 5.0), figures)
     base = figures['baseline_replay_s']
     figures['ratio_inverse_to_replay'] = figures['inverse_4_params_s'] / base
     figures['ratio_forward_to_inverse'] = figures['forward_4_params_s'] / \
         figures['inverse_4_params_s']
-    figures['ratio_fleet_workers_2_to_1'] = figures['fleet_forward_workers_2_s'] / \
-        figures['fleet_forward_workers_1_s']
     if args.json:
         print(json.dumps(figures))
         return 0
@@ -151,7 +306,7 @@ def main() -> int:
         print(f'           errors against the truth: {errors}')
     single = figures['forward_4_params_workers_1_s']
     print(f'  forward  4 parameters, --workers 1     {single:7.2f} s   (the default above: '
-          'min(2, CPUs) workers share the shooting windows)')
+          'a local cluster of the CPUs shares the shooting windows)')
     if not args.quick:
         for method in ('inverse', 'forward'):
             t1 = figures[f'{method}_4_params_first_1min_s']
@@ -163,9 +318,8 @@ def main() -> int:
         p4 = figures['inverse_4_params_s']
         print(f'  inverse  scaling with parameters: 1: {p1:.2f} s, 2: {p2:.2f} s, 4: {p4:.2f} s '
               f'(4 / 1 = {p4 / p1:.2f})')
-    w1, w2 = figures['fleet_forward_workers_1_s'], figures['fleet_forward_workers_2_s']
-    print(f'  fleet of bags, forward: --workers 1 {w1:.2f} s, --workers 2 {w2:.2f} s '
-          f'(ratio {w2 / w1:.2f})')
+    if not args.no_fleet:
+        print_fleet(figures)
     return 0
 
 

@@ -255,6 +255,7 @@ class RemoteProblem:
         self.options = options
         self.scale = np.array([p.scale for p in parameters])
         self.evaluations = 0
+        self.rounds = 0                 # round trips to the workers
         self.progress = progress
         executor = data.executor
         self.problems = [executor.submit(_configure, share, robot, parameters, options)
@@ -286,6 +287,7 @@ class RemoteProblem:
             if self.progress is not None:
                 self.progress(self.evaluations)
         executor = self.data.executor
+        self.rounds += 1
         replies = executor.gather([executor.submit(_evaluate, p, us) for p in self.problems])
         return [self._assemble(replies, k) for k in range(us.shape[0])]
 
