@@ -16,13 +16,17 @@
 Benchmark: the full sensitivity study of Table 5.4 against a per-step Python loop.
 
 Runs every value of the five dimensions on all seven trajectories of Table 5.3 (1 ms
-steps) with the compiled kernels, in a process pool of two workers and in one process, and
+steps) with the compiled kernels, on the local default of two workers (a Dask LocalCluster
+started by the run), on a ``dask scheduler`` with two ``dask worker`` processes over TCP on
+127.0.0.1 (started before, as an existing cluster; target: within 15 % of the
+LocalCluster) and in one process, and
 measures in the same run what the same cases would cost through the straightforward
 per-step Python loop of the same equations: the kernels' plain-Python originals
 (``DDMR_TWIN_DISABLE_NUMBA=1``) in a subprocess, on a shortened S-path and spin, scaled per
 step to the full study. Prints the figures and writes ``bench/out/bench_studies.json``.
 
     NUMBA_CACHE_DIR=.cache/numba python bench/bench_studies.py [--workers 2] [--no-serial]
+        [--no-tcp]
 """
 
 import argparse
@@ -35,6 +39,7 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / 'bench'))
 
 PY_LOOP = r"""
 import json, sys, time
@@ -74,6 +79,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--workers', type=int, default=2)
     parser.add_argument('--no-serial', action='store_true', help='skip the 1-process run')
+    parser.add_argument('--no-tcp', action='store_true',
+                        help='skip the run on a TCP scheduler with two worker processes')
     parser.add_argument('--python-steps', type=int, default=1500,
                         help='steps of each shortened pure-Python run (default 1500)')
     args = parser.parse_args()
@@ -95,6 +102,21 @@ def main() -> int:
     steps = {n: study_trajectory(n)[0].n_steps for n in range(1, 8)}
     total_steps = sum(len(r.points) * steps[n] for (n, _), r in results.items())
 
+    tcp = None
+    if not args.no_tcp:
+        from _common import TcpCluster
+        from ddmr_twin.parallel import Executor
+        with TcpCluster(args.workers) as cluster:
+            with Executor(scheduler=cluster.address) as executor:
+                executor.client
+                start = time.perf_counter()
+                tcp_results = full_study(robot, workers=executor)
+                tcp = time.perf_counter() - start
+        same = all(json.dumps(tcp_results[key].as_dict(), default=str) ==
+                   json.dumps(results[key].as_dict(), default=str) for key in results)
+        if not same:
+            raise SystemExit('the TCP cluster gave other figures than the LocalCluster')
+
     serial = None
     if not args.no_serial:
         start = time.perf_counter()
@@ -113,13 +135,19 @@ def main() -> int:
         'python_loop_estimate_s': python_total,
         'speed_up_vs_python_loop': python_total / wall,
         'pool_speed_up_vs_one_process': (serial / wall) if serial else None,
+        'tcp_wall_s': tcp, 'tcp_to_local_cluster': (tcp / wall) if tcp else None,
     }
     print(f'full Table 5.4 study: {cases} cases (5 dimensions x all values x 7 trajectories), '
           f'{total_steps / 1e6:.1f} M steps of 1 ms')
     print(f'  kernel load / compile (warm-up): {warm:.2f} s')
-    print(f'  wall time, {args.workers} workers:  {wall:.2f} s  (target <= 60 s)')
+    print(f'  wall time, {args.workers} workers:  {wall:.2f} s  (target <= 60 s; the local '
+          'default: a LocalCluster, its start included)')
+    if tcp is not None:
+        print(f'  wall time, TCP scheduler + {args.workers} workers: {tcp:.2f} s = '
+              f'{tcp / wall:.2f} x LocalCluster (target within 15 %: '
+              f'{"met" if abs(tcp / wall - 1.0) <= 0.15 else "MISSED"}; the same figures)')
     if serial is not None:
-        print(f'  wall time, 1 process:   {serial:.2f} s  (pool speed-up '
+        print(f'  wall time, 1 process:   {serial:.2f} s  (speed-up of {args.workers} workers '
               f'{serial / wall:.2f}x)')
     print('  per-step Python loop (same equations, numba off): '
           + ', '.join(f'trajectory {n}: {1e6 * v:.0f} us' for n, v in per_step.items())
