@@ -63,15 +63,21 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def add_arguments(parser: argparse.ArgumentParser, what: str = 'the work') -> None:
-    """Add ``--workers``, ``--scheduler`` and ``--dashboard`` (a group of their own)."""
+def add_arguments(parser: argparse.ArgumentParser, what: str = 'the work',
+                  default_note: str = '') -> None:
+    """
+    Add ``--workers``, ``--scheduler`` and ``--dashboard`` (a group of their own).
+
+    ``--workers`` is None when not given (:class:`Executor`: the CPUs), so that a command
+    can choose one process for work too small for a cluster (``default_note`` says when).
+    """
     from ddmr_twin.arguments import integer
     group = parser.add_argument_group('parallel execution (Dask)')
     group.add_argument('--workers', type=integer(at_least=1, at_most=MAX_WORKERS),
-                       default=default_workers(), metavar='N',
+                       default=None, metavar='N',
                        help=f'local worker processes that share {what} (default: the CPUs, '
-                            '%(default)s here; 1: all in this process, no cluster); '
-                            'ignored with --scheduler')
+                            f'{default_workers()} here{default_note}; 1: all in this '
+                            'process, no cluster); ignored with --scheduler')
     group.add_argument('--scheduler', default=None, metavar='ADDRESS',
                        help='Dask scheduler of an existing cluster, tcp://HOST:8786 '
                             f'(default: ${SCHEDULER_VARIABLE} if set, else a local cluster); '
@@ -84,7 +90,8 @@ def add_arguments(parser: argparse.ArgumentParser, what: str = 'the work') -> No
 
 def from_arguments(args: argparse.Namespace, quiet: bool = False) -> 'Executor':
     """Return the executor of parsed :func:`add_arguments` options."""
-    return Executor(workers=getattr(args, 'workers', 1),
+    workers = getattr(args, 'workers', 1)
+    return Executor(workers=default_workers() if workers is None else workers,
                     scheduler=getattr(args, 'scheduler', None),
                     dashboard=getattr(args, 'dashboard', False), quiet=quiet)
 

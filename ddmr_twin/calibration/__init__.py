@@ -18,5 +18,6 @@ Bag replay and offline calibration of the model (numpy/scipy; never imports rclp
 ``bag`` reads drive logs from MCAP bags into arrays; ``fit`` calibrates robot parameters
 from them; ``robot_file`` writes the calibrated values back into the robot YAML text;
 ``replay`` recomputes the node's estimates from a log; ``cli`` holds the ``replay`` and
-``calibrate`` commands.
+``calibrate`` commands; ``remote`` keeps prepared bags on Dask workers (the data of a fit
+on a cluster, :mod:`ddmr_twin.parallel`); ``fleet`` is the ``calibrate-fleet`` command.
 """

@@ -66,7 +66,8 @@ def _add_parallel_options(parser: ArgumentParser) -> None:
     """--workers, --scheduler, --dashboard (:mod:`ddmr_twin.parallel`), with the bag rule."""
     from ddmr_twin.parallel import add_arguments
     add_arguments(parser, "the bags (or the forward method's windows): each reads its "
-                          'share once and shares every model evaluation')
+                          'share once and shares every model evaluation',
+                  '; one bag: this process')
     parser.epilog = ((parser.epilog or '') + ' On a Dask cluster (--scheduler) the workers read '
                      'the bags: the paths must be readable by them, at the same absolute '
                      'path (a shared file system).').strip()
@@ -279,6 +280,8 @@ def calibrate_main(argv: Sequence[str]) -> int:
     _add_input_options(parser)
     _add_parallel_options(parser)
     args = parser.parse_args(argv)
+    if args.workers is None and len(args.bags) == 1:
+        args.workers = 1        # one bag: starting a cluster costs more than it saves
     robot, robot_path = _robot_source(args.robot)
     recorded_with = _robot_source(args.recorded_with)[0] if args.recorded_with else None
     keys = [k for k in args.fit.split(',') if k.strip()]
