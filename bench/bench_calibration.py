@@ -169,7 +169,7 @@ def fleet_estimate(per_bag_read: float, per_bag_evaluation: float, evaluations: 
 
 
 def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> None:
-    """The Dask fleet figures (module docstring) into ``figures``."""
+    """Measure the Dask fleet figures (module docstring) into ``figures``."""
     from _common import TcpCluster
     start = time.perf_counter()
     bags = make_fleet(tmp, count, minutes)
@@ -216,7 +216,7 @@ def make_fleet(directory: Path, count: int, minutes: float) -> list:
 
 
 def print_fleet(figures: dict) -> None:
-    """The fleet lines of the report."""
+    """Print the fleet lines of the report."""
     count, minutes = figures['fleet_bags'], figures['fleet_minutes']
     print(f'  fleet: {count} bags of {minutes:g} min, 4 parameters (synthesis '
           f'{figures["fleet_synthesis_s"]:.0f} s)')
