@@ -141,7 +141,7 @@ class RobotFit:
 
     @property
     def failed(self) -> bool:
-        """A fit failed: an error, or a parameter these bags do not identify."""
+        """Tell whether the fit failed: an error, or a parameter the bags do not identify."""
         return self.result is None or not all(p.identifiable for p in self.result.parameters)
 
     def reason(self) -> str:
