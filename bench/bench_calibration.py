@@ -29,8 +29,8 @@ inverse and forward, 4 parameters: ``--workers 1`` (this process), ``--workers 2
 local default: a LocalCluster of two processes, started by the command) and
 ``--scheduler`` of a ``dask scheduler`` with two ``dask worker`` processes that the
 benchmark starts over TCP on 127.0.0.1 (an existing cluster: the command only connects).
-Targets: ``--workers 2`` at least 1.7x faster than ``--workers 1``; TCP within 15 % of the
-LocalCluster. Then, in this process against the TCP cluster with the 20 bags on its
+Targets: ``--workers 2`` at least 1.7x faster than ``--workers 1``; TCP at most 15 %
+slower than the LocalCluster. Then, in this process against the TCP cluster with the 20 bags on its
 workers: the round trip of one model evaluation against the compute it carries (the
 per-evaluation overhead), the batched Jacobian round against one vector, and from these
 and the per-bag costs a paper estimate of a month of a fleet (57,000 five-minute
@@ -228,7 +228,7 @@ def print_fleet(figures: dict) -> None:
         print(f'    {method:<8} --workers 1 {w1:6.1f} s, --workers 2 {w2:6.1f} s: speed-up '
               f'{speed_up:.2f}x (target >= 1.7x: {"met" if speed_up >= 1.7 else "MISSED"}); '
               f'TCP scheduler + 2 workers {tcp:6.1f} s = {ratio:.2f} x LocalCluster (target '
-              f'within 15 %: {"met" if abs(ratio - 1.0) <= 0.15 else "MISSED"})')
+              f'at most 15 % slower: {"met" if ratio <= 1.15 else "MISSED"})')
         trip = figures[f'fleet_{method}_round_trip']
         print(f'             one evaluation round {1e3 * trip["round_s"]:.1f} ms for '
               f'{1e3 * max(trip["compute_per_share_s"]):.1f} ms of compute per worker: '

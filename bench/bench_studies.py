@@ -18,7 +18,7 @@ Benchmark: the full sensitivity study of Table 5.4 against a per-step Python loo
 Runs every value of the five dimensions on all seven trajectories of Table 5.3 (1 ms
 steps) with the compiled kernels, on the local default of two workers (a Dask LocalCluster
 started by the run), on a ``dask scheduler`` with two ``dask worker`` processes over TCP on
-127.0.0.1 (started before, as an existing cluster; target: within 15 % of the
+127.0.0.1 (started before, as an existing cluster; target: at most 15 % slower than the
 LocalCluster) and in one process, and
 measures in the same run what the same cases would cost through the straightforward
 per-step Python loop of the same equations: the kernels' plain-Python originals
@@ -145,7 +145,7 @@ def main() -> int:
     if tcp is not None:
         print(f'  wall time, TCP scheduler + {args.workers} workers: {tcp:.2f} s = '
               f'{tcp / wall:.2f} x LocalCluster (target within 15 %: '
-              f'{"met" if abs(tcp / wall - 1.0) <= 0.15 else "MISSED"}; the same figures)')
+              f'{"met" if tcp / wall <= 1.15 else "MISSED"}: at most 1.15; the same figures)')
     if serial is not None:
         print(f'  wall time, 1 process:   {serial:.2f} s  (speed-up of {args.workers} workers '
               f'{serial / wall:.2f}x)')
