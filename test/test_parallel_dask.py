@@ -101,6 +101,21 @@ def fleet(tmp_path_factory):
     return root, bags
 
 
+@pytest.fixture(scope='module')
+def one_robot(fleet, tmp_path_factory):
+    """
+    Four bags of robot alpha: its two of the fleet and two more, in a folder of their own.
+
+    One fit over the bags of robots that differ (alpha's and bravo's) cannot be one robot's
+    parameters: the calibration reports the rolling resistances as not identified there
+    (|rho| > 0.99), so the fits compared across executors use one robot's bags.
+    """
+    _, bags = fleet
+    root = tmp_path_factory.mktemp('alpha')
+    truth = load_robot(NOMINAL).replace(**dict(zip((K1L, K1R), FLEET['alpha'])))
+    return bags['alpha'] + [_write_bag(root, f'alpha_{k}', truth, k, 'alpha') for k in (3, 4)]
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(('127.0.0.1', 0))
@@ -209,12 +224,11 @@ def test_dask_listens_on_loopback_only(local_cluster, remote_cluster):
 
 
 @pytest.mark.parametrize('cluster', ['local', 'remote'])
-def test_calibrate_on_a_cluster_equals_one_process(cluster, fleet, local_cluster,
+def test_calibrate_on_a_cluster_equals_one_process(cluster, fleet, one_robot, local_cluster,
                                                    remote_cluster, run_cli, tmp_path):
     address = remote_cluster.address if cluster == 'remote' else \
         local_cluster.client.scheduler.address
-    root, bags = fleet
-    three = bags['alpha'] + bags['bravo'][:1]
+    three = one_robot[:3]
     results = []
     for extra in (['--workers', '1'], ['--scheduler', address]):
         run = run_cli('calibrate', *three, '--robot', NOMINAL, '--fit', KEYS, '--json',
@@ -227,8 +241,26 @@ def test_calibrate_on_a_cluster_equals_one_process(cluster, fleet, local_cluster
     assert _close([p['ci95'][0] for p in one['parameters']],
                   [p['ci95'][0] for p in many['parameters']])
     assert one['evaluations'] == many['evaluations']
-    # the fit found the truth (the bags of alpha dominate): the cluster did real work
+    # the fit found the truth (alpha's 0.12): the cluster did real work
     assert abs(_fitted(many)[0] - 0.115) < 0.015
+    # the checks that need the data ran where the data are: the written file replayed on
+    # the workers, the excitation warnings from their statistics
+    assert one['written_reproduces_fit'] and many['written_reproduces_fit']
+    assert _close([one['written_rms']], [many['written_rms']])
+    assert abs(many['written_rms'] - many['rms_after']) <= 1e-3 * many['rms_after']
+    assert one['warnings'] == many['warnings'] and one['terrain'] == many['terrain']
+    # --skip-bad on the workers: charlie's empty bag is left out with a warning, the fit is
+    # that of the other three
+    root, _ = fleet
+    run = run_cli('calibrate', *three, root / 'charlie_1', '--robot', NOMINAL, '--fit', KEYS,
+                  '--json', '--out', tmp_path / 'skip.yaml', '--skip-bad', '--scheduler',
+                  address)
+    assert run.returncode == 0, run.stderr
+    skipped = json.loads(run.stdout)
+    assert len(skipped['skipped']) == 1 and 'charlie_1' in skipped['skipped'][0]
+    assert any('charlie_1' in line and 'skipped (--skip-bad)' in line
+               for line in run.stderr.splitlines())
+    assert _fitted(skipped) == _fitted(many) and skipped['samples'] == many['samples']
 
 
 def test_forward_method_splits_one_bag_over_the_workers(fleet, remote_cluster):
@@ -294,14 +326,13 @@ def test_a_sweep_on_a_cluster_is_bit_for_bit_one_process(remote_cluster, run_cli
     assert len(json.loads(outputs[0])['results']) == 6      # six blocks of one variant
 
 
-def test_a_worker_killed_mid_fit(fleet, remote_cluster):
+def test_a_worker_killed_mid_fit(one_robot, remote_cluster):
     # a third worker takes a share of the bags and is killed after a few evaluations: Dask
     # reads its share again on the others and the fit ends with the same numbers
-    _, bags = fleet
     nominal = load_robot(NOMINAL)
     options = fit.FitOptions()
     jobs = [remote.BagJob(str(b), DEFAULT_JOINTS, None, nominal,
-                          options) for b in bags['alpha'] + bags['bravo']]
+                          options) for b in one_robot]
     here = fit.calibrate([remote.read_and_prepare(j) for j in jobs], nominal, [K1L, K1R],
                          options)
     victim = remote_cluster.add_worker()
