@@ -303,7 +303,6 @@ def load_datasets(paths, joints, topic, robot, options, slopes, headings, execut
             if skipped is not None:
                 skipped.append(f'{job.path}: skipped (--skip-bad): {err}')
     return out
-    return out
 
 
 def _skipped(bag, skipped: list) -> bool:
