@@ -133,7 +133,7 @@ class RobotFit:
     """The outcome of one robot's calibration."""
 
     robot: str
-    bags: list
+    bags: list                      # the bags fitted (--skip-bad: without those left out)
     seconds: float = math.nan
     result: object = None          # CalibrationResult, None when the fit failed
     error: str = ''
@@ -176,6 +176,7 @@ def fit_robot(name: str, bags: list, executor, robot, keys, options, read,
                              executor, _Progress(False), read['recorded_with'],
                              read.get('skip_bad', False), fit.skipped)
         summaries = data if isinstance(data, list) else data.summaries
+        fit.bags = [b for b in fit.bags if not _skipped(b, fit.skipped)]   # the bags used
         if not summaries:
             raise CalibrationError(f'none of the {len(bags)} bags could be used')
         fit.seconds = sum(getattr(d, 'duration', None) or float(d.time[-1])
@@ -183,9 +184,8 @@ def fit_robot(name: str, bags: list, executor, robot, keys, options, read,
         fit.result = calibrate(data, robot, keys, options)
         if write is not None:
             out_dir, robot_path = write
-            used = [b for b in fit.bags if not _skipped(b, fit.skipped)]
             fit.written = write_calibrated(out_dir / f'{safe_name(name)}.yaml', robot_path,
-                                           used, fit.result, data, options,
+                                           fit.bags, fit.result, data, options,
                                            'calibrate-fleet')
             fit.out = fit.written.path
     except ParallelError:
