@@ -24,10 +24,8 @@ calibration").
 
 from __future__ import annotations
 
-import datetime
 import json
 import math
-import os
 from pathlib import Path
 import sys
 import time
@@ -62,6 +60,17 @@ def _add_input_options(parser: ArgumentParser) -> None:
     parser.add_argument('--topic', default=None,
                         help='JointState topic (default /joint_states, or the only '
                              '*joint_states topic of the bag)')
+
+
+def _add_parallel_options(parser: ArgumentParser) -> None:
+    """--workers, --scheduler, --dashboard (:mod:`ddmr_twin.parallel`), with the bag rule."""
+    from ddmr_twin.parallel import add_arguments
+    add_arguments(parser, "the bags (or the forward method's windows): each reads its "
+                          'share once and shares every model evaluation',
+                  '; one bag: this process')
+    parser.epilog = ((parser.epilog or '') + ' On a Dask cluster (--scheduler) the workers read '
+                     'the bags: the paths must be readable by them, at the same absolute '
+                     'path (a shared file system).').strip()
 
 
 def _robot_source(text: str) -> tuple:
@@ -258,39 +267,50 @@ def _per_bag(values, count: int, option: str, parser) -> list:
     return list(values)
 
 
-def load_datasets(paths, joints, topic, robot, options, slopes, headings, pool,
+def load_datasets(paths, joints, topic, robot, options, slopes, headings, executor,
                   progress: _Progress, recorded_with=None, skip_bad: bool = False,
-                  skipped: list | None = None) -> list:
+                  skipped: list | None = None):
     """
-    Read and prepare every bag: here, or in the workers of ``pool`` (which keep them).
+    Read and prepare every bag: here (a list of datasets), or on the Dask workers.
 
-    ``skip_bad``: a bag that cannot be read or prepared is left out with its reason added
-    to ``skipped`` (read here, one by one, so that one bad bag costs only itself); without
-    it the first bad bag stops the run (the default: strict).
+    With a distributed ``executor`` and work to share (several bags, or the forward method)
+    the bags are read and kept on the workers
+    (:class:`~ddmr_twin.calibration.remote.RemoteData`); otherwise here. ``skip_bad``: a
+    bag that cannot be read or prepared (here or on its worker) is left out with its reason
+    added to ``skipped``; without it the first bad bag stops the run (the default: strict).
     """
-    from ddmr_twin.calibration.bag import read_drive_log
-    from ddmr_twin.calibration.fit import prepare
+    from ddmr_twin.calibration.remote import BagJob, load, read_and_prepare
     from ddmr_twin.errors import LogError
-    jobs = [(str(p), joints, topic, robot, options, s, h, recorded_with)
+    jobs = [BagJob(str(Path(p).resolve()) if executor is not None and executor.distributed
+                   else str(p), joints, topic, robot, options, s, h, recorded_with)
             for p, s, h in zip(paths, slopes, headings)]
-    if pool is not None and not skip_bad:
-        progress.show(f'reading {len(jobs)} bags in {pool.workers} processes', force=True)
-        return pool.load(jobs)
+    if executor is not None and executor.distributed and \
+            (len(jobs) > 1 or options.method == 'forward' or executor.scheduler):
+        where = executor.scheduler or f'{executor.workers} local processes'
+        progress.show(f'reading {len(jobs)} bags on the Dask workers ({where})', force=True)
+        data = load(executor, jobs, options.method, skip_bad,
+                    lambda done, total, path: progress.step('reading bags', done, total, path))
+        if skipped is not None:
+            skipped.extend(f'{path}: skipped (--skip-bad): {why}'
+                           for path, why in data.skipped)
+        return data
     out = []
-    for i, (path, joints, topic, robot, options, slope, heading, recorder) in enumerate(jobs):
-        progress.step('reading bags', i, len(jobs), path)
+    for i, job in enumerate(jobs):
+        progress.step('reading bags', i, len(jobs), job.path)
         try:
-            log = read_drive_log(path, joints, topic)
-            dataset = prepare(log, robot, options, slope, None, heading, recorder)
+            out.append(read_and_prepare(job))
         except (LogError, CalibrationError) as err:
             if not skip_bad:
                 raise
             if skipped is not None:
-                skipped.append(f'{path}: skipped (--skip-bad): {err}')
-            continue
-        dataset.warnings.extend(log.warnings)
-        out.append(dataset)
+                skipped.append(f'{job.path}: skipped (--skip-bad): {err}')
     return out
+
+
+def _skipped(bag, skipped: list) -> bool:
+    """Tell whether ``bag`` is one of the ``skipped`` lines of :func:`load_datasets`."""
+    names = {f'{bag}: skipped', f'{Path(bag).resolve()}: skipped'}
+    return any(line.startswith(name) for line in skipped for name in names)
 
 
 def _format(value: float) -> str:
@@ -302,7 +322,6 @@ def _format(value: float) -> str:
 def calibrate_main(argv: Sequence[str]) -> int:
     """``calibrate``: fit robot parameters to logs; write the calibrated robot file."""
     from ddmr_twin.calibration.fit import calibrate, FitOptions, fit_parameters, METHODS
-    from ddmr_twin.calibration.robot_file import header_comment, replace_values
 
     parser = ArgumentParser(
         prog='python -m ddmr_twin calibrate',
@@ -323,12 +342,6 @@ def calibrate_main(argv: Sequence[str]) -> int:
                         help='calibrated robot file to write')
     parser.add_argument('--report', type=output_file(('.png', '.pdf', '.svg')), default=None,
                         help='plot of measured vs model drive forces and the residuals')
-    parser.add_argument('--workers', type=integer(at_least=1, at_most=256),
-                        default=min(2, os.cpu_count() or 1),
-                        help='processes that read the bags and share each model evaluation '
-                             "(bags, or the forward method's windows, split among them); "
-                             'default min(2, CPUs); one bag with the inverse method runs in '
-                             'this process')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     parser.add_argument('--slope-deg', type=number_list('deg', at_least=-45.0, at_most=45.0),
                         default=None, metavar='DEG[,DEG...]',
@@ -358,7 +371,10 @@ def calibrate_main(argv: Sequence[str]) -> int:
                         help='leave out a bag that cannot be read or used, with a warning '
                              '(default: the first bad bag is an error)')
     _add_input_options(parser)
+    _add_parallel_options(parser)
     args = parser.parse_args(argv)
+    if args.workers is None and len(args.bags) == 1:
+        args.workers = 1        # one bag: starting a cluster costs more than it saves
     robot, robot_path = _robot_source(args.robot)
     recorded_with = _robot_source(args.recorded_with)[0] if args.recorded_with else None
     keys = [k for k in args.fit.split(',') if k.strip()]
@@ -374,75 +390,38 @@ def calibrate_main(argv: Sequence[str]) -> int:
                          torque_source=args.torque_from, window=args.window)
     progress = _Progress(not args.quiet)
     start = time.monotonic()
-    pool = None
-    if args.workers > 1 and (len(args.bags) > 1 or args.method == 'forward'):
-        from ddmr_twin.calibration.workers import WorkerPool
-        pool = WorkerPool(args.workers)
     skipped: list = []
     # at most: two passes of least squares, each with its Jacobian, per round of leaving out
     # what is not identified (usually one round, and far fewer evaluations)
     most = 2 * (options.max_evaluations + 2 * (len(keys) + 1))
-    try:
-        datasets = load_datasets(args.bags, args.joints, args.topic, robot, options, slopes,
-                                 headings, pool, progress, recorded_with, args.skip_bad,
-                                 skipped)
-        for line in skipped:
-            print(f'warning: {line}', file=sys.stderr)
-        if not datasets:
-            raise CalibrationError(f'none of the {len(args.bags)} bags could be used')
-        read_time = time.monotonic() - start
-        result = calibrate(datasets, robot, keys, options,
-                           progress=lambda n: progress.step('fitting', n, max(n, most),
-                                                            'model evaluations'),
-                           pool=pool)
-    finally:
-        progress.done()
-        if pool is not None:
-            pool.close()
+    from ddmr_twin.calibration.robot_file import write_calibrated
+    from ddmr_twin.parallel import from_arguments
+    with from_arguments(args, quiet=args.quiet) as executor:
+        try:
+            datasets = load_datasets(args.bags, args.joints, args.topic, robot, options,
+                                     slopes, headings, executor, progress, recorded_with,
+                                     args.skip_bad, skipped)
+            for line in skipped:
+                print(f'warning: {line}', file=sys.stderr)
+            summaries = datasets if isinstance(datasets, list) else datasets.summaries
+            if not summaries:
+                raise CalibrationError(f'none of the {len(args.bags)} bags could be used')
+            read_time = time.monotonic() - start
+            result = calibrate(datasets, robot, keys, options,
+                               progress=lambda n: progress.step('fitting', n, max(n, most),
+                                                                'model evaluations'))
+        finally:
+            progress.done()
+        used = [b for b in args.bags if not _skipped(b, skipped)]
+        # the written file is replayed on the fit's data (on the workers, where they are)
+        written = write_calibrated(args.out, robot_path, used, result, datasets, options)
+        if not isinstance(datasets, list) and args.report is not None:
+            datasets = datasets.datasets()          # the report plots them here
     elapsed = time.monotonic() - start
-    text = robot_path.read_text(encoding='utf-8')
-    values = result.fitted_values()
-    stamp = datetime.datetime.now().isoformat(timespec='seconds')
-    lines = [f'calibrated {stamp} by python -m ddmr_twin calibrate --method {result.method}',
-             f'from {", ".join(str(b) for b in args.bags)} ({result.samples} samples); '
-             f'initial values: {robot_path.name}']
-    for p in result.parameters:
-        if p.identifiable:
-            lines.append(f'  {p.key}: {_format(p.initial)} -> {_format(p.fitted)} '
-                         f'(95 % [{_format(p.interval[0])}, {_format(p.interval[1])}])')
-        else:
-            lines.append(f'  {p.key}: not identified by these logs, unchanged ({p.note})')
-    lines.append(f'RMS residual {result.rms_before:.4g} -> {result.rms_after:.4g} '
-                 f'{result.unit}')
-    scales = [p for p in result.parameters if p.key.startswith('torque_scale') and
-              p.identifiable]
-    if scales:
-        lines.append('torque scales are not robot parameters: multiply the logged wheel '
-                     'torque of that wheel by them')
-    try:
-        calibrated = replace_values(text, values)
-    except CalibrationError as err:
-        raise CalibrationError(f'{robot_path}: {err}') from err
-    calibrated = header_comment(lines) + calibrated
-    # the file must load back like any robot file, and reproduce the RMS the report claims:
-    # replay the fit's residuals with what is written before writing it
-    from ddmr_twin.calibration.fit import residual_rms
-    from ddmr_twin.config import load_robot
-    staging = args.out.with_name(f'.{args.out.name}.{os.getpid()}.tmp')
-    staging.write_text(calibrated, encoding='utf-8')
-    try:
-        written = load_robot(staging)
-        written_rms = residual_rms(datasets, written, result.torque_scales, options)
-    except (ConfigError, CalibrationError):
-        staging.unlink()
-        raise
-    reproduced = abs(written_rms - result.rms_after) <= 1e-3 * max(result.rms_after, 1e-9) \
-        + 1e-9
-    verification = (f'the written file reproduces the RMS residual ({written_rms:.4g} '
-                    f'{result.unit})') if reproduced else (
-        f'the written file does NOT reproduce the fit: its RMS residual is {written_rms:.4g} '
-        f'{result.unit} against the {result.rms_after:.4g} {result.unit} reported')
-    os.replace(staging, args.out)
+    if not isinstance(datasets, list):
+        datasets = summaries
+    written_rms, reproduced, verification = written.rms, written.reproduces_fit, \
+        written.verification
     if args.report is not None:
         from ddmr_twin.calibration.report import draw_report
         draw_report(args.report, datasets, robot, result)
@@ -459,7 +438,7 @@ def calibrate_main(argv: Sequence[str]) -> int:
                     'report': str(args.report) if args.report else None})
         print(json.dumps(out))
         return 0
-    duration = sum(float(d.time[-1]) for d in datasets)
+    duration = sum(getattr(d, 'duration', None) or float(d.time[-1]) for d in datasets)
     print(f'calibrated {robot.name} from {len(datasets)} bag(s) ({duration:.1f} s, '
           f'{result.samples} samples used), method {result.method}: {result.evaluations} '
           f'model evaluations, {elapsed:.1f} s')

@@ -26,7 +26,9 @@ positional notation with a decimal point, so YAML and rclpy read them as doubles
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import re
+import threading
 
 from ddmr_twin.errors import CalibrationError
 import numpy as np
@@ -123,4 +125,90 @@ def header_comment(lines: list) -> str:
     return ''.join(f'# {line}\n' if line else '#\n' for line in lines)
 
 
-__all__ = ['header_comment', 'replace_values', 'yaml_float']
+def _format(value: float) -> str:
+    import math
+    return f'{value:.6g}' if math.isfinite(value) else '-'
+
+
+def calibrated_text(robot_path, bags, result, command: str = 'calibrate') -> str:
+    """
+    Return the calibrated robot file: ``robot_path``'s text with the fitted values, a header.
+
+    The header says when, by which command and method, from which bags, and each
+    parameter's change with its 95 % interval (``result``: a CalibrationResult).
+    """
+    import datetime
+    from pathlib import Path
+    robot_path = Path(robot_path)
+    text = robot_path.read_text(encoding='utf-8')
+    stamp = datetime.datetime.now().isoformat(timespec='seconds')
+    lines = [f'calibrated {stamp} by python -m ddmr_twin {command} --method {result.method}',
+             f'from {", ".join(str(b) for b in bags)} ({result.samples} samples); '
+             f'initial values: {robot_path.name}']
+    for p in result.parameters:
+        if p.identifiable:
+            lines.append(f'  {p.key}: {_format(p.initial)} -> {_format(p.fitted)} '
+                         f'(95 % [{_format(p.interval[0])}, {_format(p.interval[1])}])')
+        else:
+            lines.append(f'  {p.key}: not identified by these logs, unchanged ({p.note})')
+    lines.append(f'RMS residual {result.rms_before:.4g} -> {result.rms_after:.4g} '
+                 f'{result.unit}')
+    scales = [p for p in result.parameters if p.key.startswith('torque_scale') and
+              p.identifiable]
+    if scales:
+        lines.append('torque scales are not robot parameters: multiply the logged wheel '
+                     'torque of that wheel by them')
+    try:
+        calibrated = replace_values(text, result.fitted_values())
+    except CalibrationError as err:
+        raise CalibrationError(f'{robot_path}: {err}') from err
+    return header_comment(lines) + calibrated
+
+
+@dataclass(frozen=True)
+class WrittenFile:
+    """A calibrated robot file written, and whether it reproduces the fit."""
+
+    path: object                # Path
+    rms: float                  # RMS residual of the written file on the fit's data
+    reproduces_fit: bool        # equal to the reported RMS (0.1 %)
+    verification: str           # one line saying so
+
+
+def write_calibrated(out, robot_path, bags, result, datasets, options,
+                     command: str = 'calibrate') -> WrittenFile:
+    """
+    Write the calibrated robot file ``out`` (:func:`calibrated_text`), checked first.
+
+    The file must load back like any robot file and reproduce the RMS the report claims:
+    it is loaded from a staging file next to ``out`` and its residuals on ``datasets``
+    (those of the fit: here, or kept on the Dask workers, where it is evaluated) are
+    computed before it replaces ``out``. A file that does not reproduce the fit is written
+    all the same; :attr:`WrittenFile.verification` says so (the callers warn). The one
+    writing path of ``calibrate --out`` and ``calibrate-fleet``.
+    """
+    import os
+    from pathlib import Path
+    from ddmr_twin.calibration.fit import residual_rms
+    from ddmr_twin.config import load_robot
+    out = Path(out)
+    text = calibrated_text(robot_path, bags, result, command)
+    staging = out.with_name(f'.{out.name}.{os.getpid()}.{threading.get_ident()}.tmp')
+    staging.write_text(text, encoding='utf-8')
+    try:
+        written = load_robot(staging)
+        rms = residual_rms(datasets, written, result.torque_scales, options)
+    except BaseException:           # not loadable, not evaluable, or interrupted
+        staging.unlink()
+        raise
+    reproduced = abs(rms - result.rms_after) <= 1e-3 * max(result.rms_after, 1e-9) + 1e-9
+    verification = (f'the written file reproduces the RMS residual ({rms:.4g} '
+                    f'{result.unit})') if reproduced else (
+        f'the written file does NOT reproduce the fit: its RMS residual is {rms:.4g} '
+        f'{result.unit} against the {result.rms_after:.4g} {result.unit} reported')
+    os.replace(staging, out)
+    return WrittenFile(out, rms, reproduced, verification)
+
+
+__all__ = ['calibrated_text', 'header_comment', 'replace_values', 'write_calibrated',
+           'WrittenFile', 'yaml_float']
