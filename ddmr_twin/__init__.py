@@ -14,11 +14,11 @@
 
 """Digital twin of a differential-drive mobile robot with casters on sloped ground."""
 
-# the release (package.xml <version>, setup.py version); parallel workers must match it
-__version__ = '0.1.0'
-
 import os as _os
 import sys as _sys
+
+# the release (package.xml <version>, setup.py version); parallel workers must match it
+__version__ = '0.1.0'
 
 
 def _use_interpreter_prefix() -> None:

@@ -269,6 +269,16 @@ def will_create(path: Path) -> None:
         _CREATED.append(outermost)
 
 
+def keep_created() -> None:
+    """
+    Keep the folders this command created, whatever its exit status.
+
+    For a command whose non-zero status reports a partial result that it has written in
+    full (``calibrate-fleet``: some robots failed, the others' files and the table stand).
+    """
+    _CREATED.clear()
+
+
 def _remove_created() -> None:
     import shutil
     while _CREATED:

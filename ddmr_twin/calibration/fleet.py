@@ -386,7 +386,7 @@ def build_parser():
 
 def fleet_main(argv: Sequence[str]) -> int:
     """``calibrate-fleet``: see the module docstring; the exit status counts failures."""
-    from ddmr_twin.arguments import progress_printer
+    from ddmr_twin.arguments import keep_created, progress_printer
     from ddmr_twin.calibration.cli import _robot_source
     from ddmr_twin.calibration.fit import FitOptions, fit_parameters
     from ddmr_twin.errors import ConfigError
@@ -443,6 +443,7 @@ def fleet_main(argv: Sequence[str]) -> int:
               f' -> {fit.result.rms_after:.4g} {fit.result.unit}: {values}{flag}')
     for path in [f.out for f in fits if f.out is not None] + files:
         print(f'wrote {path}')
+    keep_created()      # a failed robot is reported by the status; what was written stands
     if failed:
         print(f'error: {len(failed)} of {len(fits)} robots failed: '
               + ', '.join(f.robot for f in failed), file=sys.stderr)
