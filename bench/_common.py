@@ -104,3 +104,23 @@ class TcpCluster:
                 except subprocess.TimeoutExpired:
                     os.killpg(process.pid, signal.SIGKILL)
                     process.wait(timeout=10)
+
+
+def stop_node_process(executor, node, context, process) -> None:
+    """
+    End a node benchmark: this process's executor, node and rclpy context, then the node.
+
+    The node process gets SIGINT (its clean shutdown: zero set-points, closed bag) and is
+    killed when it has not exited 10 s later.
+    """
+    import signal
+    import subprocess
+    import rclpy
+    executor.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()

@@ -39,7 +39,6 @@ markers <= 1 %.
 import argparse
 import json
 import re
-import signal
 import socket
 import statistics
 import subprocess
@@ -47,7 +46,8 @@ import sys
 import threading
 import time
 
-from _common import cpu_seconds, REPO, thread_seconds   # sets the environment
+# sets the environment
+from _common import cpu_seconds, REPO, stop_node_process, thread_seconds
 
 CONFIGS = {
     'base': [],
@@ -153,14 +153,7 @@ def measure(name: str, duration: float) -> dict:
     finally:
         if ws is not None:
             ws.close()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
+        stop_node_process(executor, node, context, process)
 
 
 def main() -> int:

@@ -33,13 +33,12 @@ at 500 Hz, 100 Hz and 50 Hz), doing nothing.
 
 import argparse
 import math
-import signal
 import subprocess
 import sys
 import threading
 import time
 
-from _common import cpu_seconds, REPO   # sets the environment
+from _common import cpu_seconds, REPO, stop_node_process   # sets the environment
 
 
 def baseline_child() -> None:
@@ -126,14 +125,7 @@ def measure(command: list, duration: float, drive: bool) -> dict:
                 executor.spin_once(timeout_sec=0.05)
         return {'cpu': (cpu1 - cpu0) / (wall1 - wall0), 'loop': last.get('loop', {})}
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
+        stop_node_process(executor, node, context, process)
 
 
 def main() -> int:

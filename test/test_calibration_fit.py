@@ -49,26 +49,6 @@ VELOCITY_NOISE = 0.01   # [rad/s]
 EFFORT_NOISE = 0.5      # [N m]
 
 
-class Run:
-    """What a command returned and printed."""
-
-    def __init__(self, returncode, stdout, stderr):
-        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
-
-
-@pytest.fixture
-def run_cli(capsys):
-    """Run ``python -m ddmr_twin ...`` in-process (the same guard as the console entry)."""
-    from ddmr_twin.cli import main
-
-    def run(*args):
-        capsys.readouterr()
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        return Run(code, out, err)
-    return run
-
-
 def drive(truth, seed, duration=60.0, turning=True, torque_scale=(1.0, 1.0)):
     commands = syn.command_series(syn.mixed_profile(seed=seed, duration=duration,
                                                     turning=turning))

@@ -53,26 +53,6 @@ FLEET = {'alpha': (0.12, 0.15), 'bravo': (0.10, 0.18)}     # nominal: 0.096, 0.1
 RELATIVE = 1e-9
 
 
-class Run:
-    """What a command returned and printed."""
-
-    def __init__(self, returncode, stdout, stderr):
-        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
-
-
-@pytest.fixture
-def run_cli(capsys):
-    """Run ``python -m ddmr_twin ...`` in-process (the same guard as the console entry)."""
-    from ddmr_twin.cli import main
-
-    def run(*args):
-        capsys.readouterr()
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        return Run(code, out, err)
-    return run
-
-
 def _write_bag(directory: Path, name: str, truth, seed: int, robot_name=None,
                duration: float = 12.0) -> Path:
     commands = syn.command_series(syn.mixed_profile(seed=seed, duration=duration))
