@@ -147,6 +147,13 @@ class Harness:
         end = time.monotonic() + seconds
         self._drive_until(linear, angular, lambda: time.monotonic() >= end, rate)
 
+    def drive_until(self, linear: float, angular: float, done, timeout: float,
+                    rate: float = 20.0) -> bool:
+        """Publish the command at ``rate`` until ``done()`` or ``timeout`` [s] of wall time."""
+        end = time.monotonic() + timeout
+        self._drive_until(linear, angular, lambda: done() or time.monotonic() >= end, rate)
+        return done()
+
     def drive_recorded(self, linear: float, angular: float, seconds: float,
                        rate: float = 20.0) -> bool:
         """

@@ -307,17 +307,22 @@ def test_dbc_controller_with_the_in_node_emulator(capfd):
     try:
         assert h.started, h.node.configure_error
         assert h.wait_for_subscriber()
-        # 2.5 s: the ramp starts when the controllers are armed, not before
-        h.drive(0.6, 0.0, 2.5)
-        h.drive(0.0, 0.0, 0.8)
-        truth = h.node.drive.emulator.truth()
-        assert h.wait_recorded()        # at rest: odometry of now is that of the truth
-        odom = h.recorder.last('odom')
         # the 16-bit counter holds 16 motor revolutions and the emulator's encoder starts
         # at 12.25: more than 20 revolutions wrapped it at least twice (0.6 m/s is 17 motor
-        # rev/s), and odometry must not notice
-        revolutions = abs(truth['wheel_angles'][0]) * 30.0 / (2 * math.pi)
-        assert revolutions > 20
+        # rev/s, about 2.5 s once armed and ramped up), and odometry must not notice.
+        # Driven until the emulator's wheel has turned that far, not for a fixed wall time:
+        # arming and the ramp take longer on a loaded machine.
+        emulator = h.node.drive.emulator
+
+        def motor_revolutions() -> float:
+            return abs(emulator.truth()['wheel_angles'][0]) * 30.0 / (2 * math.pi)
+        assert h.drive_until(0.6, 0.0, lambda: motor_revolutions() > 21.0, 15.0), \
+            motor_revolutions()
+        h.drive(0.0, 0.0, 0.8)
+        truth = emulator.truth()
+        assert h.wait_recorded()        # at rest: odometry of now is that of the truth
+        odom = h.recorder.last('odom')
+        assert abs(truth['wheel_angles'][0]) * 30.0 / (2 * math.pi) > 20
         travelled = math.hypot(truth['x'], truth['y'])
         assert pose_error(odom, truth) < 0.02 * travelled + 0.005
         status = statuses(h)
