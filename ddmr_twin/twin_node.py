@@ -64,6 +64,7 @@ from ddmr_twin.errors import ConfigError, DdmrError, ModelError
 from ddmr_twin.model import MotorModel
 from ddmr_twin.model.channels import channel_index
 from ddmr_twin.precompile import NodeKernels
+from ddmr_twin.recording.cdr import message_type_name, serializer
 from ddmr_twin.ros import messages as msgs
 from ddmr_twin.ros.cmd_vel import TwistTypeWatch
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats, \
@@ -93,6 +94,7 @@ from std_srvs.srv import Trigger
 NODE_NAME = 'ddmr_twin'
 MESSAGE_TYPES = {**msgs.MESSAGE_TYPES, 'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
 # published by this file (not through the channel table); /tf goes through tf2_ros
+_UNKNOWN = object()         # a topic whose encoder was not looked up yet
 _SPECIAL = ('cmd_vel', '/tf', '/clock', '~/cmd_vel_out', '~/force_markers',
             'robot_description')
 MOTOR_STATUS_RATE = 10.0        # [Hz] ~/motor_status (hardware mode)
@@ -159,6 +161,7 @@ class TwinNode(LifecycleNode):
         self.tf_warning = ''
         self.log_failures = True          # main() prints the error line itself
         self._publish_taps: list = []
+        self._cdr_encoders: dict = {}             # topic -> struct encoder (None: rclpy's)
         self._topic_publishers: dict = {}
         self._twin_timers: list = []
         self._subscription = None
@@ -413,6 +416,7 @@ class TwinNode(LifecycleNode):
 
     def _create_interfaces(self) -> None:
         settings = self.settings
+        self._cdr_encoders = {}
         for topic in TOPICS:
             if topic.direction != 'pub' or topic.name in _SPECIAL:
                 continue
@@ -619,15 +623,34 @@ class TwinNode(LifecycleNode):
             super().destroy_node()
 
     # publishing ------------------------------------------------------------------------
-    def add_publish_tap(self, tap: Callable[[str, object], None]) -> None:
-        """Call ``tap(topic, message)`` for every published message (a recorder's hook)."""
+    def add_publish_tap(self, tap: Callable[[str, object, object], None]) -> None:
+        """
+        Call ``tap(topic, message, data)`` for every published message (a recorder's hook).
+
+        ``data``: the CDR bytes that went to DDS, or None where rclpy serialised the message
+        (a type without a struct encoder: the tap encodes it if it needs bytes).
+        """
         self._publish_taps.append(tap)
 
     def publish(self, topic: str, message) -> None:
-        """Publish ``message`` on ``topic``: the one place messages leave the node."""
-        self._topic_publishers[topic].publish(message)
+        """
+        Publish ``message`` on ``topic``: the one place messages leave the node.
+
+        A message of a type with a struct encoder (:func:`ddmr_twin.recording.cdr.serializer`:
+        the stamped vectors, wrenches, odometry, joint states, markers) is serialised here,
+        once, and rclpy publishes the bytes as they are; DDS, the recorder and the Foxglove
+        server share them.
+        """
+        publisher = self._topic_publishers[topic]
+        encode = self._cdr_encoders.get(topic, _UNKNOWN)
+        if encode is _UNKNOWN:
+            encode = self._cdr_encoders[topic] = serializer(message_type_name(
+                publisher.msg_type))
+        data = message if isinstance(message, bytes) else \
+            (encode(message) if encode is not None else None)
+        publisher.publish(message if data is None else data)
         for tap in self._publish_taps:
-            tap(topic, message)
+            tap(topic, message, data)
 
     # callbacks -------------------------------------------------------------------------
     def _on_cmd_vel(self, message) -> None:
@@ -805,7 +828,7 @@ class TwinNode(LifecycleNode):
                                             pose.y, pose.yaw)
         self.tf_broadcaster.sendTransform(transform)
         for tap in self._publish_taps:
-            tap('/tf', transform)
+            tap('/tf', transform, None)
 
     # diagnostics -----------------------------------------------------------------------
     def diagnostic_reports(self) -> list:

@@ -241,7 +241,7 @@ def test_python_can_frames_encode_like_the_field_by_field_encoder():
 def test_struct_encoders_decode_like_rclpy_serialisation():
     # rclpy leaves its padding bytes uninitialised: compare lengths and what rclpy decodes
     import random
-    from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
@@ -257,7 +257,11 @@ def test_struct_encoders_decode_like_rclpy_serialisation():
         wrench = WrenchStamped()
         wrench.header.frame_id = frame
         wrench.wrench.force.y, wrench.wrench.torque.z = value(), value()
-        messages += [vector, wrench]
+        twist = TwistStamped()
+        twist.header.frame_id = frame
+        twist.header.stamp.sec = 1_797_000_000
+        twist.twist.linear.x, twist.twist.angular.z = value(), value()
+        messages += [vector, wrench, twist]
         for child in ('', 'x', 'base_link'):
             odom = Odometry()
             odom.header.frame_id, odom.child_frame_id = frame, child

@@ -95,34 +95,97 @@ def _serialized(message) -> bytes:
     return serialize_message(message)
 
 
+class _FixedLayouts:
+    """
+    One ``struct.Struct`` per message layout whose strings are fixed (the frame ids).
+
+    A stamped message of the node has the same frame id every time, so its whole CDR
+    (encapsulation header, stamp, frame id, padding, doubles) is one ``pack`` of a Struct
+    laid out once per frame id: about a quarter of building it piece by piece.
+    """
+
+    LIMIT = 256                 # layouts kept (frame ids of one node: a handful)
+
+    def __init__(self) -> None:
+        self._layouts: dict = {}
+
+    def get(self, key, build):
+        layout = self._layouts.get(key)
+        if layout is None:
+            if len(self._layouts) >= self.LIMIT:
+                self._layouts.clear()
+            layout = self._layouts[key] = build()
+        return layout
+
+
+_LAYOUTS = _FixedLayouts()
+
+
+def _string_field(text: str, offset: int) -> tuple:
+    """(format, values, offset after) of a CDR string at ``offset`` (aligned to 4)."""
+    data = text.encode('utf-8') + b'\x00'
+    padding = (-offset) % 4
+    return f'{padding}xI{len(data)}s', (len(data), data), offset + padding + 4 + len(data)
+
+
+def _header_layout(frame_id: str, doubles: int):
+    """Return the Struct and string values of header (stamp, frame id) + ``doubles`` float64."""
+    text_format, text_values, end = _string_field(frame_id, 8)
+    return (struct.Struct(f'<4siI{text_format}{(-end) % 8}x{doubles}d'), text_values)
+
+
+def _stamped(message, doubles: int) -> tuple:
+    header = message.header
+    frame_id = header.frame_id
+    layout, text = _LAYOUTS.get((doubles, frame_id), lambda: _header_layout(frame_id, doubles))
+    stamp = header.stamp
+    return layout, (_HEAD, stamp.sec, stamp.nanosec, *text)
+
+
 def _vector3_stamped(message) -> bytes:
-    out = _Out()
-    out.header(message.header)
+    layout, head = _stamped(message, 3)
     v = message.vector
-    out.doubles((v.x, v.y, v.z))
-    return out.result()
+    return layout.pack(*head, v.x, v.y, v.z)
 
 
 def _wrench_stamped(message) -> bytes:
-    out = _Out()
-    out.header(message.header)
-    f, t = message.wrench.force, message.wrench.torque
-    out.doubles((f.x, f.y, f.z, t.x, t.y, t.z))
-    return out.result()
+    layout, head = _stamped(message, 6)
+    wrench = message.wrench
+    f, t = wrench.force, wrench.torque
+    return layout.pack(*head, f.x, f.y, f.z, t.x, t.y, t.z)
+
+
+def _twist_stamped(message) -> bytes:
+    layout, head = _stamped(message, 6)
+    twist = message.twist
+    v, w = twist.linear, twist.angular
+    return layout.pack(*head, v.x, v.y, v.z, w.x, w.y, w.z)
+
+
+_SIX = struct.Struct('<6d')
+
+
+def _odometry_layout(frame_id: str, child: str):
+    frame_format, frame_values, end = _string_field(frame_id, 8)
+    child_format, child_values, end = _string_field(child, end)
+    return (struct.Struct(f'<4siI{frame_format}{child_format}{(-end) % 8}x7d'),
+            frame_values + child_values)
 
 
 def _odometry(message) -> bytes:
-    out = _Out()
-    out.header(message.header)
-    out.string(message.child_frame_id)
+    header = message.header
+    frame_id, child = header.frame_id, message.child_frame_id
+    layout, text = _LAYOUTS.get(('odometry', frame_id, child),
+                                lambda: _odometry_layout(frame_id, child))
+    stamp = header.stamp
     pose, twist = message.pose, message.twist
     p, q = pose.pose.position, pose.pose.orientation
-    out.doubles((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
-    out.raw(pose.covariance.astype('<f8', copy=False).tobytes())
     linear, angular = twist.twist.linear, twist.twist.angular
-    out.raw(struct.pack('<6d', linear.x, linear.y, linear.z, angular.x, angular.y, angular.z))
-    out.raw(twist.covariance.astype('<f8', copy=False).tobytes())
-    return out.result()
+    return b''.join((
+        layout.pack(_HEAD, stamp.sec, stamp.nanosec, *text, p.x, p.y, p.z, q.x, q.y, q.z, q.w),
+        pose.covariance.astype('<f8', copy=False).tobytes(),
+        _SIX.pack(linear.x, linear.y, linear.z, angular.x, angular.y, angular.z),
+        twist.covariance.astype('<f8', copy=False).tobytes()))
 
 
 def _joint_state(message) -> bytes:
@@ -200,11 +263,17 @@ class TfEncoder:
 _ENCODERS = {
     'geometry_msgs/msg/Vector3Stamped': _vector3_stamped,
     'geometry_msgs/msg/WrenchStamped': _wrench_stamped,
+    'geometry_msgs/msg/TwistStamped': _twist_stamped,
     'nav_msgs/msg/Odometry': _odometry,
     'sensor_msgs/msg/JointState': _joint_state,
     'std_msgs/msg/String': _string,
     'visualization_msgs/msg/MarkerArray': _serialized,
 }
+
+
+def message_type_name(message_class) -> str:
+    """'pkg/msg/Type' of a generated (rclpy) message class."""
+    return f'{message_class.__module__.split(".")[0]}/msg/{message_class.__name__}'
 
 
 def serializer(type_name: str) -> Callable | None:

@@ -43,7 +43,7 @@ import math
 import time
 
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
-from ddmr_twin.recording.cdr import serializer, tf_message, TfEncoder
+from ddmr_twin.recording.cdr import message_type_name, serializer, tf_message, TfEncoder
 from ddmr_twin.recording.definitions import message_definition, TF_MESSAGE
 from ddmr_twin.ros.robot_description import joint_transform, urdf_joints
 
@@ -229,12 +229,6 @@ class TransformTree:
             stamp_ns, [(x, y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half))])
 
 
-def _type_name(message_class) -> str:
-    """'pkg/msg/Type' of an rclpy message class."""
-    package = message_class.__module__.split('.')[0]
-    return f'{package}/msg/{message_class.__name__}'
-
-
 class FoxgloveBridge:
     """Serves a TwinNode's topics over a FoxgloveStream while the node is active."""
 
@@ -278,7 +272,7 @@ class FoxgloveBridge:
         from rclpy.serialization import serialize_message
         channels = {}
         for name, publisher in node._topic_publishers.items():
-            type_name = self._types.get(name) or _type_name(publisher.msg_type)
+            type_name = self._types.get(name) or message_type_name(publisher.msg_type)
             if type_name == TF_MESSAGE:
                 continue
             encoder = serializer(type_name) or serialize_message
@@ -310,7 +304,7 @@ class FoxgloveBridge:
             self.node.get_logger().info(f'Foxglove server on port {stream.port} stopped')
 
     # the publish tap: the node's threads; never blocks (the SDK queues per client) ---------
-    def _on_published(self, topic: str, message) -> None:
+    def _on_published(self, topic: str, message, data=None) -> None:
         stream = self.stream
         if stream is None:
             return
@@ -340,7 +334,7 @@ class FoxgloveBridge:
                                  log_time=stamp_ns)
         channel, encoder = entry
         if channel.has_sinks():
-            channel.log(encoder(message), log_time=stamp_ns)
+            channel.log(encoder(message) if data is None else data, log_time=stamp_ns)
 
     def report(self) -> StatusReport | None:
         """Return the ``foxglove`` status of /diagnostics (None when not enabled)."""

@@ -223,7 +223,7 @@ class NodeRecorder:
         self._system_clock = not (getattr(drive, 'is_clock_source', False)
                                   or self._clock.ros_time_is_active)
 
-    def _on_published(self, topic: str, message) -> None:
+    def _on_published(self, topic: str, message, data=None) -> None:
         active = self._active
         if active is None:
             return
@@ -232,6 +232,8 @@ class NodeRecorder:
             return
         if topic == '/tf':          # a fresh TransformStamped: encoded by the writer thread
             payload = {'transforms': [message]}
+        elif data is not None:      # the bytes the node published
+            payload = data
         else:                       # the node reuses its message objects: serialise now
             payload = self._encoders[topic](message)
         active.put((selected[0], selected[1], payload, self._now_ns(), None))
