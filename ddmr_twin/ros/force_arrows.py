@@ -47,6 +47,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import struct
+from typing import NamedTuple
 
 from ddmr_twin.model.channels import channel_index
 
@@ -73,6 +74,14 @@ _C = {name: channel_index(name) for name in (
     'caster_lateral_force_left', 'caster_lateral_force_right', 'normal_load_caster_left',
     'normal_load_caster_right', 'traction_margin_left', 'traction_margin_right',
     'chassis_shear_force', 'chassis_splay_force')}
+_WHEEL_CHANNELS = tuple(
+    (name, _C[f'drive_force_{label}'], _C[f'wheel_lateral_force_{label}'],
+     _C[f'normal_load_drive_{label}'], _C[f'traction_margin_{label}'])
+    for name, label in zip(WHEELS, ('left', 'right')))
+_CASTER_CHANNELS = tuple(
+    (name, _C[f'caster_longitudinal_force_{label}'], _C[f'caster_lateral_force_{label}'],
+     _C[f'normal_load_caster_{label}'])
+    for name, label in zip(CASTERS, ('left', 'right')))
 
 
 @dataclass(frozen=True)
@@ -100,8 +109,7 @@ class MarkerGeometry:
         return max(0.01, 0.012 * self.wheel_base)
 
 
-@dataclass(frozen=True)
-class Arrow:
+class Arrow(NamedTuple):
     """One force: from ``start`` to ``end`` [m] in ``frame`` (an index, see FRAMES)."""
 
     namespace: str
@@ -113,8 +121,7 @@ class Arrow:
     force: float                    # the magnitude it stands for [N]
 
 
-@dataclass(frozen=True)
-class Text:
+class Text(NamedTuple):
     """The numbers over the robot, in the base frame."""
 
     namespace: str
@@ -157,43 +164,39 @@ def force_arrows(values, caster_angles, wheel_torques, geometry: MarkerGeometry,
     scale = 1.0 / newtons_per_metre
     arrows = []
     origin = (0.0, 0.0, 0.0)
-    for side, name in enumerate(WHEELS):
-        label = ('left', 'right')[side]
-        drive = _finite(values[_C[f'drive_force_{label}']])
-        lateral = -_finite(values[_C[f'wheel_lateral_force_{label}']])     # +left
-        normal = _finite(values[_C[f'normal_load_drive_{label}']])
-        margin = float(values[_C[f'traction_margin_{label}']])
+    for side, (name, drive_at, lateral_at, normal_at, margin_at) in enumerate(_WHEEL_CHANNELS):
+        drive = _finite(values[drive_at])
+        lateral = -_finite(values[lateral_at])     # +left
+        normal = _finite(values[normal_at])
+        margin = float(values[margin_at])
         colour = drive_colour(margin, float(wheel_torques[side]), margin_warn,
                               geometry.nominal_torque, geometry.peak_torque)
-        arrows.append(Arrow(name, DRIVE, side, origin, (drive * scale, 0.0, 0.0), colour,
-                            abs(drive)))
-        arrows.append(Arrow(name, LATERAL, side, origin, (0.0, lateral * scale, 0.0), GREY,
-                            abs(lateral)))
-        arrows.append(Arrow(name, NORMAL, side, origin, (0.0, 0.0, normal * scale), BLUE,
-                            abs(normal)))
-    for side, name in enumerate(CASTERS):
-        label = ('left', 'right')[side]
+        arrows += (Arrow(name, DRIVE, side, origin, (drive * scale, 0.0, 0.0), colour,
+                         abs(drive)),
+                   Arrow(name, LATERAL, side, origin, (0.0, lateral * scale, 0.0), GREY,
+                         abs(lateral)),
+                   Arrow(name, NORMAL, side, origin, (0.0, 0.0, normal * scale), BLUE,
+                         abs(normal)))
+    trail, height = geometry.caster_trail, geometry.king_pin_height
+    for side, (name, longitudinal_at, lateral_at, normal_at) in enumerate(_CASTER_CHANNELS):
         theta = _finite(caster_angles[side])
         c, s = math.cos(theta), math.sin(theta)
-        contact = (-geometry.caster_trail * c, -geometry.caster_trail * s,
-                   -geometry.king_pin_height)
-        fx = -_finite(values[_C[f'caster_longitudinal_force_{label}']])     # +forward
-        fy = -_finite(values[_C[f'caster_lateral_force_{label}']])          # +left
+        x0, y0, z0 = -trail * c, -trail * s, -height
+        contact = (x0, y0, z0)
+        fx = -_finite(values[longitudinal_at])     # +forward
+        fy = -_finite(values[lateral_at])          # +left
         rolling = fx * c + fy * s
         across = -fx * s + fy * c
-        normal = _finite(values[_C[f'normal_load_caster_{label}']])
+        normal = _finite(values[normal_at])
         frame = 2 + side
-
-        def tip(dx, dy, dz):
-            return (contact[0] + dx, contact[1] + dy, contact[2] + dz)
-        arrows.append(Arrow(name, ROLLING, frame, contact,
-                            tip(rolling * c * scale, rolling * s * scale, 0.0), GREY,
-                            abs(rolling)))
-        arrows.append(Arrow(name, LATERAL, frame, contact,
-                            tip(-across * s * scale, across * c * scale, 0.0), GREY,
-                            abs(across)))
-        arrows.append(Arrow(name, NORMAL, frame, contact, tip(0.0, 0.0, normal * scale),
-                            BLUE, abs(normal)))
+        arrows += (Arrow(name, ROLLING, frame, contact,
+                         (x0 + rolling * c * scale, y0 + rolling * s * scale, z0), GREY,
+                         abs(rolling)),
+                   Arrow(name, LATERAL, frame, contact,
+                         (x0 - across * s * scale, y0 + across * c * scale, z0), GREY,
+                         abs(across)),
+                   Arrow(name, NORMAL, frame, contact, (x0, y0, z0 + normal * scale), BLUE,
+                         abs(normal)))
     margins = [float(values[_C['traction_margin_left']]),
                float(values[_C['traction_margin_right']])]
     smallest = min(margins)
@@ -221,6 +224,7 @@ _F4 = struct.Struct('<4f')
 _TIME = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
 _POINTS = struct.Struct('<6d')
+_POSITION = struct.Struct('<3d')
 
 
 def _marker_cdr(out, frame: str, stamp: tuple, namespace: str, ident: int, kind: int,
@@ -231,6 +235,17 @@ def _marker_cdr(out, frame: str, stamp: tuple, namespace: str, ident: int, kind:
 
     Return the offsets (from the start of the result) of its stamp, colour and points.
     """
+    at_stamp, at_colour, at_points, _ = _marker_head(out, frame, stamp, namespace, ident,
+                                                     kind, action, position, scale, colour,
+                                                     life, points)
+    _marker_tail(out, text)
+    return at_stamp, at_colour, at_points
+
+
+def _marker_head(out, frame: str, stamp: tuple, namespace: str, ident: int, kind: int,
+                 action: int, position: tuple, scale: tuple, colour: tuple, life: tuple,
+                 points=()) -> tuple:
+    """Write a Marker up to its text (:func:`_marker_cdr`); offsets incl. the position's."""
     out.align(4)
     at_stamp = out.size + 4
     out.raw(_TIME.pack(*stamp))
@@ -238,6 +253,8 @@ def _marker_cdr(out, frame: str, stamp: tuple, namespace: str, ident: int, kind:
     out.string(namespace)
     out.align(4)
     out.raw(_I3.pack(ident, kind, action))
+    out.align(8)
+    at_position = out.size + 4
     out.doubles((*position, 0.0, 0.0, 0.0, 1.0, *scale))
     at_colour = out.size + 4
     out.raw(_F4.pack(*colour))
@@ -259,13 +276,17 @@ def _marker_cdr(out, frame: str, stamp: tuple, namespace: str, ident: int, kind:
     out.align(4)
     out.raw(b'\x00\x00\x00\x00')                         # texture.data: empty
     out.raw(b'\x00\x00\x00\x00')                         # uv_coordinates: none
+    return at_stamp, at_colour, at_points, at_position
+
+
+def _marker_tail(out, text: str) -> None:
+    """Write a Marker from its text on (:func:`_marker_cdr`)."""
     out.string(text)
     out.string('')                                      # mesh_resource
     out.string('')                                      # mesh_file.filename
     out.align(4)
     out.raw(b'\x00\x00\x00\x00')                         # mesh_file.data
     out.raw(b'\x00')                                   # mesh_use_embedded_materials
-    return at_stamp, at_colour, at_points
 
 
 class MarkerArrayEncoder:
@@ -303,25 +324,30 @@ class MarkerArrayEncoder:
             offsets.append(_marker_cdr(out, self.frames[arrow.frame], (0, 0), arrow.namespace,
                                        arrow.id, ARROW, ADD, origin, head, arrow.colour,
                                        self.life, (arrow.start, arrow.end)))
-        return out.result(), out.size, stamps, offsets
+        # the text marker up to its text (its position written per sample)
+        at_text_stamp, _, _, at_text_position = _marker_head(
+            out, self.frames[BASE], (0, 0), SUMMARY, 0, TEXT_VIEW_FACING, ADD, origin,
+            (0.0, 0.0, 6.0 * self.shaft), WHITE, self.life)
+        stamps.append(at_text_stamp)
+        return out.result(), out.size, stamps, offsets, at_text_position
 
     def encode(self, arrows, text: Text, stamp_ns: int, delete_all: bool = False) -> bytes:
         """Return the CDR of one sample's arrows (in :func:`force_arrows` order) and text."""
-        template, size, stamps, offsets = self._templates[delete_all]
+        template, size, stamps, offsets, at_text_position = self._templates[delete_all]
         buffer = bytearray(template)
         stamp = divmod(int(stamp_ns), 1_000_000_000)
+        pack_time, pack_colour, pack_points = _TIME.pack_into, _F4.pack_into, _POINTS.pack_into
         for at in stamps:
-            _TIME.pack_into(buffer, at, *stamp)
+            pack_time(buffer, at, *stamp)
         for (at_stamp, at_colour, at_points), arrow in zip(offsets, arrows):
-            _TIME.pack_into(buffer, at_stamp, *stamp)
-            _F4.pack_into(buffer, at_colour, *arrow.colour)
-            _POINTS.pack_into(buffer, at_points, *arrow.start, *arrow.end)
+            pack_time(buffer, at_stamp, *stamp)
+            pack_colour(buffer, at_colour, *arrow.colour)
+            pack_points(buffer, at_points, *arrow.start, *arrow.end)
+        _POSITION.pack_into(buffer, at_text_position, *text.position)
         out = self._out()
         out.parts = [bytes(buffer)]
         out.size = size
-        _marker_cdr(out, self.frames[BASE], stamp, text.namespace, text.id, TEXT_VIEW_FACING,
-                    ADD, text.position, (0.0, 0.0, 6.0 * self.shaft), WHITE, self.life,
-                    text=text.text)
+        _marker_tail(out, text.text)
         return out.result()
 
 
