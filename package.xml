@@ -40,9 +40,11 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- Optional at run time: without numba the model runs the same code as plain Python. -->
   <exec_depend>python3-numba</exec_depend>
-  <!-- Parallel calibration and design studies (ddmr_twin/parallel.py): Dask distributed
-       (Debian/Ubuntu python3-distributed; PyPI dask[distributed]). -->
-  <exec_depend>python3-distributed</exec_depend>
+  <!-- Parallel calibration and design studies (ddmr_twin/parallel.py): Dask distributed.
+       rosdistro has no key for it (checked against rosdep/python.yaml and base.yaml):
+       install Debian/Ubuntu python3-distributed with apt, or PyPI dask[distributed] with
+       pip (requirements-noros.txt). Without it, --workers 1 runs as before and more
+       workers or --scheduler report the missing package. -->
   <!-- MCAP logging. rosdistro has no python3-mcap key; its key mcap-ros2-support is a pip
        key (PyPI mcap-ros2-support, which pulls in PyPI mcap). -->
   <exec_depend>mcap-ros2-support</exec_depend>

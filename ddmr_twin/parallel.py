@@ -148,8 +148,14 @@ class Executor:
         return self._client
 
     def _start(self) -> None:
-        import dask
-        from distributed import Client
+        try:
+            import dask
+            from distributed import Client
+        except ImportError as err:
+            raise ParallelError(
+                f'more than one worker and --scheduler need Dask distributed ({err}): pip '
+                'install "dask[distributed]" (Debian/Ubuntu: apt install python3-distributed)'
+            ) from None
         _quiet_dask_logs()
         if self.scheduler is not None:
             timeout = dask.utils.parse_timedelta(
@@ -216,8 +222,9 @@ class Executor:
 
     def worker_addresses(self) -> list:
         """Addresses of the workers, sorted (each runs one thread per task slot)."""
-        return sorted(self.client.scheduler_info(n_workers=-1)['workers']) \
-            if _accepts_n_workers() else sorted(self.client.scheduler_info()['workers'])
+        client = self.client            # first: it reports a missing Dask
+        return sorted(client.scheduler_info(n_workers=-1)['workers']) \
+            if _accepts_n_workers() else sorted(client.scheduler_info()['workers'])
 
     def slots(self) -> int:
         """Tasks the cluster runs at once (the threads of all workers)."""

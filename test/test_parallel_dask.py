@@ -372,3 +372,22 @@ def test_another_version_on_the_workers(remote_cluster, monkeypatch):
         Executor(scheduler=remote_cluster.address).client
     assert 'another version of ddmr_twin' in str(caught.value)
     assert remote_cluster.address in str(caught.value)
+
+
+def test_without_dask_more_workers_name_the_package(one_robot, run_cli, monkeypatch,
+                                                    tmp_path):
+    # an install without Dask distributed (rosdistro has no key for it): one worker runs in
+    # this process as before; more workers get one error line naming what to install
+    monkeypatch.setitem(sys.modules, 'distributed', None)
+    monkeypatch.setitem(sys.modules, 'dask', None)
+    with pytest.raises(ParallelError) as caught:
+        Executor(workers=2).client
+    assert 'pip install "dask[distributed]"' in str(caught.value)
+    run = run_cli('calibrate', *one_robot[:2], '--robot', 'nico_bot', '--fit',
+                  'body.yaw_inertia', '--out', tmp_path / 'two.yaml', '--workers', '2')
+    assert run.returncode == 2, run
+    assert run.stderr.count('error:') == 1 and 'dask[distributed]' in run.stderr, run.stderr
+    run = run_cli('calibrate', *one_robot[:2], '--robot', 'nico_bot', '--fit',
+                  'body.yaw_inertia', '--out', tmp_path / 'one.yaml', '--workers', '1',
+                  '--json')
+    assert run.returncode == 0, run.stderr
