@@ -356,12 +356,13 @@ def test_markers_start_at_the_contact_points_and_match_the_forces(twin):
                                                       JointState)}
     # /tf: odom -> base_link as odom says, each joint turned as joint_states says
     odoms = {_ns(m.header.stamp): m for m in _decode(client.messages['/odom'], Odometry)}
-    turned = 0
+    turned = based = 0
     for message in _decode_tf(client.messages['/tf']):
         for t in message.transforms:
             stamp = _ns(t.header.stamp)
             r = t.transform.rotation
             if t.child_frame_id == 'base_link' and stamp in odoms:
+                based += 1
                 pose = odoms[stamp].pose.pose
                 assert (t.transform.translation.x, t.transform.translation.y) == \
                     pytest.approx((pose.position.x, pose.position.y), abs=1e-12)
@@ -373,7 +374,13 @@ def test_markers_start_at_the_contact_points_and_match_the_forces(twin):
                 assert (r.x, r.y, r.z, r.w) == pytest.approx(
                     (0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle)), abs=1e-12)
                 turned += 1
-    assert turned >= 20
+    assert turned >= 20 and based >= 20
+    # the server time (Foxglove's timeline): stamps of odom, at most every 0.1 s (10 Hz)
+    times = client.times
+    # (the last may have gone out just before the client closed, its odom not)
+    assert len(times) >= 5 and set(times[:-1]) <= set(odoms), times
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert min(gaps) >= 100_000_000 and max(gaps) < 1_000_000_000, gaps
     from geometry_msgs.msg import Vector3Stamped
     measured, residual = ({_ns(m.header.stamp): m.vector for m in _decode(
         client.messages[f'/ddmr_twin/drive_force_{name}'], Vector3Stamped)}

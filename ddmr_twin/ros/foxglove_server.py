@@ -26,7 +26,9 @@ Clients cannot publish, call services or set parameters: no other capability is 
 :class:`TransformTree` is robot_state_publisher's work for the socket: ``/tf_static`` from
 the URDF's fixed joints, ``/tf`` from ``joint_states`` (wheels, caster swivels and wheels)
 and odometry (odom -> base_link, whatever ``enable_odom_tf`` says: a Foxglove client has no
-other source of TF), encoded as ``tf2_msgs/msg/TFMessage`` without tf2_msgs.
+other source of TF), encoded as ``tf2_msgs/msg/TFMessage`` without tf2_msgs: one message per
+publishing tick, odom -> base_link first. The server time goes out at 10 Hz of the node's
+clock (every call into the SDK costs the publishing thread a GIL hand-over).
 
 :class:`FoxgloveBridge` serves a TwinNode from activation to deactivation: a publish tap
 (:meth:`TwinNode.add_publish_tap`) serialises each message the node publishes (the
@@ -48,6 +50,7 @@ from ddmr_twin.recording.definitions import message_definition, TF_MESSAGE
 from ddmr_twin.ros.robot_description import joint_transform, urdf_joints
 
 BACKLOG = 1024              # messages queued per client before the oldest is dropped
+TIME_PERIOD_NS = 100_000_000    # the server time (Foxglove's timeline) at 10 Hz
 
 
 def is_loopback(address: str) -> bool:
@@ -186,6 +189,7 @@ class TransformTree:
         self.moving = {j.name: j for j in joints if j.kind != 'fixed'}
         self._order = None              # (joint, index in joint_states) of the last names
         self._names = None
+        self._frames = None
         self._encoder = None
         self._odometry_frames = None
         self._odometry_encoder = None
@@ -196,19 +200,31 @@ class TransformTree:
         return tf_message([(sec, nanosec, p + j.parent, p + j.child, *joint_transform(j))
                            for j in self.fixed])
 
-    def joint_message(self, stamp_ns: int, names, positions) -> bytes:
-        """TF of the moving joints named in a joint_states message."""
-        if self._names is None or list(names) != self._names:
+    def joint_message(self, stamp_ns: int, names, positions, odometry=None) -> bytes:
+        """
+        TF of the moving joints named in a joint_states message.
+
+        ``odometry``: (frame, child, x, y, yaw) of odom -> base_link to put first in the same
+        message (the node's tick: one TF message for the socket, not two).
+        """
+        frames = None if odometry is None else odometry[:2]
+        if self._names is None or list(names) != self._names or frames != self._frames:
             self._names = list(names)
+            self._frames = frames
             order = [(self.moving[n], i) for i, n in enumerate(self._names)
                      if n in self.moving]
             p = self.prefix
-            self._encoder = TfEncoder([(p + j.parent, p + j.child) for j, _ in order])
+            pairs = [(p + j.parent, p + j.child) for j, _ in order]
+            self._encoder = TfEncoder(([frames] if frames is not None else []) + pairs)
             self._order = []
             for joint, index in order:     # the unit axis, from joint_transform at pi
                 _, (ax, ay, az, _) = joint_transform(joint, math.pi)
                 self._order.append((index, joint.origin, ax, ay, az))
         poses = []
+        if odometry is not None:
+            half = 0.5 * odometry[4]
+            poses.append((odometry[2], odometry[3], 0.0, 0.0, 0.0, math.sin(half),
+                          math.cos(half)))
         sin, cos = math.sin, math.cos
         for index, (x, y, z), ax, ay, az in self._order:
             half = 0.5 * float(positions[index])
@@ -241,6 +257,8 @@ class FoxgloveBridge:
         self._tf_channel = None
         self._tree = None
         self._last_ns = 0
+        self._time_sent_ns = 0          # the last server time sent
+        self._odometry = None           # odom -> base_link of the last odom message
         node.add_publish_tap(self._on_published)
 
     def configure(self, settings, topic_table) -> None:
@@ -288,6 +306,8 @@ class FoxgloveBridge:
             from std_msgs.msg import String
             stream.latch(description[0], description[1](String(data=urdf)), now)
         self._last_ns = now
+        self._time_sent_ns = 0
+        self._odometry = None
         self._channels = channels
         self.stream = stream
         where = '' if is_loopback(visual.foxglove_address) else \
@@ -313,24 +333,26 @@ class FoxgloveBridge:
             return
         header = getattr(message, 'header', None)
         if header is not None:
-            stamp_ns = _ns(header.stamp)
+            stamp = header.stamp
+            stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         elif topic == '/clock':
             stamp_ns = _ns(message.clock)
         else:
             stamp_ns = self._last_ns
         if topic == 'odom':
             self._last_ns = stamp_ns
-            stream.broadcast_time(stamp_ns)
-            if self._tf_channel.has_sinks():    # the socket's only TF source: always
-                pose = message.pose.pose
-                q = pose.orientation
-                self._tf_channel.log(self._tree.odometry_message(
-                    stamp_ns, message.header.frame_id, message.child_frame_id,
-                    pose.position.x, pose.position.y, 2.0 * math.atan2(q.z, q.w)),
-                    log_time=stamp_ns)
+            if stamp_ns - self._time_sent_ns >= TIME_PERIOD_NS or stamp_ns < self._time_sent_ns:
+                self._time_sent_ns = stamp_ns
+                stream.broadcast_time(stamp_ns)
+            # odom -> base_link goes out with the joints of the same tick (joint_states
+            # follows odom): the socket's only TF source, whatever enable_odom_tf says
+            pose = message.pose.pose
+            q = pose.orientation
+            self._odometry = (message.header.frame_id, message.child_frame_id,
+                              pose.position.x, pose.position.y, 2.0 * math.atan2(q.z, q.w))
         elif topic == 'joint_states' and self._tf_channel.has_sinks():
             self._tf_channel.log(self._tree.joint_message(stamp_ns, message.name,
-                                                          message.position),
+                                                          message.position, self._odometry),
                                  log_time=stamp_ns)
         channel, encoder = entry
         if channel.has_sinks():
