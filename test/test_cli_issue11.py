@@ -202,9 +202,14 @@ def test_item_14_docs():
 
 def test_item_14_benchmark_figures_agree():
     import re
-    readme = (REPO / 'README.md').read_text()
+    benchmarks = (REPO / 'docs' / 'BENCHMARKS.md').read_text()
     studies = (REPO / 'docs' / 'STUDIES.md').read_text()
-    row = next(line for line in readme.splitlines() if line.startswith('| `bench/bench_studies'))
-    for figure in re.findall(r'(\d+(?:\.\d+)?) s (?:with 2 workers|in one process)', row):
-        assert f'{figure} s' in studies
-    assert re.search(r'(\d+)x\s*\|?$', row).group(1) + 'x' in studies
+    row = next(line for line in benchmarks.splitlines()
+               if line.startswith('| `bench/bench_studies'))
+    figure = row.split(' | ')[2]                # benchmark | what | current figure | target
+    found = re.findall(r'(\d+(?:\.\d+)?) s (?:with 2 workers|in one process)', figure)
+    assert len(found) == 2
+    for value in found:
+        assert f'{value} s' in studies
+    speedup = re.search(r'(\d+)x$', figure.strip()).group(1)
+    assert f'{speedup}x' in studies

@@ -13,7 +13,9 @@
 # limitations under the License.
 
 """
-The node as a subprocess started the way a user starts it, and its interface vs the README.
+The node as a subprocess started the way a user starts it, and its interface vs its reference.
+
+The reference is docs/NODE_REFERENCE.md.
 
 ``python -m ddmr_twin node --ros-args --params-file config/<robot>.yaml``.
 """
@@ -107,12 +109,17 @@ def test_user_command_drives_the_robot_and_matches_the_readme_table():
     assert code == 0, err
 
 
-def test_readme_node_tables_are_generated_from_the_interface():
-    text = (REPO / 'README.md').read_text(encoding='utf-8')
+def test_node_reference_tables_are_generated_from_the_interface():
+    text = (REPO / interface.TABLE_FILE).read_text(encoding='utf-8')
     assert interface.render_document(text) == text, \
-        'README.md is out of date: python -m ddmr_twin.ros.interface README.md --write'
+        f'{interface.TABLE_FILE} is out of date: python -m ddmr_twin.ros.interface --write'
     for topic in interface.TOPICS:
         assert f'`{topic.name}`' in text
+    for name in interface.GENERATED:           # every table, each in one place only
+        assert text.count(f'<!-- BEGIN {name} -->') == 1, name
+        for other in [REPO / 'README.md', *(REPO / 'docs').glob('*.md')]:
+            if other != REPO / interface.TABLE_FILE:
+                assert f'<!-- BEGIN {name} -->' not in other.read_text(encoding='utf-8'), other
 
 
 BAD_FILES = {

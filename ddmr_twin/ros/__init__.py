@@ -15,8 +15,8 @@
 """
 ROS-facing tables of the twin node: its parameters and its topics, as plain data.
 
-The node declares and publishes from these tables, the node tables of README.md ("The twin
-node") are generated from them (``python -m ddmr_twin.ros.interface README.md --write``),
+The node declares and publishes from these tables, the tables of docs/NODE_REFERENCE.md are
+generated from them (``python -m ddmr_twin.ros.interface --write``),
 ``python -m ddmr_twin node --help`` prints the parameters, and a test checks the live node
 against them.
 """

@@ -13,21 +13,23 @@
 # limitations under the License.
 
 """
-The node's topics and services as one table; the README's node tables are generated from it.
+The node's topics and services as one table; the node reference's tables are generated from it.
 
 Force topics are filled from the model's channels by this table (field path, channel, sign),
-so the code and the README table cannot drift apart. Wrenches are stamped with the frame
+so the code and the documented table cannot drift apart. Wrenches are stamped with the frame
 of their point of application (a drive wheel's contact point, a caster's king pin: links of
 the generated URDF, axes parallel to ``base_link``, REP-103: x forward, y left, z up); the
 thesis measures lateral forces to the right and the caster king pin force backward, hence
 the signs. Vector3Stamped topics are pairs of scalars, not vectors: their frame id is empty.
 
-``python -m ddmr_twin.ros.interface`` prints the Markdown of README.md's node tables.
+``python -m ddmr_twin.ros.interface`` prints the Markdown of the node tables;
+``python -m ddmr_twin.ros.interface --write`` regenerates them in :data:`TABLE_FILE`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 import sys
 
 from ddmr_twin.model.channels import channel_index, CHANNELS
@@ -193,7 +195,7 @@ TOPICS = (
           'drive force, 1 lateral force, 2 normal load, at the contact point), caster_left, '
           'caster_right (0 rolling, 1 lateral force, 2 normal load, at the caster wheel '
           'contact, in the king pin frame), summary (0: text); markers.newtons_per_metre N '
-          'per m; colours: README, Live force monitoring'),
+          'per m; colours: docs/MONITORING.md'),
     Topic('robot_description', 'std_msgs/msg/String', 'pub', 'URDF of the robot with the '
           "node's joint and frame names (transient local, published at configure)"),
     Topic('~/motor_status', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'hardware mode, '
@@ -314,7 +316,7 @@ DIFF_DRIVE_CONTROLLER = (
 
 
 def diff_drive_controller_table_markdown() -> str:
-    """Return README.md's table of diff_drive_controller's parameters."""
+    """Return the table of diff_drive_controller's parameters."""
     lines = ['| diff_drive_controller parameter | Jazzy default | this node |', '|---|---|---|']
     for name, default, text in DIFF_DRIVE_CONTROLLER:
         if name.endswith(('has_velocity_limits', 'has_acceleration_limits',
@@ -325,7 +327,7 @@ def diff_drive_controller_table_markdown() -> str:
 
 
 def topic_table_markdown() -> str:
-    """Return the topic table of README.md."""
+    """Return the topic table."""
     lines = ['| topic | type | field | meaning | unit | thesis symbol |',
              '|---|---|---|---|---|---|']
     for topic in TOPICS:
@@ -341,7 +343,7 @@ def topic_table_markdown() -> str:
 
 
 def parameter_table_markdown() -> str:
-    """Return the parameter table of README.md."""
+    """Return the parameter table."""
     from ddmr_twin.ros.parameters import PARAMETERS
     lines = ['| parameter | default | unit | range | run-time | meaning |',
              '|---|---|---|---|---|---|']
@@ -371,6 +373,9 @@ def diagnostics_table_markdown() -> str:
     return '\n'.join(lines)
 
 
+# the Markdown page that holds the generated tables (repository-relative; a test checks it)
+TABLE_FILE = 'docs/NODE_REFERENCE.md'
+
 GENERATED = {
     'topics': topic_table_markdown, 'parameters': parameter_table_markdown,
     'services': service_table_markdown, 'diagnostics': diagnostics_table_markdown,
@@ -393,8 +398,10 @@ def render_document(template: str) -> str:
 
 
 def main(argv=None) -> int:
-    """``python -m ddmr_twin.ros.interface [FILE]``: print FILE with its tables regenerated."""
+    """``python -m ddmr_twin.ros.interface [FILE] [--write]``: FILE with its tables regenerated."""
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ['--write']:
+        argv = [str(Path(__file__).resolve().parents[2] / TABLE_FILE), *argv]
     if argv:
         with open(argv[0], encoding='utf-8') as stream:
             text = render_document(stream.read())
