@@ -173,31 +173,67 @@ def test_periodic_thread_names_itself_for_the_os_reports_lateness_and_survives_e
     import threading
     import time
     from ddmr_twin.control.periodic import PeriodicThread
-    calls, lateness, errors = [], [], []
+    period = 0.01
+    calls, ends, lateness, errors = [], [], [], []
     started = threading.Event()
 
     def tick():
-        calls.append(time.monotonic())
-        started.set()
-        if len(calls) == 3:
-            raise RuntimeError('one bad tick')
-        if len(calls) == 5:
-            time.sleep(0.05)        # five periods late: the missed ones are skipped
-    thread = PeriodicThread('ddmr_twin_test', 100.0, tick, on_error=lambda n, e: errors.append(
-        (n, str(e))), on_lateness=lateness.append)
+        calls.append(time.monotonic())      # the test's own clock reading at each wake-up
+        try:
+            started.set()
+            if len(calls) == 3:
+                raise RuntimeError('one bad tick')
+            if len(calls) == 5:
+                time.sleep(0.05)    # five periods late: the missed ones are skipped
+        finally:
+            ends.append(time.monotonic())
+    thread = PeriodicThread('ddmr_twin_test', 1.0 / period, tick,
+                            on_error=lambda n, e: errors.append((n, str(e))),
+                            on_lateness=lateness.append)
+    switch = sys.getswitchinterval()
     try:
         assert started.wait(2.0)
         deadline = time.monotonic() + 3.0
         while len(calls) < 10 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert len(calls) >= 10
+        # hold the GIL for 60 ms, handing it over only every 30 ms: a wake-up in that time
+        # runs about 30 ms after its deadline, which the thread must report as lateness
+        hogged_from = len(calls)
+        sys.setswitchinterval(0.03)
+        end = time.monotonic() + 0.06
+        while time.monotonic() < end:
+            pass
+        sys.setswitchinterval(switch)
+        deadline = time.monotonic() + 3.0
+        while len(calls) < hogged_from + 5 and time.monotonic() < deadline:
+            time.sleep(0.01)
         if sys.platform.startswith('linux'):
             with open(f'/proc/self/task/{thread.native_id}/comm') as stream:
                 assert stream.read().strip() == 'ddmr_twin_test'
     finally:
+        sys.setswitchinterval(switch)
         thread.stop()
     assert errors == [('ddmr_twin_test', 'one bad tick')]
-    assert len(lateness) == len(calls) and min(lateness) >= 0.0
+    count = min(len(calls), len(ends), len(lateness))
+    assert count >= hogged_from + 5
+    late = max(range(hogged_from, hogged_from + 3), key=lambda i: lateness[i])
+    assert lateness[late] > 0.015                               # the held GIL was seen
+    # each reported lateness, measured against the schedule, agrees with the test's clock:
+    # the deadline it implies (wake-up - lateness) is one period after the one before, or,
+    # after a tick that overran its period, one period after that tick ended. A thread
+    # preempted between its reading and the test's shows as one stray pair on a loaded
+    # machine; a lateness measured against anything but the schedule fails them all.
+    tolerance = 0.002
+    deadlines = [calls[i] - lateness[i] for i in range(count)]
+    agree = {}
+    for i in range(1, count):
+        on_schedule = deadlines[i - 1] + period
+        if ends[i - 1] < on_schedule - tolerance:
+            agree[i] = abs(deadlines[i] - on_schedule) < tolerance
+        elif ends[i - 1] > on_schedule + tolerance:
+            agree[i] = 0.0 <= deadlines[i] - (ends[i - 1] + period) < tolerance
+    assert agree[late] and sum(agree.values()) >= 0.8 * len(agree), (agree, lateness)
     # after the 50 ms tick: no burst of catch-up calls (the next one is a period later)
     assert calls[5] - calls[4] >= 0.05
     assert calls[6] - calls[5] > 0.005
