@@ -24,7 +24,7 @@ sharing the shooting windows) and with ``--workers 1``. The baseline, measured i
 run, is ``replay`` of the 5-minute bag (read it, run the node's estimation chain once): the
 ratios say how many "passes over the bag" a fit costs.
 
-Fleet (issue 18, Dask): 20 bags of 5 minutes (``--fleet-bags``, ``--fleet-minutes``),
+Fleet (on Dask): 20 bags of 5 minutes (``--fleet-bags``, ``--fleet-minutes``),
 inverse and forward, 4 parameters: ``--workers 1`` (this process), ``--workers 2`` (the
 local default: a LocalCluster of two processes, started by the command) and
 ``--scheduler`` of a ``dask scheduler`` with two ``dask worker`` processes that the

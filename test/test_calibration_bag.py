@@ -216,7 +216,7 @@ def test_fast_joint_state_decoder_matches_the_generic_one(tmp_path):
     assert decode_joint_state(b'\x01\x00\x00\x00' + bytes(20)) is None     # big endian
 
 
-# --- other storages, clock steps, topic choice (issue 16, item 6) --------------------------
+# --- other storages, clock steps, topic choice -------------------------------------------
 
 def _write_rosbags(path, log, storage, joints=('wheel_left_joint', 'wheel_right_joint'),
                    topic='/joint_states'):

@@ -108,8 +108,8 @@ def node_bags(tmp_path_factory):
     # Noise on the reported motor speeds [rev/s] (0.01 rev/s = 0.002 rad/s at the wheel)
     # and currents [A]. Speed noise biases the yaw inertia low (noise in the regressor, the
     # yaw acceleration): 0.05 rev/s gave about -1 %, as much as the interval's half-width
-    # of this 15 s drive (README, "calibrate"). The frames carry the emulator's model time
-    # (the bus preserves timestamps): on a loaded machine its physics thread runs late and
+    # of this 15 s drive (docs/CALIBRATION.md, "calibrate"). The frames carry the emulator's
+    # model time (the bus preserves timestamps): on a loaded machine its physics thread runs late and
     # catches up, and the send times alone would stretch and squeeze the motion the frames
     # describe
     settings = CanSettings(interface='virtual', channel=CHANNEL)

@@ -102,7 +102,7 @@ def _interrupt_when_busy(args, cpu_seconds, tmp_path, processes=1):
 
 
 def test_ctrl_c_stops_a_long_simulate(tmp_path):
-    # item 2: `simulate --duration 1e6` could not be stopped with SIGINT (one compiled call);
+    # `simulate --duration 1e6` could not be stopped with SIGINT (one compiled call);
     # 5e7 steps take over a minute, the chunks return to Python every CHUNK_STEPS steps
     process, elapsed, out, err = _interrupt_when_busy(
         ['simulate', '--robot', 'nico_bot', '--wheel-torques', '10,10', '--duration', '50000'],
@@ -113,7 +113,7 @@ def test_ctrl_c_stops_a_long_simulate(tmp_path):
 
 
 def test_ctrl_c_stops_a_study_sweep_and_its_workers(tmp_path):
-    # item 10: Ctrl-C on `study sweep` printed a 26-line KeyboardInterrupt traceback
+    # Ctrl-C on `study sweep` printed a 26-line KeyboardInterrupt traceback
     process, _, out, err = _interrupt_when_busy(
         ['study', 'sweep', '--robot', 'nico_bot', '--workers', '2', '--no-plot', '--out',
          str(tmp_path / 'sweep')], 4.0, tmp_path, processes=3)   # + 2 Dask worker processes
@@ -129,7 +129,7 @@ def test_ctrl_c_stops_a_study_sweep_and_its_workers(tmp_path):
 @pytest.mark.parametrize('args', [['robots'], ['study', 'sensitivity', '-h'],
                                   ['node', '--help']])
 def test_closed_pipe_is_quiet(args, tmp_path):
-    # item 10: `-h | head -3` and `robots | head -1` gave BrokenPipeError tracebacks
+    # `-h | head -3` and `robots | head -1` gave BrokenPipeError tracebacks
     process = subprocess.Popen([sys.executable, '-m', 'ddmr_twin', *args], cwd=tmp_path,
                                env=subprocess_env(), stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The node's entry point (issue 11 items 6, 7, 8, 12, 13): help, bad files, Ctrl-C."""
+"""The node's entry point: help, bad files, Ctrl-C."""
 
 import os
 import signal
@@ -43,7 +43,7 @@ def one_error_line(err: str, *words) -> None:
 
 
 def test_node_help_prints_the_options_and_exits_0(capsys):
-    # item 8: `node --help` started the node
+    # `node --help` started the node
     assert twin_node.main(['--help']) == 0
     out = capsys.readouterr().out
     assert out.startswith('usage: python -m ddmr_twin node')
@@ -58,7 +58,7 @@ def test_node_help_prints_the_options_and_exits_0(capsys):
     ('/**:\n  physics_rate: 500\n', ['expected a ros__parameters mapping']),
 ])
 def test_missing_or_broken_params_file_is_one_line(tmp_path, capsys, content, words):
-    # item 6: `node --ros-args --params-file nosuch.yaml` / broken YAML: RCLError, exit 1
+    # `node --ros-args --params-file nosuch.yaml` / broken YAML: RCLError, exit 1
     path = tmp_path / 'nosuch.yaml'
     if content is not None:
         path.write_text(content)
@@ -92,7 +92,7 @@ def test_integer_overrides_become_floats():
 
 
 def test_compile_notice_when_startup_is_slow(monkeypatch, capfd):
-    # item 13: a cold start printed nothing for ~18 s while numba compiled
+    # a cold start printed nothing for ~18 s while numba compiled
     monkeypatch.setattr(entry, 'COMPILE_NOTICE_DELAY', 0.05)
 
     def slow_factory():
@@ -108,7 +108,7 @@ def test_compile_notice_when_startup_is_slow(monkeypatch, capfd):
     (['-p', 'physics_rate:=5e9'], ['physics_rate', 'allowed range is [10, 10000] Hz']),
 ])
 def test_bad_parameter_values_are_one_line_in_user_terms(args, words):
-    # item 12: rclpy's raw "InvalidParameterTypeException ..." text, printed twice
+    # rclpy's raw "InvalidParameterTypeException ..." text, printed twice
     process = node('--ros-args', *args)
     _, err = process.communicate(timeout=STARTUP_TIMEOUT)
     assert process.returncode == 2, err
@@ -120,10 +120,10 @@ def _burn() -> subprocess.Popen:
 
 
 def test_ctrl_c_under_load_stops_cleanly_every_time(tmp_path):
-    # item 7: Ctrl-C sometimes printed "RCLError: Failed to publish: publisher's context is
+    # Ctrl-C sometimes printed "RCLError: Failed to publish: publisher's context is
     # invalid" from the publish thread (3 of 10 runs with both cores busy). Both cores are
     # made busy for the shutdown (not the start, which would only be slower). Integers for
-    # float parameters (item 12) on the command line and in a parameter file.
+    # float parameters on the command line and in a parameter file.
     params = tmp_path / 'ints.yaml'
     params.write_text('/**:\n  ros__parameters:\n    cmd_vel_timeout: 1\n    '
                       'publish_rate: 200\n')
@@ -152,11 +152,11 @@ def test_ctrl_c_under_load_stops_cleanly_every_time(tmp_path):
         assert process.returncode == 0, err
         assert 'Traceback' not in err and 'RCLError' not in err and 'context' not in err
         tf_lines = [line for line in err.splitlines() if 'tf2_ros' in line]
-        assert len(tf_lines) == 1 and '[INFO]' in tf_lines[0], err     # item 13
+        assert len(tf_lines) == 1 and '[INFO]' in tf_lines[0], err
 
 
 def test_integers_for_float_parameters_in_a_node():
-    # item 12: `-p physics_rate:=500`, `cmd_vel_timeout: 1`: "expecting type DOUBLE"; and
+    # `-p physics_rate:=500`, `cmd_vel_timeout: 1`: "expecting type DOUBLE"; and
     # `ros2 param set ... cmd_vel_timeout 2` at run time
     from node_harness import Harness, overrides
     from rclpy.parameter import Parameter

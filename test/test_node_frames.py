@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Issue 10 through real topics and services.
+Namespaces, frames and diff_drive_controller files through real topics and services.
 
 Two namespaced robots at once (frames, joint names, hardware_id, status names, ground truth
 after an odometry reset, the residual on a gentle turn) and a Jazzy diff_drive_controller

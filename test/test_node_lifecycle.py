@@ -16,7 +16,7 @@
 """
 The node under a lifecycle manager: autostart, transitions by service, inactive means deaf.
 
-Issue 10 items 2 and 3. :class:`LifecycleManager` does what nav2's lifecycle manager (or
+:class:`LifecycleManager` does what nav2's lifecycle manager (or
 ``ros2 lifecycle set``) does: ``lifecycle_msgs/srv/ChangeState`` and ``GetState`` on the
 node's ``~/change_state`` and ``~/get_state``.
 """
@@ -107,7 +107,7 @@ def test_lifecycle_manager_brings_the_node_up_and_down():
         assert not manager.set('activate')                  # invalid: refused, no crash
         assert manager.state() == 'unconfigured'
         assert manager.set('configure') and manager.state() == 'inactive'
-        # item 3: inactive means deaf (the subscription exists, the commands are dropped)
+        # inactive means deaf (the subscription exists, the commands are dropped)
         assert h.wait_for_subscriber()
         h.drive(0.3, 0.0, 0.3)
         assert node.gate.statistics.ignored_inactive > 0

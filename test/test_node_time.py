@@ -16,9 +16,9 @@
 """
 The node's clock on real topics: use_sim_time with and without /clock, the twin as the clock.
 
-Issue 10 items 1 (one clock: sim time both ways, limits at dt = 0), 4 (the limiter's period
-does not depend on the cmd_vel rate), 11 (Twist on a TwistStamped cmd_vel: one WARN) and 12
-(command age from the stamp). The /clock here is published by the test, so sim time is
+One clock (sim time both ways, limits at dt = 0), a limiter period that does not depend on
+the cmd_vel rate, one WARN for a Twist publisher on a TwistStamped cmd_vel, and the command's
+age counted from its stamp. The /clock here is published by the test, so sim time is
 under its control; robot nico_bot (86 kg, quick to settle).
 """
 
@@ -152,7 +152,7 @@ def test_use_sim_time_the_node_follows_clock_or_stands_still():
         assert clock.settle(lambda: abs(recorder.last('odom').twist.twist.linear.x) < 0.02)
         assert stamp_seconds(recorder.last('odom')) <= clock.now_ns / S + 1e-9
         assert node.gate.statistics.timeouts == timeouts + 1
-        # item 12: the age counts from the stamp: stamped 0.25 s ago with a 0.3 s timeout,
+        # the age counts from the stamp: stamped 0.25 s ago with a 0.3 s timeout,
         # the command expires 0.05 s after it arrives (counted from receipt: 0.3 s)
         accepted = node.gate.statistics.accepted
         h.send(0.3, 0.0, stamp_ns=clock.now_ns - 250_000_000)
@@ -244,7 +244,7 @@ def _jerk_limited_run(rate: float) -> tuple:
 
 
 def test_jerk_limit_does_not_depend_on_the_cmd_vel_rate():
-    # item 4: each message ran an extra limiter step (0.224 vs 0.275 m/s at 2 s); now the
+    # each message ran an extra limiter step (0.224 vs 0.275 m/s at 2 s); now the
     # limiter steps at control_rate only. n steps of dt from rest reach j dt^2 n (n + 1) / 2
     # (control_toolbox's RateLimiter), so t = n dt after the last step at rest the limited
     # command (~/cmd_vel_out) is j t (t + dt) / 2 = 0.566 m/s at 1.5 s in both runs. Steps

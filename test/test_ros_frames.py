@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Issue 10 without ROS: frame prefixes, the URDF, parameters, odometry options, diagnostics.
+The node's ROS-facing parts without ROS: frame prefixes, URDF, parameters, odometry, diagnostics.
 
 The model residual figure: the sim drive and the node's force tracker along a shortened
 S-path (the demo's path with quicker ramps and turns), no ROS in between.
@@ -217,7 +217,7 @@ def test_model_residual_along_a_shortened_s_path_is_within_5_percent():
     The set-points change at the node's control rate (100 Hz, so the PI loops' torque
     ripples as in the node) and the tracker reads at its publish rate (50 Hz). In sim the
     measured force and the model are the same physics: the residual is the tracker's own
-    error, and issue 10 asks for <= 5 % of the peak drive force.
+    error, which must stay within 5 % of the peak drive force.
     """
     robot = load_robot('archie_junior')
     path = s_path(dt=0.01, speed=0.3, accel=0.3, yaw_rate=0.2, yaw_accel=0.2, duration=40.0)

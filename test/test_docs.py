@@ -94,3 +94,34 @@ def test_readme_introduces():
         assert any(t.split('#')[0] == f'docs/{page.name}' for t in linked), page.name
     for title in ('With ROS 2 installed (colcon)', 'Fleet calibration on a cluster'):
         assert f'## {title}' in readme
+
+
+def test_docs_and_package_files_name_only_what_exists():
+    readme = (REPO / 'README.md').read_text()
+    by_hand = readme.split('To work in the venv by hand')[1].split('```')[1]
+    assert 'NUMBA_CACHE_DIR' in by_hand
+    assert '3.11 or 3.12' in readme
+    for path in [REPO / 'README.md', REPO / 'CHANGELOG.md', REPO / 'CONTRIBUTING.md',
+                 *(REPO / 'docs').glob('*.md'),
+                 *(REPO / 'config').glob('*.yaml'), *(REPO / 'ddmr_twin').rglob('*.py')]:
+        text = path.read_text()
+        assert 'MODEL-NOTES' not in text and 'docs/NODE.md' not in text, path
+    assert '## Reading decisions' in (REPO / 'docs' / 'MODEL.md').read_text()
+    assert 'ament_index_python' in (REPO / 'package.xml').read_text()
+    assert 'tests_require=' not in (REPO / 'setup.py').read_text()
+    studies = (REPO / 'docs' / 'STUDIES.md').read_text()
+    assert 'metres (not a fraction)' in studies and 'metres (not a fraction)' in readme
+
+
+def test_studies_page_quotes_the_current_benchmark_figures():
+    benchmarks = (REPO / 'docs' / 'BENCHMARKS.md').read_text()
+    studies = (REPO / 'docs' / 'STUDIES.md').read_text()
+    row = next(line for line in benchmarks.splitlines()
+               if line.startswith('| `bench/bench_studies'))
+    figure = row.split(' | ')[2]                # benchmark | what | current figure | target
+    found = re.findall(r'(\d+(?:\.\d+)?) s (?:with 2 workers|in one process)', figure)
+    assert len(found) == 2
+    for value in found:
+        assert f'{value} s' in studies
+    speedup = re.search(r'(\d+)x$', figure.strip()).group(1)
+    assert f'{speedup}x' in studies

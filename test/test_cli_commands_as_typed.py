@@ -13,13 +13,13 @@
 # limitations under the License.
 
 """
-Issue 11, item by item, with the exact commands.
+The commands as users type them: bad values refused in the user's terms, output they can read.
 
 In process: ``cli.main(argv)`` is what ``python -m ddmr_twin ARGV`` runs, behind the same
 guard.
 
-Items 6, 7, 8, 12 and the node's part of 13 are in test_cli_node.py; the Ctrl-C and
-closed-pipe parts of 2 and 10 in test_cli_long_runs.py; the table of bad values for every
+The node's entry point (help, bad files, Ctrl-C) is in test_cli_node.py; Ctrl-C and a
+closed pipe during long runs in test_cli_long_runs.py; the table of bad values for every
 option in test_cli_bad_values.py.
 """
 
@@ -53,7 +53,7 @@ SIMULATE = ['simulate', '--robot', 'nico_bot', '--wheel-torques', '10,10']
 
 
 @pytest.mark.parametrize('dt', ['0', 'nan'])
-def test_item_1_simulate_dt_zero_or_nan(capsys, dt):
+def test_simulate_refuses_a_zero_or_nan_step(capsys, dt):
     refused(capsys, *SIMULATE, '--duration', '1', '--dt', dt, words=['argument --dt'])
 
 
@@ -62,17 +62,17 @@ def test_item_1_simulate_dt_zero_or_nan(capsys, dt):
     (['--duration', '1e6'], ['--duration/--dt', '1e+09 steps']),
     (['--dt', '1e-9', '--duration', '1'], ['--duration/--dt', '1e+09 steps']),
 ])
-def test_item_2_absurd_step_counts_are_refused_with_the_reason(capsys, extra, words):
+def test_absurd_step_counts_are_refused_with_the_reason(capsys, extra, words):
     refused(capsys, *SIMULATE, *extra, words=words)
 
 
-def test_item_3_chassis_duration_1e9(capsys, tmp_path):
+def test_chassis_study_refuses_a_run_too_long_for_memory(capsys, tmp_path):
     refused(capsys, 'study', 'chassis', '--duration', '1e9', '--out', str(tmp_path),
             words=['--duration', 'held in memory'])
 
 
 @pytest.mark.parametrize('angle', ['nan', '1e9'])
-def test_item_4_caster_rig_initial_angle(capsys, angle, tmp_path):
+def test_caster_rig_refuses_a_nan_or_huge_initial_angle(capsys, angle, tmp_path):
     refused(capsys, 'study', 'caster-rig', '--initial-angle', angle, '--out', str(tmp_path),
             words=['--initial-angle', 'deg'])
 
@@ -81,7 +81,7 @@ SENSITIVITY = ['study', 'sensitivity', '--robot', 'nico_bot', '--trajectory', '6
                '--dimension', 'd4', '--values', '0.1']
 
 
-def test_item_5_output_paths_are_checked_before_any_work(capsys, tmp_path):
+def test_output_paths_are_checked_before_any_work(capsys, tmp_path):
     refused(capsys, *SENSITIVITY, '--out', '/proc/nope', words=['--out', 'cannot create'])
     existing = tmp_path / 'a_file'
     existing.write_text('')
@@ -98,11 +98,11 @@ def test_item_5_output_paths_are_checked_before_any_work(capsys, tmp_path):
 
 
 @pytest.mark.parametrize('duration', ['-1', '0'])
-def test_item_9_demo_duration(capsys, duration):
+def test_demo_refuses_a_duration_that_is_not_positive(capsys, duration):
     refused(capsys, 'demo', '--duration', duration, words=['--duration', '> 0 s'])
 
 
-def test_item_11_spaced_negative_pair_is_what_users_type(capsys):
+def test_spaced_negative_pair_is_what_users_type(capsys):
     spaced = run(capsys, 'simulate', '--robot', 'nico_bot', '--wheel-torques', '-100,-100',
                  '--duration', '0.5', '--json')
     joined = run(capsys, 'simulate', '--robot', 'nico_bot', '--wheel-torques=-100,-100',
@@ -118,12 +118,12 @@ def test_item_11_spaced_negative_pair_is_what_users_type(capsys):
     (SIMULATE + ['--duration', '1', '--initial-heading-deg', 'nan'],
      ['--initial-heading-deg', 'finite']),
 ])
-def test_item_11_errors_in_the_users_terms(capsys, argv, words):
+def test_errors_in_the_users_terms(capsys, argv, words):
     line = refused(capsys, *argv, words=words)
     assert 'robot.' not in line and 'diverged' not in line and 'rad' not in line
 
 
-def test_item_11_no_suggestion_of_an_option_that_does_not_exist(capsys, tmp_path):
+def test_no_suggestion_of_an_option_that_does_not_exist(capsys, tmp_path):
     # compare-scale has no --values; the message names the command that has it
     line = refused(capsys, 'study', 'compare-scale', '--large', 'solidworks_test_vehicle',
                    '--no-plot', '--out', str(tmp_path))
@@ -137,7 +137,7 @@ def _robot_file(tmp_path, edit):
     return path
 
 
-def test_item_11_robot_file_errors_name_the_file_and_keys(capsys, tmp_path):
+def test_robot_file_errors_name_the_file_and_keys(capsys, tmp_path):
     import re
     missing = _robot_file(tmp_path, lambda t: re.sub(r'\n +(mass|yaw_inertia):[^\n]*', '', t))
     line = refused(capsys, *SIMULATE, '--duration', '1', '--robot', str(missing))
@@ -149,7 +149,7 @@ def test_item_11_robot_file_errors_name_the_file_and_keys(capsys, tmp_path):
     assert str(bad) in line and 'robot.body.mass = -5.0' in line
 
 
-def test_item_13_no_negative_zero(capsys):
+def test_printed_figures_have_no_negative_zero(capsys):
     status, out, err = run(capsys, 'trajectory', '--trajectory', '1')
     assert status == 0, err
     assert '-0.0 ' not in out and not out.rstrip().endswith('-0.0') and ' -0.0' not in out
@@ -157,8 +157,8 @@ def test_item_13_no_negative_zero(capsys):
     assert status == 0 and '-0.0' not in out
 
 
-def test_item_13_sensitivity_json_keys_match_the_file(capsys, tmp_path):
-    # and item 11: `--values 0.1 0.3` (spaces) printed the parent parser's usage
+def test_sensitivity_json_keys_match_the_file(capsys, tmp_path):
+    # and `--values 0.1 0.3` (spaces) printed the parent parser's usage
     status, out, err = run(capsys, 'study', 'sensitivity', '--robot', 'archie_junior',
                            '--trajectory', '6', '--dimension', 'd4', '--values', '0.1', '0.3',
                            '--json', '--no-plot', '--workers', '1', '--out', str(tmp_path))
@@ -170,7 +170,7 @@ def test_item_13_sensitivity_json_keys_match_the_file(capsys, tmp_path):
     assert [r['value'] for r in printed['results']] == [0.1, 0.3]
 
 
-def test_item_13_demo_summary_says_saturation_and_slip_in_words():
+def test_demo_summary_says_saturation_and_slip_in_words():
     # the state the demo keeps, as Archie Junior's S-path leaves it (drive force pinned at
     # the motors' 2021 N, traction margin below 0, 0.088 m/s against 0.13 m/s)
     state = {'max_force': 2021.0, 'force_samples': 100, 'saturated': 4, 'margin_samples': 100,
@@ -182,34 +182,3 @@ def test_item_13_demo_summary_says_saturation_and_slip_in_words():
     calm = dict(state, saturated=0, slipping=0, shortfall=(0.001, 0.13, 0.129))
     assert demo.verdict(calm) == ['the motors stayed below their limit, the wheels did not '
                                   'slip and the speed followed the command']
-
-
-def test_item_14_docs():
-    readme = (REPO / 'README.md').read_text()
-    by_hand = readme.split('To work in the venv by hand')[1].split('```')[1]
-    assert 'NUMBA_CACHE_DIR' in by_hand
-    assert '3.11 or 3.12' in readme
-    for path in [REPO / 'README.md', *(REPO / 'docs').glob('*.md'),
-                 *(REPO / 'config').glob('*.yaml'), *(REPO / 'ddmr_twin').rglob('*.py')]:
-        text = path.read_text()
-        assert 'MODEL-NOTES' not in text and 'docs/NODE.md' not in text, path
-    assert '## Reading decisions' in (REPO / 'docs' / 'MODEL.md').read_text()
-    assert 'ament_index_python' in (REPO / 'package.xml').read_text()
-    assert 'tests_require=' not in (REPO / 'setup.py').read_text()
-    studies = (REPO / 'docs' / 'STUDIES.md').read_text()
-    assert 'metres (not a fraction)' in studies and 'metres (not a fraction)' in readme
-
-
-def test_item_14_benchmark_figures_agree():
-    import re
-    benchmarks = (REPO / 'docs' / 'BENCHMARKS.md').read_text()
-    studies = (REPO / 'docs' / 'STUDIES.md').read_text()
-    row = next(line for line in benchmarks.splitlines()
-               if line.startswith('| `bench/bench_studies'))
-    figure = row.split(' | ')[2]                # benchmark | what | current figure | target
-    found = re.findall(r'(\d+(?:\.\d+)?) s (?:with 2 workers|in one process)', figure)
-    assert len(found) == 2
-    for value in found:
-        assert f'{value} s' in studies
-    speedup = re.search(r'(\d+)x$', figure.strip()).group(1)
-    assert f'{speedup}x' in studies
