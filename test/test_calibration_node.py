@@ -109,9 +109,9 @@ def node_bags(tmp_path_factory):
     # and currents [A]. Speed noise biases the yaw inertia low (noise in the regressor, the
     # yaw acceleration): 0.05 rev/s gave about -1 %, as much as the interval's half-width
     # of this 15 s drive (docs/CALIBRATION.md, "calibrate"). The frames carry the emulator's
-    # model time (the bus preserves timestamps): on a loaded machine its physics thread runs late and
-    # catches up, and the send times alone would stretch and squeeze the motion the frames
-    # describe
+    # model time (the bus preserves timestamps): on a loaded machine its physics thread runs
+    # late and catches up, and the send times alone would stretch and squeeze the motion the
+    # frames describe
     settings = CanSettings(interface='virtual', channel=CHANNEL)
     emulator = CanEmulator(truth, 'virtual', CHANNEL, settings, noise=0.01, iq_rate=100.0,
                            seed=3, bus_options={'preserve_timestamps': True})
