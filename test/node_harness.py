@@ -18,12 +18,15 @@ Shared set-up of the node tests: an isolated ROS environment and an in-process h
 Importing this module sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
 ``ROS_DOMAIN_ID`` of this test session (70-99, from the process id) before rclpy starts, and
 ``subprocess_env()`` passes the same to the nodes started as users start them.
+:class:`RosSession` (an rclpy context, its executor and a client node) and
+:func:`spin_until` are what the fixtures of ``conftest.py`` hand to the tests.
 """
 
 import gc
 import math
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
@@ -55,6 +58,81 @@ def start_node_process(*ros_args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, '-m', 'ddmr_twin', 'node', '--ros-args',
                              *ros_args], cwd=REPO, env=subprocess_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop_process(process: subprocess.Popen, timeout: float = 15.0) -> tuple:
+    """SIGINT (as Ctrl-C), then kill after ``timeout`` [s]; return (status, stdout, stderr)."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, err = process.communicate()
+    return process.returncode, out, err
+
+
+def spin_until(executor, predicate, timeout: float, step: float = 0.01,
+               alive=lambda: True) -> bool:
+    """
+    Spin ``executor`` until ``predicate()`` or ``timeout`` [s] of wall time; return it.
+
+    ``alive()`` false ends the wait early (a node process that exited answers nothing more).
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and alive():
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=step)
+    return predicate()
+
+
+class RosSession:
+    """An rclpy context of its own with a client node in a SingleThreadedExecutor."""
+
+    def __init__(self, name: str = 'test_client', args: list | None = None,
+                 namespace: str = '') -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, args=args)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.client = rclpy.create_node(name, namespace=namespace, context=self.context)
+        self.executor.add_node(self.client)
+        self.nodes: list = []
+        self.messages: dict = {}
+        self.alive = lambda: True       # e.g. a node process: false ends spin_until early
+
+    def add_node(self, node):
+        """Spin ``node`` in this session's executor; it is destroyed with the session."""
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def subscribe(self, topic: str, message_type, qos=50) -> list:
+        """Keep every message on ``topic`` in ``messages[topic]``; return that list."""
+        received = self.messages.setdefault(topic, [])
+        self.client.create_subscription(message_type, topic, received.append, qos)
+        return received
+
+    def last(self, topic: str):
+        """Return the last message on ``topic``, None before the first."""
+        received = self.messages.get(topic)
+        return received[-1] if received else None
+
+    def spin_until(self, predicate, timeout: float, step: float = 0.01) -> bool:
+        return spin_until(self.executor, predicate, timeout, step, self.alive)
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds``, taking every callback that becomes ready meanwhile."""
+        end = time.monotonic() + seconds
+        while (remaining := end - time.monotonic()) > 0.0:
+            self.executor.spin_once(timeout_sec=min(remaining, 0.01))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        for node in self.nodes:
+            node.destroy_node()
+        self.client.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
 
 def overrides(**values) -> list:
@@ -93,15 +171,11 @@ class Harness:
         # freeze the survivors, so that collections during the test see only its objects.
         gc.collect()
         gc.freeze()
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = TwinNode(namespace=namespace, context=self.context,
-                             parameter_overrides=parameters)
-        self.client = rclpy.create_node('test_driver', namespace=namespace,
-                                        context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.client)
+        self.session = RosSession('test_driver', namespace=namespace)
+        self.context, self.executor = self.session.context, self.session.executor
+        self.client = self.session.client
+        self.node = self.session.add_node(TwinNode(namespace=namespace, context=self.context,
+                                                   parameter_overrides=parameters))
         self.recorder = Recorder()
         self.cmd_vel = self.client.create_publisher(TwistStamped, 'cmd_vel', 10)
         for name, message_type in (topics or {}).items():
@@ -111,17 +185,10 @@ class Harness:
 
     def spin_for(self, seconds: float) -> None:
         """Spin for ``seconds``, taking every callback that becomes ready meanwhile."""
-        end = time.monotonic() + seconds
-        while (remaining := end - time.monotonic()) > 0.0:
-            self.executor.spin_once(timeout_sec=min(remaining, 0.01))
+        self.session.spin_for(seconds)
 
     def spin_until(self, predicate, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
+        return self.session.spin_until(predicate, timeout)
 
     def send(self, linear: float, angular: float, stamp_ns: int | None = None) -> None:
         from geometry_msgs.msg import TwistStamped
@@ -189,10 +256,7 @@ class Harness:
         return self.spin_until(lambda: self.cmd_vel.get_subscription_count() > 0, timeout)
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.client.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.session.close()
         gc.unfreeze()                   # what the test left is collected again from now on
 
 

@@ -27,11 +27,9 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from node_harness import overrides, STARTUP_TIMEOUT
+from node_harness import overrides, RosSession, STARTUP_TIMEOUT
 import pytest
 from rcl_interfaces.msg import Log
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -43,44 +41,14 @@ PAIRS = ('rolling_resistance', 'chassis', 'traction_margin', 'drive_force_measur
          'energy')
 
 
-class Rig:
+class Rig(RosSession):
     """TwinNodes and a client node in one executor of their own context."""
 
     def __init__(self, nodes: list, args: list | None = None) -> None:
         from ddmr_twin.twin_node import TwinNode
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, args=args)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes = []
+        super().__init__('test_frames', args=args)
         for kwargs in nodes:
-            node = TwinNode(context=self.context, **kwargs)
-            self.executor.add_node(node)
-            self.nodes.append(node)
-        self.client = rclpy.create_node('test_frames', context=self.context)
-        self.executor.add_node(self.client)
-        self.messages: dict = {}
-
-    def subscribe(self, topic: str, message_type, qos=50) -> None:
-        self.client.create_subscription(
-            message_type, topic, lambda m: self.messages.setdefault(topic, []).append(m), qos)
-
-    def spin_until(self, predicate, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
-
-    def last(self, topic: str):
-        return self.messages.get(topic, [None])[-1]
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        for node in self.nodes:
-            node.destroy_node()
-        self.client.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+            self.add_node(TwinNode(context=self.context, **kwargs))
 
 
 def _statuses(rig, prefix):

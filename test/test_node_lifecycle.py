@@ -26,9 +26,8 @@ import time
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from nav_msgs.msg import Odometry
-from node_harness import Harness, overrides, start_node_process, STARTUP_TIMEOUT
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from node_harness import Harness, overrides, STARTUP_TIMEOUT
+from rclpy.executors import ExternalShutdownException
 
 ACCELERATION = 0.1      # [m/s^2] linear.x.max_acceleration (Archie Junior's file value)
 TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
@@ -146,42 +145,18 @@ def test_lifecycle_manager_brings_the_node_up_and_down():
         h.close()
 
 
-def test_autostarted_node_refuses_configure_and_exits_on_shutdown():
+def test_autostarted_node_refuses_configure_and_exits_on_shutdown(ros, node_process):
     # the observed crash: a lifecycle manager's configure to a node that activated itself
     namespace = '/lifecycle_under_test'
-    process = start_node_process('-p', 'robot_preset:=nico_bot', '-r', f'__ns:={namespace}')
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    client = rclpy.create_node('lifecycle_manager', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(client)
-
-    def spin_until(predicate, timeout):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and process.poll() is None:
-            if predicate():
-                return True
-            executor.spin_once(timeout_sec=0.02)
-        return predicate()
-    failure = None
-    try:
-        manager = LifecycleManager(client, spin_until, f'{namespace}/ddmr_twin', ATTEMPT_TIMEOUT)
-        assert spin_until(lambda: manager.state() == 'active', STARTUP_TIMEOUT)
-        assert not manager.set('configure')
-        assert manager.state() == 'active' and process.poll() is None
-        assert manager.set('shutdown')
-        code = process.wait(timeout=10.0)
-    except AssertionError as assertion:
-        failure = assertion
-    finally:
-        if process.poll() is None:
-            process.kill()
-        _, err = process.communicate(timeout=10.0)
-        executor.shutdown(timeout_sec=1.0)
-        client.destroy_node()
-        rclpy.try_shutdown(context=context)
-    if failure is not None:
-        raise AssertionError(f'{failure}\nthe node said:\n{err}') from failure
+    process = node_process('-p', 'robot_preset:=nico_bot', '-r', f'__ns:={namespace}')
+    manager = LifecycleManager(ros.client, ros.spin_until, f'{namespace}/ddmr_twin',
+                               ATTEMPT_TIMEOUT)
+    assert ros.spin_until(lambda: manager.state() == 'active', STARTUP_TIMEOUT)
+    assert not manager.set('configure')
+    assert manager.state() == 'active' and process.poll() is None
+    assert manager.set('shutdown')
+    code = process.wait(timeout=10.0)
+    err = process.stderr_text()
     assert code == 0, err
     assert "'configure' refused" in err and 'autostart: false' in err, err
 

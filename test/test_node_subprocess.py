@@ -20,92 +20,64 @@ The reference is docs/NODE_REFERENCE.md.
 ``python -m ddmr_twin node --ros-args --params-file config/<robot>.yaml``.
 """
 
-import signal
-import subprocess
 import time
 
 from nav_msgs.msg import Odometry
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
-from node_harness import REPO, start_node_process, STARTUP_TIMEOUT  # noqa: I100
+from node_harness import REPO, STARTUP_TIMEOUT  # noqa: I100
 
 from ddmr_twin.ros import interface  # noqa: I100
 
 
-def _stop(process: subprocess.Popen) -> tuple:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-    try:
-        out, err = process.communicate(timeout=15)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        out, err = process.communicate()
-    return process.returncode, out, err
-
-
-def test_user_command_drives_the_robot_and_matches_the_readme_table():
+def test_user_command_drives_the_robot_and_matches_the_topic_table(ros, node_process):
     # Namespaced, as for one of several robots: relative topic names follow the namespace,
     # and the graph query below cannot pick up an in-process node of an earlier test (DDS
     # keeps announcing a destroyed in-process participant for a while).
     from geometry_msgs.msg import TwistStamped
     namespace = '/robot_under_test'
     # publish_limited_velocity: ~/cmd_vel_out is in the table, published only on request
-    process = start_node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'),
-                                 '-r', f'__ns:={namespace}', '-p',
-                                 'publish_limited_velocity:=true')
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('test_user', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        odom = []
-        node.create_subscription(Odometry, f'{namespace}/odom', odom.append, 10)
-        publisher = node.create_publisher(TwistStamped, f'{namespace}/cmd_vel', 10)
-        end = time.monotonic() + STARTUP_TIMEOUT
-        while time.monotonic() < end and not odom and process.poll() is None:
-            executor.spin_once(timeout_sec=0.1)
-        assert odom, 'no odom from the node: ' + (_stop(process)[2] or '')
-        end = time.monotonic() + 4.0
-        while time.monotonic() < end:
-            command = TwistStamped()
-            command.header.stamp = node.get_clock().now().to_msg()
-            command.twist.linear.x = 0.3
-            publisher.publish(command)
-            executor.spin_once(timeout_sec=0.05)
-        assert odom[-1].pose.pose.position.x > 0.05       # archie: 0.1 m/s^2 from the YAML
-        assert odom[-1].twist.twist.linear.x > 0.1
-        live = {}
-        expected_count = sum(1 for t in interface.TOPICS
-                             if t.direction == 'pub' and t.name not in ('/tf', '/clock')
-                             and not t.hardware_only)
-        for _ in range(100):    # the graph of another process arrives by discovery
-            live = dict(node.get_publisher_names_and_types_by_node('ddmr_twin', namespace))
-            if len(live) >= expected_count:
-                break
-            executor.spin_once(timeout_sec=0.1)
-        subscribed = dict(node.get_subscriber_names_and_types_by_node('ddmr_twin', namespace))
-        expected = {}
-        for topic in interface.TOPICS:
-            name = topic.name.replace('~', f'{namespace}/ddmr_twin')
-            name = name if name.startswith('/') else f'{namespace}/{name}'
-            if topic.name in ('/tf', '/clock') or topic.hardware_only:
-                continue        # tf2_ros is not installed here; /clock: sim.publish_clock
-            expected[name] = (topic.direction, topic.type)
-        published = {n: t for n, t in live.items()
-                     if n not in ('/rosout', '/parameter_events',
-                                  f'{namespace}/ddmr_twin/transition_event')}
-        assert {n for n, (d, _) in expected.items() if d == 'pub'} == set(published)
-        for name, (direction, kind) in expected.items():
-            types = published.get(name) if direction == 'pub' else subscribed.get(name)
-            assert types == [kind], name
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        code, _, err = _stop(process)
+    process = node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'),
+                           '-r', f'__ns:={namespace}', '-p', 'publish_limited_velocity:=true')
+    node = ros.client
+    odom = ros.subscribe(f'{namespace}/odom', Odometry, 10)
+    publisher = node.create_publisher(TwistStamped, f'{namespace}/cmd_vel', 10)
+    assert ros.spin_until(lambda: odom, STARTUP_TIMEOUT, step=0.1), \
+        'no odom from the node: ' + process.stderr_text()
+    end = time.monotonic() + 4.0
+    while time.monotonic() < end:
+        command = TwistStamped()
+        command.header.stamp = node.get_clock().now().to_msg()
+        command.twist.linear.x = 0.3
+        publisher.publish(command)
+        ros.executor.spin_once(timeout_sec=0.05)
+    assert odom[-1].pose.pose.position.x > 0.05       # archie: 0.1 m/s^2 from the YAML
+    assert odom[-1].twist.twist.linear.x > 0.1
+    live = {}
+    expected_count = sum(1 for t in interface.TOPICS
+                         if t.direction == 'pub' and t.name not in ('/tf', '/clock')
+                         and not t.hardware_only)
+    for _ in range(100):    # the graph of another process arrives by discovery
+        live = dict(node.get_publisher_names_and_types_by_node('ddmr_twin', namespace))
+        if len(live) >= expected_count:
+            break
+        ros.executor.spin_once(timeout_sec=0.1)
+    subscribed = dict(node.get_subscriber_names_and_types_by_node('ddmr_twin', namespace))
+    expected = {}
+    for topic in interface.TOPICS:
+        name = topic.name.replace('~', f'{namespace}/ddmr_twin')
+        name = name if name.startswith('/') else f'{namespace}/{name}'
+        if topic.name in ('/tf', '/clock') or topic.hardware_only:
+            continue        # tf2_ros is not installed here; /clock: sim.publish_clock
+        expected[name] = (topic.direction, topic.type)
+    published = {n: t for n, t in live.items()
+                 if n not in ('/rosout', '/parameter_events',
+                              f'{namespace}/ddmr_twin/transition_event')}
+    assert {n for n, (d, _) in expected.items() if d == 'pub'} == set(published)
+    for name, (direction, kind) in expected.items():
+        types = published.get(name) if direction == 'pub' else subscribed.get(name)
+        assert types == [kind], name
+    code, _, err = process.finish()
     assert code == 0, err
 
 
@@ -133,7 +105,7 @@ BAD_FILES = {
 
 
 @pytest.mark.parametrize('case', sorted(BAD_FILES))
-def test_invalid_parameter_files_fail_clearly(tmp_path, case):
+def test_invalid_parameter_files_fail_clearly(tmp_path, case, node_process):
     import yaml
     document = yaml.safe_load((REPO / 'config' / 'nico_bot.yaml').read_text())
     parameters = document['/**']['ros__parameters']
@@ -148,10 +120,8 @@ def test_invalid_parameter_files_fail_clearly(tmp_path, case):
     merge(parameters, yaml.safe_load(change))
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(document))
-    process = start_node_process('--params-file', str(path))
-    try:
-        code = process.wait(timeout=STARTUP_TIMEOUT)
-    finally:
-        code, _, err = _stop(process)
+    process = node_process('--params-file', str(path))
+    process.wait(timeout=STARTUP_TIMEOUT)
+    code, _, err = process.finish()
     assert code != 0
     assert expected in err, err

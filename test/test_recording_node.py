@@ -34,13 +34,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from node_harness import Harness, overrides, REPO, STARTUP_TIMEOUT, \
-    subprocess_env  # noqa: I100
+    stop_process, subprocess_env  # noqa: I100
 
 from ddmr_twin.recording.reading import recover, scan_file  # noqa: I100
 from rosbags.highlevel import AnyReader  # noqa: I100
@@ -221,7 +219,7 @@ def _mount_namespace_available() -> bool:
 
 @pytest.mark.skipif(not _mount_namespace_available(), reason='needs root and unshare -m '
                     '(a private mount namespace for a tiny tmpfs)')
-def test_full_disk_and_read_only_folder_stop_recording_not_the_robot(tmp_path):
+def test_full_disk_and_read_only_folder_stop_recording_not_the_robot(tmp_path, ros):
     full_dir, ro_dir = tmp_path / 'full', tmp_path / 'ro'
     full_dir.mkdir()
     ro_dir.mkdir()
@@ -234,11 +232,7 @@ def test_full_disk_and_read_only_folder_stop_recording_not_the_robot(tmp_path):
         'ro': _node(tmp_path, '/ro', '-p', f'log.directory:={ro_dir}/bags', '-p',
                     'robot_preset:=nico_bot', wrap=mount('ro', ro_dir)),
     }
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    client = rclpy.create_node('test_disk', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(client)
+    client, executor = ros.client, ros.executor
     odom = {name: [] for name in nodes}
     errors = {}
 
@@ -279,14 +273,7 @@ def test_full_disk_and_read_only_folder_stop_recording_not_the_robot(tmp_path):
             assert after[-1].twist.twist.linear.x > 0.05, name
         assert all(p.poll() is None for p in nodes.values())
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        client.destroy_node()
-        rclpy.try_shutdown(context=context)
         for process in nodes.values():
             process.send_signal(signal.SIGINT)
         for process in nodes.values():
-            try:
-                process.communicate(timeout=15)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.communicate()
+            stop_process(process)

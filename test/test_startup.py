@@ -34,8 +34,6 @@ import time
 
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 from node_harness import REPO, subprocess_env  # noqa: I100
 from test_node_lifecycle import LifecycleManager  # noqa: I100
@@ -55,60 +53,34 @@ def _alive(pid: int) -> bool:
         return stream.read().rsplit(')', 1)[1].split()[0] != 'Z'
 
 
-def test_cold_cache_node_answers_configure_while_its_compiler_works(tmp_path):
+def test_cold_cache_node_answers_configure_while_its_compiler_works(tmp_path, ros, node_process):
     env = dict(subprocess_env(), NUMBA_CACHE_DIR=str(tmp_path / 'numba'))
     namespace = '/cold_start'
-    process = subprocess.Popen(
-        [sys.executable, '-m', 'ddmr_twin', 'node', '--ros-args', '--params-file',
-         str(REPO / 'config' / 'archie_junior.yaml'), '-p', 'autostart:=false', '-r',
-         f'__ns:={namespace}'], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE, text=True)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    client = rclpy.create_node('cold_start_manager', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(client)
-    odom = []
-    client.create_subscription(Odometry, f'{namespace}/odom', odom.append, 10)
-
-    def spin_until(predicate, timeout):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and process.poll() is None:
-            if predicate():
-                return True
-            executor.spin_once(timeout_sec=0.02)
-        return predicate()
-    failure = None
+    process = node_process('--params-file', str(REPO / 'config' / 'archie_junior.yaml'), '-p',
+                           'autostart:=false', '-r', f'__ns:={namespace}', env=env,
+                           stdout=subprocess.DEVNULL)
+    odom = ros.subscribe(f'{namespace}/odom', Odometry, 10)
     compiler = None
     compiling_at_response = None
     try:
-        manager = LifecycleManager(client, spin_until, f'{namespace}/ddmr_twin', 5.0)
+        manager = LifecycleManager(ros.client, ros.spin_until, f'{namespace}/ddmr_twin', 5.0)
         assert manager.state() == 'unconfigured'
         assert manager.set('configure')
         # the response came while the compiler was still at work: configure did not wait
         cache_index = list((tmp_path / 'numba').rglob('sim.physics_tick-*.nbi'))
         compiling_at_response = not cache_index
         assert manager.set('activate')
-        assert spin_until(lambda: len(odom) >= 5, 10.0), 'no odom on the Python kernels'
+        assert ros.spin_until(lambda: len(odom) >= 5, 10.0), 'no odom on the Python kernels'
         assert manager.set('shutdown')
         process.wait(timeout=15.0)
-    except AssertionError as assertion:
-        failure = assertion
     finally:
-        if process.poll() is None:
-            process.kill()
-        _, err = process.communicate(timeout=15.0)
-        executor.shutdown(timeout_sec=1.0)
-        client.destroy_node()
-        rclpy.try_shutdown(context=context)
+        err = process.stderr_text()
         match = COMPILER.search(err)
         if match is not None:
             compiler = int(match.group(1))
             end = time.monotonic() + 10.0       # it notices its parent is gone (0.5 s)
             while _alive(compiler) and time.monotonic() < end:
                 time.sleep(0.1)
-    if failure is not None:
-        raise AssertionError(f'{failure}\nthe node said:\n{err}') from failure
     assert 'the plain-Python model serves until it is ready' in err, err
     assert compiler is not None and compiling_at_response, err
     assert not _alive(compiler), 'the compiling process outlived the node'
