@@ -25,7 +25,7 @@ matched), then times ``~/change_state`` configure from the request to the respon
 * for this tree and for the baseline commit :data:`BASELINE` (the main branch before the
   cold-start change: it compiled in ``configure``; built in ``.cache/bench``) in the same
   run, interleaved, printed as ratios; the target is cold <= 2 s;
-* with ``--install-paths`` also this tree installed as the README's other paths install it:
+* with ``--install-paths`` also this tree installed as docs/INSTALL.md's other paths do:
   ``colcon build`` (the installed ``lib/ddmr_twin/twin_node``, what ``ros2 run`` starts)
   and ``pip install`` into a read-only folder (no cache beside the sources, no
   ``NUMBA_CACHE_DIR``, a fresh home folder).

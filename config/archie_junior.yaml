@@ -50,8 +50,8 @@
         speed_dependent_friction: true  # (3.50)
         load_passes: 2            # loads <-> accelerations fixed-point passes (docs/MODEL.md)
         allow_com_outside_support: false
-    # ---- twin node parameters (table: README.md, "The twin node"; or `node --help`) ----
-    mode: sim                     # sim | hardware (CAN motor controllers: can.*, README)
+    # ---- twin node parameters (table: docs/NODE_REFERENCE.md; or `node --help`) ----
+    mode: sim                     # sim | hardware (CAN motor controllers: can.*, docs/HARDWARE.md)
     physics_rate: 1000.0          # [Hz] forward model + PI wheel loops (Sec. 5.1: 1 ms)
     control_rate: 100.0           # [Hz] command limiter -> wheel set-points
     publish_rate: 50.0            # [Hz] odom, joint_states, force topics
