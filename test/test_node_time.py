@@ -29,10 +29,9 @@ from ddmr_twin.config import load_robot
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from node_harness import Harness, overrides, stamp_seconds
+from node_harness import Harness, overrides, RosSession, stamp_seconds
 import pytest
 from rcl_interfaces.srv import SetParameters
-import rclpy
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
@@ -270,9 +269,8 @@ class _ForeignPublisher:
     def __init__(self, capfd, node_name: str) -> None:
         self.capfd = capfd
         self.h = Harness(overrides(**BASE))
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.other = rclpy.create_node(node_name, context=self.context)
+        self.session = RosSession(node_name)
+        self.other = self.session.client
         self.log = []
 
     def warnings(self, marker: str) -> list:
@@ -282,8 +280,7 @@ class _ForeignPublisher:
                 if '[ddmr_twin]' in line and marker in line]
 
     def close(self) -> None:
-        self.other.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.session.close()
         self.h.close()
 
 
