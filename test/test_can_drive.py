@@ -20,7 +20,6 @@ controller, garbage frames, a peer whose receive queue is full, an axis error).
 """
 
 import collections
-import itertools
 import math
 import os
 import socket
@@ -29,31 +28,21 @@ import threading
 import time
 
 import can
-from ddmr_twin.config import load_robot
 from ddmr_twin.control.diagnostics import DiagnosticLevel
 from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.emulator import CanEmulator
 from ddmr_twin.drive.can.settings import CanSettings
 from ddmr_twin.drive.can.transport import CanTransport
-from ddmr_twin.drive.hardware import Arming, CanDrive
+from ddmr_twin.drive.hardware import CanDrive
 from ddmr_twin.errors import HardwareError
 import pytest
 
-ROBOT = load_robot('nico_bot')
-_channels = itertools.count()
+import can_fixtures  # noqa: I100 - the test tree's shared set-up
+from can_fixtures import rigs, ROBOT, wait_for
 
 
 def channel() -> str:
-    return f'test_can_drive_{next(_channels)}'
-
-
-def wait_for(predicate, timeout: float = 3.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
+    return can_fixtures.channel('test_can_drive')
 
 
 class Rig:
@@ -77,7 +66,7 @@ class Rig:
         self.drive.start()
 
     def armed(self) -> bool:
-        return all(m.arming == 'armed' for m in self.drive._motors)
+        return self.drive.armed()
 
     def run(self, left: float, right: float, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -92,14 +81,7 @@ class Rig:
 
 @pytest.fixture
 def rig():
-    rigs = []
-
-    def make(*args, **kwargs):
-        rigs.append(Rig(*args, **kwargs))
-        return rigs[-1]
-    yield make
-    for made in rigs:
-        made.close()
+    yield from rigs(Rig)
 
 
 # the transport ------------------------------------------------------------------------------
@@ -195,7 +177,7 @@ def test_drive_arms_follows_set_points_and_reads_the_emulated_encoders(rig):
     assert states.fault is None
     # Iq is not cyclic on a default ODrive: the drive polled it with RTR at the control
     # rate (100 Hz: ~100 requests in the 1 s drive; a busy machine skips some periods)
-    assert all(m.polls['current'] > 40 for m in r.drive._motors)
+    assert all(m.polls['current'] > 40 for m in r.drive.motor_states())
     reports = {report.name: report for report in r.drive.diagnostic_reports()}
     assert reports['left motor'].value('axis_state') == 'CLOSED_LOOP_CONTROL'
     assert 'polling Iq' in reports['left motor'].message
@@ -204,11 +186,11 @@ def test_drive_arms_follows_set_points_and_reads_the_emulated_encoders(rig):
 def test_cyclic_iq_needs_no_polling(rig):
     r = rig(iq_rate=100.0)
     assert wait_for(r.armed, 2.0)
-    before = [m.polls['current'] for m in r.drive._motors]
+    before = [m.polls['current'] for m in r.drive.motor_states()]
     r.run(1.0, 1.0, 0.5)
     # polling at the control rate would be ~50 requests per motor; a late cyclic frame on a
     # busy machine may still cause one or two
-    assert all(m.polls['current'] - b <= 3 for m, b in zip(r.drive._motors, before))
+    assert all(m.polls['current'] - b <= 3 for m, b in zip(r.drive.motor_states(), before))
 
 
 def test_cyclic_iq_is_not_polled_during_and_after_a_feedback_gap(rig):
@@ -217,13 +199,15 @@ def test_cyclic_iq_is_not_polled_during_and_after_a_feedback_gap(rig):
     r = rig(iq_rate=100.0)
     assert wait_for(r.armed, 2.0)
     r.run(1.0, 1.0, 0.2)
-    motor = r.drive._motors[0]
+
+    def left():
+        return r.drive.motor_states()[0]
     r.emulator.mute(0, 0.4)
     assert wait_for(lambda: r.drive.read().fault is not None, 1.0)
-    before = motor.polls['current']
-    assert wait_for(lambda: time.monotonic() - motor.received['encoder'] < 0.05, 1.0)
+    before = left().polls['current']
+    assert wait_for(lambda: time.monotonic() - left().received['encoder'] < 0.05, 1.0)
     r.run(0.0, 0.0, 0.6)
-    assert motor.polls['current'] - before <= 3
+    assert left().polls['current'] - before <= 3
 
 
 def test_without_a_caller_no_set_point_goes_out_and_the_watchdog_acts(rig):
@@ -272,40 +256,6 @@ def test_the_watchdog_setting_is_read_at_arming_when_its_endpoint_is_known(rig):
     notices = []
     assert wait_for(lambda: notices.extend(r.drive.take_notices()) or
                     any('cannot check the ODrive watchdog' in t for _, t in notices), 1.0)
-
-
-def test_late_answers_arriving_together_do_not_stop_the_polling():
-    # the service step driven by hand (no thread) at 100 Hz: Iq answers come two at a time
-    # every other period (a slow controller or a loaded machine). Comparing with the last
-    # request only took two frames for a cyclic Iq and stopped polling for a second; frames
-    # against requests since the polling began keep it going. A cyclic Iq (frames without
-    # requests) still stops it.
-    from ddmr_twin.drive.can.codec import CURRENT
-    drive = CanDrive(ROBOT, CanSettings(interface='virtual', channel=channel(),
-                                        feedback_timeout=10.0))
-    drive.open()
-    try:
-        motor = drive._motors[0]
-        motor.arming = Arming.ARMED         # started (a stopped drive polls nothing)
-        for step in range(40):
-            now = 100.0 + 0.01 * step
-            with drive._lock:
-                motor.received['encoder'] = now
-                if step % 2 == 1 and motor.polls[CURRENT] >= 2:
-                    motor.counts[CURRENT] += 2          # two late answers at once
-                    motor.received[CURRENT] = now
-            drive._service(now)
-        assert motor.polls[CURRENT] >= 38               # one request per period
-        polls = motor.polls[CURRENT]
-        for step in range(40, 60):                      # now Iq arrives by itself, 3/period
-            now = 100.0 + 0.01 * step
-            with drive._lock:
-                motor.received['encoder'] = motor.received[CURRENT] = now
-                motor.counts[CURRENT] += 3
-            drive._service(now)
-        assert motor.polls[CURRENT] - polls <= 2
-    finally:
-        drive.close()
 
 
 def test_feedback_timeout_zeroes_both_motors_and_latches_until_cleared(rig):
@@ -472,7 +422,7 @@ def test_in_drive_emulator_runs_the_true_robot_file():
         assert drive.interface == 'virtual'
         assert drive.emulator.robot.name == 'archie_junior' and drive.robot.name == 'nico_bot'
         drive.start()
-        assert wait_for(lambda: all(m.arming == 'armed' for m in drive._motors), 2.0)
+        assert wait_for(drive.armed, 2.0)
     finally:
         drive.close()
     assert drive.emulator is None           # stopped with the drive

@@ -22,23 +22,20 @@ controller; a control loop at 100 Hz calls ``set_wheel_velocities`` as the node 
 sniffer, a bus of its own, decodes every frame: the pass conditions are on those frames.
 """
 
-import itertools
 import math
 import struct
 import time
 
-from ddmr_twin.config import load_robot
 from ddmr_twin.control.diagnostics import DiagnosticLevel
 from ddmr_twin.control.periodic import PeriodicThread
-from ddmr_twin.drive import hardware
-from ddmr_twin.drive.can import odrive
+from ddmr_twin.drive.can import arming, odrive
 from ddmr_twin.drive.can.settings import CanSettings, DbcMapping
 from ddmr_twin.drive.hardware import CanDrive
 import pytest
 
-from odrive_standin import Sniffer, StandIn  # noqa: I100 - the test tree's stand-in
+from can_fixtures import channel, rigs, ROBOT, wait_for  # noqa: I100 - the test tree's
+from odrive_standin import Sniffer, StandIn  # noqa: I100 - shared set-up and stand-in
 
-ROBOT = load_robot('nico_bot')
 NODES = (3, 5)
 RATE = 100.0
 ACCELERATION = (1.0, 0.0)       # linear.x, angular.z max_acceleration of the node
@@ -47,23 +44,13 @@ WHEEL_ACCELERATION = ACCELERATION[0] / ROBOT.drive_wheels.radius    # [rad/s^2]
 #: [rev/s] the largest step between two set-point frames: one control period at the limit
 MAX_STEP = WHEEL_ACCELERATION * ROBOT.motor.gear_ratio / (2 * math.pi) / RATE
 LEARNING = 0.03                 # [s] see assert_no_setpoint_without_closed_loop
-_channels = itertools.count()
-
-
-def wait_for(predicate, timeout: float = 3.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 class Robot:
     """The drive, the stand-in (or none yet), the sniffer and a 100 Hz control loop."""
 
     def __init__(self, standin: bool = True, **settings) -> None:
-        self.channel = f'test_can_safety_{next(_channels)}'
+        self.channel = channel('test_can_safety')
         options = {'interface': 'virtual', 'channel': self.channel, 'node_ids': NODES,
                    'feedback_timeout': 0.1, 'heartbeat_timeout': 0.3}
         options.update(settings)
@@ -92,8 +79,7 @@ class Robot:
         self.target = (wheel, wheel)
 
     def armed(self) -> bool:
-        return all(m.arming == 'armed' for m in self.drive._motors) and \
-            self.drive.read().fault is None
+        return self.drive.armed() and self.drive.read().fault is None
 
     def report(self, name: str):
         return {r.name: r for r in self.drive.diagnostic_reports()}[name]
@@ -110,14 +96,7 @@ class Robot:
 
 @pytest.fixture
 def robot():
-    made = []
-
-    def make(*args, **kwargs):
-        made.append(Robot(*args, **kwargs))
-        return made[-1]
-    yield make
-    for item in made:
-        item.close()
+    yield from rigs(Robot)
 
 
 def assert_ramped(setpoints: list, measured: float | None = 0.0) -> None:
@@ -218,7 +197,7 @@ def test_reboot_with_a_late_heartbeat_holds_zero_rebases_and_reports(robot):
     angles = [before.position[0]] + [s.position[0] for s in samples]
     steps = [abs(b - a) for a, b in zip(angles, angles[1:])]
     assert max(steps) <= speed * 0.35 + 0.01, max(steps)   # the 0.25 s gap at most
-    assert r.drive._motors[0].rebases == 1
+    assert r.drive.motor_states()[0].rebases == 1
     report = r.report('left motor')
     assert report.level == DiagnosticLevel.ERROR and 'rebooted' in report.message
     assert 'left motor (node 3)' in report.message
@@ -236,7 +215,7 @@ def test_reboot_with_a_late_heartbeat_holds_zero_rebases_and_reports(robot):
 def test_auto_reboot_without_a_position_step_is_seen_by_its_heartbeat(robot, monkeypatch):
     # an absolute encoder: the position does not jump; the heartbeat after the silence says
     # IDLE: reported as a reboot, re-armed by the automatic policy, ramped again
-    monkeypatch.setattr(hardware, 'REARM_DELAY', 0.15)
+    monkeypatch.setattr(arming, 'REARM_DELAY', 0.15)
     r = robot(fault_recovery='auto')
     assert wait_for(r.armed, 2.0)
     r.drive_at(0.2)
@@ -248,7 +227,7 @@ def test_auto_reboot_without_a_position_step_is_seen_by_its_heartbeat(robot, mon
         r.drive.read().fault
     assert wait_for(r.armed, 2.0)
     time.sleep(0.3)
-    assert r.drive._motors[1].rebases == 0
+    assert r.drive.motor_states()[1].rebases == 0
     for node in NODES:
         assert_no_setpoint_without_closed_loop(r.sniffer, node, mark)
         assert_ramped(r.sniffer.setpoints(node, mark), measured=None)
@@ -261,7 +240,7 @@ def test_auto_reboot_without_a_position_step_is_seen_by_its_heartbeat(robot, mon
 
 
 def test_auto_recovery_is_limited_then_latches(robot, monkeypatch):
-    monkeypatch.setattr(hardware, 'REARM_DELAY', 0.15)
+    monkeypatch.setattr(arming, 'REARM_DELAY', 0.15)
     r = robot(fault_recovery='auto', auto_recovery_limit=3)
     assert wait_for(r.armed, 2.0)
     r.drive_at(0.1)
@@ -388,24 +367,3 @@ def test_estop_sends_estop_to_both_axes_and_latches(robot):
     success, message = r.drive.clear_fault()
     assert success, message
     assert wait_for(r.armed, 2.0)
-
-
-def test_rebasing_continues_the_wheel_angle_by_the_trapezoid_of_the_velocities():
-    # the reader's rule by hand (no bus): a position step the velocity does not explain
-    # moves the origin so the angle continues by (v0 + v1) / 2 dt; a lagging position
-    # between regular frames (the emulator on a loaded machine) is not a reboot
-    from ddmr_twin.drive.can.codec import EncoderFeedback
-    drive = CanDrive(ROBOT, CanSettings(interface='virtual', channel='test_can_safety_rebase'))
-    scale = 2 * math.pi / ROBOT.motor.gear_ratio
-    with drive._lock:
-        drive._apply(EncoderFeedback(0, 3.0, 20.0), 100.00, 1.0)
-        drive._apply(EncoderFeedback(0, 3.0, 20.0), 100.09, 1.09)   # lagging 1.8 rev
-        assert drive._motors[0].rebases == 0
-        before = drive._motors[0].position - drive._motors[0].origin
-        drive._apply(EncoderFeedback(0, 0.0, 0.0), 101.09, 2.09)    # 1 s gap, back at 0
-    assert drive._motors[0].rebases == 1
-    assert drive.read().position[0] == pytest.approx(scale * (before + 0.5 * 20.0 * 1.0))
-    assert 'rebooted' in drive._motors[0].reboots[0].text
-    with drive._lock:                       # and on from there, as the encoder moves
-        drive._apply(EncoderFeedback(0, 0.06, 6.0), 101.10, 2.10)
-    assert drive.read().position[0] == pytest.approx(scale * (before + 10.0 + 0.06))

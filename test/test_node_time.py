@@ -350,7 +350,7 @@ def _first_setpoint_sender(apply_on_arrival: bool) -> tuple:
                                 (threading.current_thread().name,
                                  struct.unpack_from('<f', frame.data)[0])))
         assert h.wait_for_subscriber()
-        assert h.spin_until(lambda: all(m.arming == 'armed' for m in drive._motors), 10.0)
+        assert h.spin_until(drive.armed, 10.0)
         h.spin_for(0.2)                  # the control thread has stepped (dt > 0)
         sent.clear()
         h.send(0.05, 0.0)

@@ -15,182 +15,59 @@
 """
 Hardware mode: two motor controllers on a CAN bus (python-can), behind DriveInterface.
 
-Threads: the transport's reader decodes every frame as it arrives (codec of ``can.protocol``)
-and keeps the latest encoder, current, status and bus values per motor; a service thread at
-the control rate watches the feedback ages, polls (RTR) what does not arrive by itself and
-arms the controllers. Set-points have one writer: :meth:`CanDrive.set_wheel_velocities`
-sends them at once (the node calls it once per control period, and on the arrival of a
-``cmd_vel`` with ``apply_cmd_vel_on_arrival``); the service thread sends none, so without
-a caller the set-point stream stops and the controllers' watchdog acts.
+:class:`CanDrive` wires the parts of :mod:`ddmr_twin.drive.can`: the transport's reader
+decodes every frame as it arrives (the codec of ``can.protocol``) into the feedback store
+(:mod:`~ddmr_twin.drive.can.feedback`, which also says what the wheel states are); a
+service thread at the control rate watches the feedback ages, runs the RTR poll scheduler
+(:mod:`~ddmr_twin.drive.can.polling`) and the arming state machine
+(:mod:`~ddmr_twin.drive.can.arming`), and hands the tick's fault conditions to the fault
+book (:mod:`~ddmr_twin.drive.can.faults`: records and the ``can.fault_recovery`` policy);
+:mod:`~ddmr_twin.drive.can.motor_diagnostics` reports it all.
 
-Wheel states (index 0 left W1, 1 right W2):
-
-* ``position`` theta_3,4 [rad] = direction 2 pi (p - p0) / G from the controllers' motor
-  positions p [rev], relative to the origin p0: the first reading after :meth:`open`
-  (hardware encoders do not start at zero), moved by every step of the position that the
-  encoder velocity does not explain (a rebooted controller starts again from 0), so the
-  angle continues across a reboot; across a mere feedback gap it is absolute.
-* ``velocity`` [rad/s] = direction 2 pi v / G.
-* ``current`` [A] = direction Iq (the measured q-axis current in the wheel's forward sense).
-* ``effort`` [N m] = the motor law ``G k_t (I - I0 sgn(omega)) eta^s`` of
-  :mod:`ddmr_twin.model.motor` (Sec. 4.3.1.1) with the robot file's motor section.
-* ``current_impulse``, ``effort_impulse``: the running integrals of the current and of
-  that torque over the current frames' bus timestamps, each frame's value held over the
-  interval since the previous one (a controller's Iq is a filtered current: the mean over
-  the interval it reports). The node logs their means over its publish interval.
-* ``stamp_ns``: the bus timestamp of the newest encoder frame.
-
-Arming (:class:`Arming`, one transition function :meth:`CanDrive._transition` per motor):
-``WAITING`` until the controller is first heard (not a fault: controllers may come up after
-the node), ``ACTIVATING`` (velocity control and CLOSED_LOOP_CONTROL requested, resent every
-``ACTIVATION_RETRY``) until a heartbeat received after the request says closed loop,
-``ARMED``, ``FAULTED``. Set-points are nonzero only while both motors are armed, no fault is
-active or latched, each motor's encoder feedback is younger than ``can.feedback_timeout``
-and its status (heartbeat) younger than ``can.heartbeat_timeout``, closed loop, without
-errors, and received after the last feedback gap. Every release from held-at-zero ramps:
-the first set-points start from the measured wheel speeds; and no frame's speed is more than
-``wheel_acceleration`` times one control period above the last frame's (the node's
-acceleration limits of ``linear.x`` and ``angular.z`` together, so only a late control tick
-or the release meets this cap; slowing down is the node's limiter's alone).
-
-Faults are records (:class:`FaultRecord`: side, kind, text, since): ``feedback`` (no encoder
-frames, no heartbeat), ``controller`` (errors, left closed loop, a DBC fault code),
-``reboot`` (a heartbeat without errors outside closed loop after a feedback gap, or a
-position step the velocity does not explain: the origin is re-based), ``arming`` (not in
-closed loop after ``ACTIVATION_TIMEOUT``), ``bus`` (reader dead or stalled, sends failing,
-a service error). ``can.fault_recovery``: ``latch`` (default) holds every fault, motors at
-zero, until :meth:`clear_fault` (the node's ``~/clear_faults``); ``auto`` ends a feedback or
-bus fault when its cause ends and re-arms a controller after ``REARM_DELAY``, at most
-``can.auto_recovery_limit`` times in ``can.auto_recovery_window``, then latches.
-:meth:`stop` sends zero velocity and then (ODrive) IDLE before :meth:`close` closes the bus.
+Set-points have one writer: :meth:`CanDrive.set_wheel_velocities` sends them at once (the
+node calls it once per control period, and on the arrival of a ``cmd_vel`` with
+``apply_cmd_vel_on_arrival``); the service thread sends none, so without a caller the
+set-point stream stops and the controllers' watchdog acts. Set-points are nonzero only while
+both motors are armed, no fault is active or latched, each motor's encoder feedback is
+younger than ``can.feedback_timeout`` and its status (heartbeat) younger than
+``can.heartbeat_timeout``, closed loop, without errors, and received after the last feedback
+gap. Every release from held-at-zero ramps: the first set-points start from the measured
+wheel speeds; and no frame's speed is more than ``wheel_acceleration`` times one control
+period above the last frame's (the node's acceleration limits of ``linear.x`` and
+``angular.z`` together, so only a late control tick or the release meets this cap; slowing
+down is the node's limiter's alone). :meth:`CanDrive.stop` sends zero velocity and then
+(ODrive) IDLE before :meth:`CanDrive.close` closes the bus.
 """
 
 from __future__ import annotations
 
-from collections import Counter, deque
-from dataclasses import dataclass
-import enum
+from collections import Counter
 import math
 import sys
 import threading
 import time
 
 from ddmr_twin.config import RobotParameters
-from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.control.filters import Histogram
 from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.drive.base import DriveInterface, LoopTiming, WheelStates
-from ddmr_twin.drive.can.codec import BUS, CURRENT, ENCODER, ENDPOINT, ERROR as ERRORS, \
-    MalformedFrame, STATUS, TEMPERATURE, UnexpectedFrame
-from ddmr_twin.drive.can.settings import CanSettings, create_codec
-from ddmr_twin.drive.can.units import current_from_wheel_torque, motor_revolutions, TWO_PI, \
-    wheel_torque_from_current
+from ddmr_twin.drive.can.arming import Arming, ArmingMachine, SIDES
+from ddmr_twin.drive.can.codec import ENCODER, MalformedFrame, UnexpectedFrame
+from ddmr_twin.drive.can.factory import create_codec
+from ddmr_twin.drive.can.faults import FaultBook, FaultRecord
+from ddmr_twin.drive.can.feedback import FeedbackStore
+from ddmr_twin.drive.can.limits import release_acceleration, setpoint_limits, speed_up
+from ddmr_twin.drive.can.motor_diagnostics import DriveDiagnostics
+from ddmr_twin.drive.can.polling import PollScheduler
+from ddmr_twin.drive.can.settings import CanSettings
+from ddmr_twin.drive.can.units import motor_revolutions, TWO_PI
 from ddmr_twin.errors import ConfigError, HardwareError
 
 TIMING_RESOLUTION = 1e-5        # [s] histogram bins
 TIMING_LIMIT = 0.05             # [s]
 SEND_FAILURE_LIMIT = 5          # consecutive failed set-point sends: ERROR
-ACTIVATION_RETRY = 0.5          # [s] resend the arming frames after this
-ACTIVATION_TIMEOUT = 3.0        # [s] not armed after this: fault
-REARM_DELAY = 1.0               # [s] can.fault_recovery auto waits this after a controller fault
-RECOVERY_WARN = 1.0             # [s] WARN after a fault ended
-POLL_AFTER = 2.5                # control periods without a needed feedback: poll it (RTR)
-BUS_POLL_PERIOD = 1.0           # [s] bus voltage (diagnostics only) is polled at most this often
-# [rev] a position step beyond what the velocity explains, plus the distance at that speed
-# (see CanDrive._check_step), is taken for a reboot
-REBASE_TOLERANCE = 0.5
-DEFAULT_LINEAR_ACCELERATION = 0.5   # [m/s^2] the node's linear.x.max_acceleration default
-VELOCITY_LIMIT_MARGIN = 1.25    # Set_Limits: the node's top wheel speed times this
 MOVING_SPEED = 0.05             # [rad/s] a wheel faster than this: ~/axis_state refuses
-WATCHDOG_ANSWER_TIMEOUT = 1.0   # [s] Read_Endpoint of enable_watchdog unanswered: cannot check
-SIDES = ('left', 'right')
-CURRENT_HOLD_LIMIT = 0.1        # [s] longest interval one current frame stands for
-LATCHED = ' (latched until ~/clear_faults)'
 GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most this for the GIL
-
-
-class Arming(str, enum.Enum):
-    """A motor's arming state (see the module)."""
-
-    STOPPED = 'stopped'         # the drive is not started
-    WAITING = 'waiting'         # started, nothing heard from the controller yet
-    ACTIVATING = 'activating'   # closed loop requested, not confirmed yet
-    ARMED = 'armed'
-    FAULTED = 'faulted'
-    MANUAL = 'manual'           # a state requested by ~/axis_state: not armed by the drive
-
-
-@dataclass
-class FaultRecord:
-    """One fault: ``side`` 0/1 (None: the bus or the drive), ``kind``, text, start time."""
-
-    side: int | None
-    kind: str                   # feedback, controller, reboot, arming, bus, policy
-    text: str
-    since: float                # monotonic [s]
-
-    @property
-    def key(self) -> tuple:
-        return (self.side, self.kind)
-
-
-class _Motor:
-    """What the bus last said about one motor (written by the reader, under the lock)."""
-
-    def __init__(self) -> None:
-        self.position = 0.0         # [rev]
-        self.velocity = 0.0         # [rev/s]
-        self.origin = None          # position at wheel angle 0 [rev] (see the module)
-        self.last_encoder = None    # (position, velocity, stamp) of the previous frame
-        self.current = 0.0          # Iq measured [A]
-        self.current_stamp = None   # bus timestamp of the last current frame [s]
-        self.charge = 0.0           # integral of direction Iq [A s] (wheel's forward sense)
-        self.impulse = 0.0          # integral of the motor law's wheel torque [N m s]
-        self.current_setpoint = math.nan    # Iq set-point [A]
-        self.stamp = 0.0            # bus timestamp of the last encoder frame [s]
-        self.received = {}          # kind -> monotonic time of the last frame
-        self.polled = {}            # kind -> monotonic time of the last poll
-        self.polls = Counter()      # kind -> RTR requests sent
-        self.counts = Counter()     # kind -> frames received
-        self.poll_base = {}         # kind -> (polls, frames) when its polling began
-        self.state = 'UNKNOWN'
-        self.running = False
-        self.errors = ()
-        self.error_code = 0
-        self.status_trusted = False     # a status frame came after the last feedback gap
-        self.gap_since = None       # monotonic time a feedback gap was detected (None: none)
-        self.silent = False         # no encoder feedback for can.feedback_timeout
-        self.gap_end = -math.inf    # monotonic time the last encoder silence ended
-        self.voltage = math.nan
-        self.bus_current = math.nan
-        self.fet_temperature = math.nan     # [deg C]
-        self.motor_temperature = math.nan
-        self.active_errors = ()     # Get_Error (0.6): active errors
-        self.disarm_reason = ()     # ... and why the axis last disarmed
-        self.arming = Arming.STOPPED
-        self.arming_since = 0.0
-        self.activation_first = 0.0     # the first request of this arming
-        self.activation_sent = -math.inf
-        self.reboots = []           # FaultRecords queued by the reader (position steps)
-        self.fault_record = None    # why the motor is FAULTED
-        self.ask_errors = False     # poll Get_Error once
-        self.watchdog_asked = None  # monotonic time of the Read_Endpoint of enable_watchdog
-        self.watchdog_on = None     # its answer (None: none yet)
-        self.rebases = 0
-        self.faults = 0             # faults of (or holding) this motor since start
-        self.last_fault = ''
-        self.last_fault_time = None
-        self.window_level = DiagnosticLevel.OK      # the worst since the last report
-        self.window_text = ''
-
-
-def _speed_up(previous: float, target: float, step: float) -> float:
-    """Return ``target`` with its speed at most ``step`` above ``previous``'s (same sense)."""
-    if target * previous < 0.0:     # reversing: from standstill
-        previous = 0.0
-    if abs(target) <= abs(previous):
-        return target
-    return math.copysign(min(abs(target), abs(previous) + step), target)
 
 
 class CanDrive(DriveInterface):
@@ -209,28 +86,8 @@ class CanDrive(DriveInterface):
         self.lateness_limit = float(lateness_limit)
         self.gear_ratio = robot.motor.gear_ratio
         self.directions = tuple(self.settings.directions)
-        # [rad/s^2] the release ramp's wheel acceleration (see the module): the node's
-        # linear and angular acceleration limits together, (a + b/2 alpha) / r
-        linear, angular = acceleration_limits or (math.nan, math.nan)
-        if not (math.isfinite(linear) and linear > 0.0):
-            linear = DEFAULT_LINEAR_ACCELERATION
-        if not (math.isfinite(angular) and angular >= 0.0):
-            angular = 0.0
-        wheels = robot.drive_wheels
-        self.wheel_acceleration = (linear + wheels.half_track * angular) / wheels.radius
-        # Set_Limits at arming (ODrive): the node's velocity limits with a margin, at the
-        # motor [rev/s], and the current of the robot file's peak torque [A]; none without
-        # a velocity limit
-        linear, angular = velocity_limits or (math.nan, math.nan)
-        angular = angular if math.isfinite(angular) else 0.0
-        self.limits = None
-        if math.isfinite(linear) and linear > 0.0:
-            wheel_speed = (linear + wheels.half_track * abs(angular)) / wheels.radius
-            motor = robot.motor
-            self.limits = tuple(
-                (VELOCITY_LIMIT_MARGIN * motor_revolutions(wheel_speed, self.gear_ratio, 1),
-                 current_from_wheel_torque(motor, side, motor.wheel_peak_torque, 1.0))
-                for side in (0, 1))
+        self.wheel_acceleration = release_acceleration(robot, acceleration_limits)
+        self.limits = setpoint_limits(robot, velocity_limits)
         self.interface = 'virtual' if self.settings.emulator else self.settings.interface
         self.channel = f'ddmr_twin_emulator_{id(self):x}' if self.settings.emulator \
             else self.settings.channel
@@ -243,7 +100,17 @@ class CanDrive(DriveInterface):
         self.emulator = None
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
-        self._motors = (_Motor(), _Motor())
+        self.counters = Counter()   # malformed, unexpected, ignored, faults, rearms, ...
+        self._notices = []          # messages for the node's log (each once)
+        self.store = FeedbackStore(robot, self.settings, self.codec)
+        self._motors = self.store.motors
+        self.faults = FaultBook(self.settings.fault_recovery, self.settings.auto_recovery_limit,
+                                self.settings.auto_recovery_window, self.counters,
+                                self._notify)
+        self.arming = ArmingMachine(self.codec, self.settings, self.limits, self.faults,
+                                    self.counters, self._notify)
+        self.polls = PollScheduler(self.codec, self.period)
+        self.diagnostics = DriveDiagnostics(self, self._lock)
         self._setpoint = (0.0, 0.0)
         self._setpoint_stamp = 0
         self._sent_stamp = 0
@@ -253,24 +120,10 @@ class CanDrive(DriveInterface):
         self._running = False
         self._thread = None
         self._started = 0.0
-        self._active = {}           # key -> FaultRecord: the causes present now
-        self._latched = {}          # key -> FaultRecord: held until clear_fault
-        self._recoveries = deque()  # monotonic times of automatic recoveries
-        self._fault = None          # the text of every active and latched fault
-        self._recovered_at = -math.inf
-        self._last_fault = ''
-        self._notices = []          # messages for the node's log (each once)
-        self._watchdog_noted = False
-        self.counters = Counter()   # malformed, unexpected, ignored, faults, rearms, ...
         self.last_malformed = ''
         self._lateness = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
         self._latency = Histogram(TIMING_RESOLUTION, TIMING_LIMIT)
         self._overruns = 0
-        self._report_time = None
-        self._report_counts = Counter()
-        self._report_counters = Counter()
-        self._bus_window = DiagnosticLevel.OK
-        self._bus_window_text = ''
 
     # DriveInterface ----------------------------------------------------------------------
     def open(self) -> None:  # noqa: A003 - DriveInterface life cycle
@@ -355,40 +208,23 @@ class CanDrive(DriveInterface):
             return self._holding_zero(time.monotonic())
 
     def read(self) -> WheelStates:
-        motor_parameters = self.robot.motor
         with self._lock:
-            positions, velocities, currents, efforts = [], [], [], []
-            stamp = 0.0
-            for side, motor in enumerate(self._motors):
-                scale = self.directions[side] * TWO_PI / self.gear_ratio
-                origin = motor.position if motor.origin is None else motor.origin
-                positions.append(scale * (motor.position - origin))
-                velocity = scale * motor.velocity
-                velocities.append(velocity)
-                current = self.directions[side] * motor.current
-                currents.append(current)
-                efforts.append(wheel_torque_from_current(motor_parameters, side, current,
-                                                         velocity))
-                stamp = max(stamp, motor.stamp)
-            fault = self._fault
-            # the integrals at the encoder stamp (the reading's time), not at the last current
-            # frame's: the latest current held over the difference, either way
-            impulse, charge = [], []
-            for side, motor in enumerate(self._motors):
-                lead = motor.stamp - motor.current_stamp \
-                    if motor.current_stamp is not None and motor.stamp > 0.0 else 0.0
-                lead = max(-CURRENT_HOLD_LIMIT, min(CURRENT_HOLD_LIMIT, lead))
-                impulse.append(motor.impulse + efforts[side] * lead)
-                charge.append(motor.charge + currents[side] * lead)
-        stamp_ns = int(round(stamp * 1e9)) if stamp > 0.0 else time.time_ns()
-        return WheelStates(stamp_ns, tuple(positions), tuple(velocities), tuple(efforts),
-                           tuple(currents), 0, fault, effort_impulse=tuple(impulse),
-                           current_impulse=tuple(charge))
+            return self.store.wheel_states(self.faults.fault)
 
     def timing(self) -> LoopTiming:
         with self._lock:
             return LoopTiming(self.period, TIMING_RESOLUTION, self._lateness.snapshot(),
                               self._latency.snapshot(), self._overruns, self._lateness.count)
+
+    def motor_states(self) -> tuple:
+        """Return a read-only ``MotorView`` of each motor (left, right)."""
+        with self._lock:
+            return tuple(motor.view() for motor in self._motors)
+
+    def armed(self) -> bool:
+        """Return True when both motors are ARMED; a fault may still hold them at zero."""
+        with self._lock:
+            return all(motor.arming is Arming.ARMED for motor in self._motors)
 
     def clear_fault(self) -> tuple:
         """
@@ -405,18 +241,12 @@ class CanDrive(DriveInterface):
                     if self.transport.send(message):
                         sent.append(self.codec.describe(side))
         with self._lock:
-            cleared = [record.text for record in self._latched.values()]
-            self._latched.clear()
-            self._recoveries.clear()
             self._send_failures = 0
             for motor in self._motors:
                 if motor.arming is not Arming.STOPPED:
-                    self._rearm(motor, now)
-            # re-armed: the arming's records end; causes still present stay
-            self._active = {key: record for key, record in self._active.items()
-                            if record.kind not in ('controller', 'reboot', 'arming')}
-            still = [record.text for record in self._active.values()]
-            self._fault = '; '.join(still) or None
+                    self.arming.rearm(motor, now)
+            cleared = self.faults.clear()
+            still = [record.message for record in self.faults.active.values()]
             reporting = [f'{SIDES[side]} motor {", ".join(motor.errors)}'
                          for side, motor in enumerate(self._motors)
                          if motor.errors and not self.codec.needs_activation]
@@ -460,7 +290,7 @@ class CanDrive(DriveInterface):
             if state == 'closed_loop':
                 if motor.arming is Arming.STOPPED:
                     return False, 'refused: the node is not active'
-                self._rearm(motor, now)
+                self.arming.rearm(motor, now)
                 return True, f'{name}: arming (closed loop requested)'
             motor.arming = Arming.MANUAL
             motor.arming_since = now
@@ -481,13 +311,8 @@ class CanDrive(DriveInterface):
         sent = []
         frames = [(side, self.codec.estop(side)) for side in (0, 1)]
         with self._lock:
-            record = FaultRecord(None, 'estop', 'emergency stop (~/estop): both motors held at '
-                                 'zero', now)
-            if record.key not in self._latched:
-                self.counters['faults'] += 1
-                self._note_window(record)
-            self._latched[record.key] = record
-            self._update_fault(now)
+            self.faults.latch(FaultRecord(None, 'estop', 'emergency stop (~/estop): both '
+                                          'motors held at zero', now), now)
         with self._send_lock:
             for side, messages in frames:
                 for message in messages:
@@ -513,6 +338,10 @@ class CanDrive(DriveInterface):
             notices, self._notices = self._notices, []
         return notices
 
+    def _notify(self, level: str, text: str) -> None:
+        """Queue a line for the node's log (under the lock)."""
+        self._notices.append((level, text))
+
     # the reader's handler ----------------------------------------------------------------
     def _on_frame(self, message) -> None:
         try:
@@ -529,101 +358,24 @@ class CanDrive(DriveInterface):
             return
         now = time.monotonic()
         stamp = message.timestamp or time.time()
+        apply = self.store.apply
         with self._lock:
             if isinstance(feedback, tuple):
                 for item in feedback:
-                    self._apply(item, stamp, now)
+                    apply(item, stamp, now)
             else:
-                self._apply(feedback, stamp, now)
-
-    def _apply(self, feedback, stamp: float, now: float) -> None:
-        motor = self._motors[feedback.side]
-        kind = feedback.kind
-        motor.counts[kind] += 1
-        motor.received[kind] = now
-        if kind is ENCODER:
-            position, velocity = feedback.position, feedback.velocity
-            if motor.origin is None:
-                motor.origin = position
-            elif motor.last_encoder is not None:
-                self._check_step(feedback.side, motor, position, velocity, stamp, now)
-            motor.position = position
-            motor.velocity = velocity
-            motor.last_encoder = (position, velocity, stamp)
-            motor.stamp = stamp
-        elif kind is CURRENT:
-            motor.current = feedback.current
-            if motor.current_stamp is not None and stamp > motor.current_stamp:
-                # the frame's current over the interval since the previous one (capped: a
-                # gap in the feedback is a fault, not a torque)
-                held = min(stamp - motor.current_stamp, CURRENT_HOLD_LIMIT)
-                side = feedback.side
-                current = self.directions[side] * feedback.current
-                speed = self.directions[side] * TWO_PI * motor.velocity / self.gear_ratio
-                motor.charge += current * held
-                motor.impulse += held * wheel_torque_from_current(self.robot.motor, side,
-                                                                  current, speed)
-            motor.current_stamp = stamp
-            motor.current_setpoint = feedback.setpoint
-        elif kind is STATUS:
-            motor.state = feedback.state
-            motor.running = feedback.running
-            motor.errors = feedback.errors
-            motor.error_code = feedback.error_code
-            motor.status_trusted = True
-        elif kind is BUS:
-            motor.voltage = feedback.voltage
-            motor.bus_current = feedback.current
-        elif kind is TEMPERATURE:
-            motor.fet_temperature = feedback.fet
-            motor.motor_temperature = feedback.motor
-        elif kind is ERRORS:
-            motor.active_errors = feedback.active
-            motor.disarm_reason = feedback.disarm_reason
-        elif kind is ENDPOINT:
-            if feedback.endpoint == getattr(self.codec, 'watchdog_endpoint', None):
-                motor.watchdog_on = feedback.value[0] != 0
-
-    def _check_step(self, side: int, motor: _Motor, position: float, velocity: float,
-                    stamp: float, now: float) -> None:
-        """Re-base the origin on a position step the encoder velocity does not explain."""
-        before, speed, then = motor.last_encoder
-        dt = max(stamp - then, 0.0)
-        expected = before + 0.5 * (speed + velocity) * dt
-        step = position - expected
-        # across a feedback gap any speed between the two readings explains a distance
-        # within half their difference of the trapezoid; between regular frames, anything
-        # from "did not move" to "moved twice as far" (the emulator's physics lags the wall
-        # clock on a loaded machine); a reboot to 0 after some travel is neither
-        if dt > self.settings.feedback_timeout:
-            spread = 0.5 * abs(velocity - speed)
-        else:
-            spread = max(abs(speed), abs(velocity))
-        if abs(step) <= REBASE_TOLERANCE + spread * dt:
-            return
-        motor.origin += step            # the wheel angle continues from the expected one
-        motor.rebases += 1
-        name = f'{SIDES[side]} motor ({self.codec.describe(side)})'
-        motor.reboots.append(FaultRecord(
-            side, 'reboot', f'{name} rebooted: its encoder position jumped {step:+.3f} rev '
-            f'in {dt:.3f} s, more than its velocity explains (odometry re-based)', now))
+                apply(feedback, stamp, now)
 
     # set-points ------------------------------------------------------------------------
-    def _status_ok(self, motor: _Motor, now: float) -> bool:
-        """Return True when the motor's status is fresh, closed loop and without errors."""
-        if STATUS not in self.codec.kinds:
-            return True
-        seen = motor.received.get(STATUS)
-        return seen is not None and motor.status_trusted and motor.running and \
-            not motor.errors and now - seen <= self.settings.heartbeat_timeout
-
     def _holding_zero(self, now: float) -> bool:
         """Return True while the motors are held at zero whatever the set-point (safe state)."""
-        if self._active or self._latched:
+        faults = self.faults
+        if faults.active or faults.latched:
             return True
         timeout = self.settings.feedback_timeout
+        status_ok = self.store.status_ok
         for motor in self._motors:
-            if motor.arming is not Arming.ARMED or not self._status_ok(motor, now):
+            if motor.arming is not Arming.ARMED or not status_ok(motor, now):
                 return True
             seen = motor.received.get(ENCODER)
             if seen is None or now - seen > timeout:
@@ -674,7 +426,7 @@ class CanDrive(DriveInterface):
             self._ramp = tuple(self.directions[side] * TWO_PI * motor.velocity / self.gear_ratio
                                for side, motor in enumerate(self._motors))
         step = self.wheel_acceleration * self.period
-        ramp = tuple(_speed_up(self._ramp[side], target[side], step) for side in (0, 1))
+        ramp = tuple(speed_up(self._ramp[side], target[side], step) for side in (0, 1))
         self._ramp = ramp
         return ramp
 
@@ -692,344 +444,35 @@ class CanDrive(DriveInterface):
         except Exception as err:  # noqa: B902 - the safe-state loop must survive
             self.counters['service_errors'] += 1
             with self._lock:    # a fault (motors held at zero) until a tick passes again
-                record = FaultRecord(None, 'service', f'CAN drive service error: '
-                                     f'{type(err).__name__}: {err}', now)
-                if record.key not in self._active:
-                    self._new_fault(record, now)
-                self._active[record.key] = record
-                self._update_fault(now)
+                self.faults.raise_active(FaultRecord(
+                    None, 'service', f'CAN drive service error: {type(err).__name__}: {err}',
+                    now), now)
 
     def _service(self, now: float) -> None:
+        """One service tick at ``now``: feedback faults, polls, arming, the fault policy."""
         out = []
         conditions = []
         health = self.transport.health()
         if health:
             conditions.append(FaultRecord(None, 'bus', health, now))
+        store = self.store
         with self._lock:
             for side, motor in enumerate(self._motors):
-                conditions.extend(self._feedback_conditions(side, motor, now, out))
-                conditions.extend(self._transition(side, motor, now, out))
+                if motor.arming is not Arming.STOPPED:
+                    conditions.extend(store.conditions(side, now))
+                    self.polls.due(side, motor, now, motor.silent, out)
+                conditions.extend(self.arming.transition(side, motor, now, out))
             if self._send_failures >= SEND_FAILURE_LIMIT:
                 conditions.append(FaultRecord(
                     None, 'send', f'CAN send failing for {self._send_failures} set-point '
                     f'frames: {self.transport.last_send_error}', now))
-            self._apply_policy(conditions, now)
+            self.faults.apply(conditions, now)
         if out:
             with self._send_lock:
                 for message in out:
                     self.transport.send(message)
 
-    def _feedback_conditions(self, side: int, motor: _Motor, now: float, out: list) -> list:
-        """Return the motor's feedback faults; add the polls due to ``out`` (under the lock)."""
-        if motor.arming is Arming.STOPPED:
-            return []
-        codec = self.codec
-        name = f'{SIDES[side]} motor ({codec.describe(side)})'
-        faults = []
-        timeout = self.settings.feedback_timeout
-        last = motor.received.get(ENCODER)
-        silent = last is not None and now - last > timeout
-        if silent:
-            faults.append(FaultRecord(side, 'feedback', f'{name}: no encoder feedback for '
-                                      f'{now - last:.2f} s (can.feedback_timeout {timeout:g} s)',
-                                      now))
-        seen = motor.received.get(STATUS)
-        beat = self.settings.heartbeat_timeout
-        if motor.silent and not silent:
-            motor.gap_end = now
-        motor.silent = silent
-        if STATUS in codec.kinds and seen is not None and now - seen > beat:
-            if silent or now - motor.gap_end <= beat:
-                motor.status_trusted = False    # the same silence (or its end): one fault
-            else:
-                faults.append(FaultRecord(
-                    side, 'status', f'{name}: no heartbeat for {now - seen:.2f} s '
-                    f'(can.heartbeat_timeout {beat:g} s)', now))
-        if faults:
-            if motor.gap_since is None:     # the status must be confirmed after the gap
-                motor.gap_since = now
-                motor.status_trusted = False
-        if motor.ask_errors and not silent:
-            motor.ask_errors = False
-            out.append(codec.poll(side, ERRORS))
-        for kind in (ENCODER, CURRENT, BUS, TEMPERATURE):
-            if kind not in codec.kinds:
-                continue
-            if silent and kind is not ENCODER:
-                # a silent controller answers no request either; polling again afterwards
-                # starts afresh (else the requests of the gap hid a cyclic frame for seconds)
-                motor.polled.pop(kind, None)
-                continue
-            slow = kind in (BUS, TEMPERATURE)
-            period = BUS_POLL_PERIOD if slow else self.period
-            seen_kind = motor.received.get(kind, -math.inf)
-            asked = motor.polled.get(kind, -math.inf)
-            # polling (asked within the last second): ask every period unless the kind
-            # turned out to be cyclic; else start when it has not arrived for POLL_AFTER
-            # periods. Cyclic means more frames than requests since the polling began
-            # (answers that come late, several at once on a loaded machine, are not).
-            # Half a period since the last request, not a whole one: after a late tick the
-            # next comes less than a period later.
-            polling = now - asked < 1.0 + period
-            if polling:
-                base_polls, base_counts = motor.poll_base.get(kind, (0, 0))
-                cyclic = motor.counts[kind] - base_counts > motor.polls[kind] - base_polls + 1
-                gap = period if slow else 0.5 * period
-                due = now - asked >= gap and not cyclic
-            else:
-                due = now - seen_kind > POLL_AFTER * period
-            if due:
-                message = codec.poll(side, kind)
-                if message is not None:
-                    if not polling:
-                        motor.poll_base[kind] = (motor.polls[kind], motor.counts[kind])
-                    motor.polled[kind] = now
-                    motor.polls[kind] += 1
-                    out.append(message)
-        return faults
-
-    def _rearm(self, motor: _Motor, now: float) -> None:
-        """Start arming again (under the lock)."""
-        heard = bool(motor.received)
-        motor.arming = Arming.ACTIVATING if heard else Arming.WAITING
-        motor.arming_since = now
-        motor.activation_sent = -math.inf
-
-    def _fault_motor(self, side: int, motor: _Motor, kind: str, text: str, now: float) -> list:
-        """Move the motor to FAULTED with its fault record (under the lock)."""
-        motor.arming = Arming.FAULTED
-        motor.arming_since = now
-        motor.fault_record = FaultRecord(side, kind, text, now)
-        if kind == 'controller':
-            self.counters['controller_faults'] += 1
-        if ERRORS in self.codec.kinds and kind in ('controller', 'reboot', 'arming'):
-            motor.ask_errors = True     # why it disarmed: Get_Error (0.6), next tick
-        return [motor.fault_record]
-
-    def _transition(self, side: int, motor: _Motor, now: float, out: list) -> list:
-        """
-        Advance one motor's arming state; return its fault records (under the lock).
-
-        The one place where :class:`Arming` changes, besides start, stop and clear_fault.
-        A FAULTED motor returns its record every tick until it is re-armed.
-        """
-        codec = self.codec
-        name = f'{SIDES[side]} motor ({codec.describe(side)})'
-        state = motor.arming
-        if state in (Arming.STOPPED, Arming.MANUAL):
-            motor.reboots.clear()
-            return []
-        if motor.reboots:
-            record = motor.reboots[-1]
-            motor.reboots.clear()
-            if state is not Arming.FAULTED or motor.fault_record.kind != 'reboot':
-                return self._fault_motor(side, motor, 'reboot', record.text, now)
-        seen = motor.received.get(STATUS)
-        fresh = seen is not None and motor.status_trusted and \
-            now - seen <= self.settings.heartbeat_timeout
-        errors = f', errors {", ".join(motor.errors)}' if motor.errors else ''
-        if state is Arming.WAITING:
-            if not motor.received:
-                return []
-            self._notices.append(('info', f'{name}: controller heard ({motor.state}): arming it'))
-            self.counters['appeared'] += 1
-            motor.arming = state = Arming.ACTIVATING
-            motor.arming_since = now
-            motor.activation_sent = -math.inf
-        if state is Arming.ACTIVATING:
-            if not codec.needs_activation:
-                if STATUS not in codec.kinds or (fresh and motor.running and not motor.errors):
-                    motor.arming = Arming.ARMED
-                    motor.gap_since = None
-                    return []
-                if fresh and motor.errors:
-                    return self._fault_motor(side, motor, 'controller',
-                                             f'{name}: {motor.state}{errors}', now)
-            elif fresh and motor.activation_sent > -math.inf and \
-                    seen > motor.activation_first and motor.running and not motor.errors:
-                motor.arming = Arming.ARMED
-                motor.gap_since = None
-                query = codec.watchdog_query(side)
-                if query and motor.watchdog_asked is None:
-                    motor.watchdog_asked = now
-                    out.extend(query)
-                elif not query and not self._watchdog_noted:
-                    self._watchdog_noted = True
-                    self._notices.append((
-                        'warn', 'cannot check the ODrive watchdog over CAN Simple (set '
-                        'can.odrive.watchdog_endpoint on 0.6): make sure <axis>.config.'
-                        'enable_watchdog = True and <axis>.config.watchdog_timeout is about '
-                        '0.2 s on both axes, or the controllers keep the last set-point if '
-                        'this node dies'))
-                return []
-            if now - motor.arming_since > ACTIVATION_TIMEOUT:
-                heard = (f'last heartbeat {motor.state}{errors}, {now - seen:.2f} s ago'
-                         if seen is not None else 'no heartbeat since the request')
-                return self._fault_motor(
-                    side, motor, 'arming', f'{name} did not enter closed-loop velocity '
-                    f'control within {ACTIVATION_TIMEOUT:g} s ({heard})', now)
-            if codec.needs_activation and now - motor.activation_sent >= ACTIVATION_RETRY:
-                if motor.activation_sent == -math.inf:
-                    motor.activation_first = now
-                motor.activation_sent = now
-                if self.limits is not None:
-                    out.extend(codec.limits(side, *self.limits[side]))
-                out.extend(codec.activation(side))
-            return []
-        if state is Arming.ARMED:
-            self._check_watchdog(name, motor, now)
-            if fresh and (motor.errors or not motor.running):
-                if motor.gap_since is not None and not motor.errors:
-                    return self._fault_motor(side, motor, 'reboot', f'{name} rebooted (or '
-                                             f'was disarmed): {motor.state} after a feedback '
-                                             'gap', now)
-                return self._fault_motor(side, motor, 'controller',
-                                         f'{name}: {motor.state}{errors}', now)
-            if fresh and motor.gap_since is not None and now - motor.received.get(
-                    ENCODER, -math.inf) <= self.settings.feedback_timeout:
-                motor.gap_since = None      # feedback and a closed-loop status are back
-            return []
-        # FAULTED: the record stays (with the errors the controller reports now) until a
-        # re-arm: ~/clear_faults, or by itself with can.fault_recovery auto
-        record = motor.fault_record
-        if fresh and motor.errors and record.kind == 'controller':
-            record.text = f'{name}: {motor.state}{errors}'
-        answered = motor.received.get(ERRORS, -math.inf) >= record.since
-        if answered and 'disarm reason' not in record.text:     # Get_Error's answer
-            record.text += f' (disarm reason: {", ".join(motor.disarm_reason) or "none"})'
-        if self.settings.fault_recovery == 'auto' and now - motor.arming_since >= REARM_DELAY \
-                and not self._latched and self._may_recover(now):
-            out.extend(codec.clear_errors(side))
-            self.counters['rearms'] += 1
-            self._rearm(motor, now)
-            return []
-        return [record]
-
-    def _check_watchdog(self, name: str, motor: _Motor, now: float) -> None:
-        """Say once what the Read_Endpoint of ``enable_watchdog`` found (under the lock)."""
-        if motor.watchdog_asked is None or motor.watchdog_asked is False:
-            return
-        if motor.watchdog_on is True:
-            self._notices.append(('info', f'{name}: watchdog enabled'))
-        elif motor.watchdog_on is False:
-            self._notices.append(('warn', f'{name}: the watchdog is off (<axis>.config.'
-                                  'enable_watchdog = False): the controller keeps the last '
-                                  'set-point if this node dies; enable it (watchdog_timeout '
-                                  'about 0.2 s)'))
-        elif now - motor.watchdog_asked > WATCHDOG_ANSWER_TIMEOUT:
-            self._notices.append(('warn', f'{name}: no answer to Read_Endpoint '
-                                  f'{self.settings.odrive_watchdog_endpoint} (enable_watchdog)'
-                                  ': cannot check the watchdog; is can.odrive.watchdog_endpoint '
-                                  "the id of this firmware's flat_endpoints.json?"))
-        else:
-            return
-        motor.watchdog_asked = False        # said once
-
-    def _may_recover(self, now: float) -> bool:
-        window = self.settings.auto_recovery_window
-        while self._recoveries and now - self._recoveries[0] > window:
-            self._recoveries.popleft()
-        return len(self._recoveries) < self.settings.auto_recovery_limit
-
-    def _apply_policy(self, conditions: list, now: float) -> None:
-        """Turn this tick's fault conditions into active and latched faults (under the lock)."""
-        active = {}
-        for record in conditions:
-            key = record.key
-            if key in active:
-                if record is not active[key]:
-                    active[key].text += f'; {record.text}'
-                continue
-            before = self._active.get(key)
-            if before is not None:
-                record.since = before.since
-            else:
-                self._new_fault(record, now)
-            active[key] = record
-        self._active = active
-        self._update_fault(now)
-
-    def _update_fault(self, now: float) -> None:
-        """Set the fault text from the active and latched faults (under the lock)."""
-        fault = '; '.join(self._fault_texts()) or None
-        if fault is None and self._fault is not None:
-            self._recovered_at = now
-            self._last_fault = self._fault
-            if self.settings.fault_recovery == 'auto':
-                self._recoveries.append(now)        # an automatic recovery
-                self.counters['recoveries'] += 1
-        self._fault = fault
-
-    def _fault_texts(self, side=all) -> list:
-        """Return the texts of the active and latched faults (of ``side``; under the lock)."""
-        texts = [r.text + (LATCHED if k in self._latched else '')
-                 for k, r in self._active.items() if side is all or r.side == side]
-        texts += [r.text + LATCHED for k, r in self._latched.items()
-                  if k not in self._active and (side is all or r.side == side)]
-        return texts
-
-    def _new_fault(self, record: FaultRecord, now: float) -> None:
-        """Count a fault that just appeared; latch it unless auto recovery may end it."""
-        self.counters['faults'] += 1
-        self._note_window(record)
-        auto = self.settings.fault_recovery == 'auto'
-        if not auto:
-            self._latched[record.key] = record
-        elif self._latched or not self._may_recover(now):
-            self._latch_limit(record, now)
-
-    def _latch_limit(self, record: FaultRecord, now: float) -> None:
-        limit = self.settings.auto_recovery_limit
-        window = self.settings.auto_recovery_window
-        self._latched[record.key] = record
-        key = (None, 'policy')
-        if key not in self._latched:
-            policy = FaultRecord(None, 'policy', f'can.fault_recovery auto: {limit} '
-                                 f'recoveries in {window:g} s reached, latched until '
-                                 '~/clear_faults', now)
-            self._latched[key] = policy
-            self._note_window(policy, count=False)
-            self._notices.append(('warn', policy.text))
-
-    def _note_window(self, record: FaultRecord, count: bool = True) -> None:
-        """Count the fault for its motor (both, for a drive-wide fault) and its window."""
-        sides = (0, 1) if record.side is None else (record.side,)
-        for side in sides:
-            motor = self._motors[side]
-            motor.faults += count
-            motor.last_fault = record.text
-            motor.last_fault_time = record.since
-            motor.window_level = DiagnosticLevel.ERROR
-            motor.window_text = record.text
-        if record.side is None:
-            self._bus_window = DiagnosticLevel.ERROR
-            self._bus_window_text = record.text
-
     # diagnostics -------------------------------------------------------------------------
-    def _motor_level(self, side: int, motor: _Motor, now: float) -> tuple:
-        """Return the motor's level and text now (under the lock)."""
-        fault = self._fault
-        own = self._fault_texts(side)
-        if own:
-            return DiagnosticLevel.ERROR, '; '.join(own)
-        if fault:
-            return DiagnosticLevel.ERROR, f'commanded to zero: {fault}'
-        if motor.arming is Arming.WAITING:
-            return DiagnosticLevel.WARN, (f'waiting for the controller '
-                                          f'({self.codec.describe(side)}): nothing heard yet; '
-                                          'it is armed when it appears')
-        if motor.arming is Arming.MANUAL:
-            return DiagnosticLevel.WARN, (f'{motor.state} by ~/axis_state (not armed by the '
-                                          'node: request closed_loop to drive)')
-        if motor.arming is Arming.ACTIVATING:
-            return DiagnosticLevel.WARN, (f'arming (closed-loop velocity control requested); '
-                                          f'heartbeat {motor.state}')
-        if motor.arming is Arming.ARMED and not self._status_ok(motor, now):
-            return DiagnosticLevel.WARN, f'held at zero: status {motor.state} not confirmed'
-        if now - self._recovered_at < RECOVERY_WARN:
-            return DiagnosticLevel.WARN, f'recovering after: {self._last_fault}'
-        return DiagnosticLevel.OK, motor.state
-
     def motor_status(self) -> list:
         """
         Return what each controller reports, one StatusReport per motor (``~/motor_status``).
@@ -1041,130 +484,8 @@ class CanDrive(DriveInterface):
         ``errors`` (of the status frame), ``active_errors`` and ``disarm_reason`` (ODrive 0.6
         Get_Error, read when the axis leaves closed loop), ``encoder_age`` [s].
         """
-        now = time.monotonic()
-        motor_parameters = self.robot.motor
-        reports = []
-        with self._lock:
-            for side, motor in enumerate(self._motors):
-                direction = self.directions[side]
-                speed = direction * TWO_PI * motor.velocity / self.gear_ratio
-                torque = wheel_torque_from_current(motor_parameters, side,
-                                                   direction * motor.current, speed)
-                level, text = self._motor_level(side, motor, now)
-                seen = motor.received.get(ENCODER)
-                values = (
-                    ('axis_state', motor.state), ('arming', motor.arming.value),
-                    ('iq_setpoint', f'{motor.current_setpoint:.6g}'),
-                    ('iq_measured', f'{motor.current:.6g}'),
-                    ('torque_estimate', f'{torque:.6g}'),
-                    ('bus_voltage', f'{motor.voltage:.6g}'),
-                    ('bus_current', f'{motor.bus_current:.6g}'),
-                    ('fet_temperature', f'{motor.fet_temperature:.6g}'),
-                    ('motor_temperature', f'{motor.motor_temperature:.6g}'),
-                    ('errors', ', '.join(motor.errors) or 'none'),
-                    ('active_errors', ', '.join(motor.active_errors) or 'none'),
-                    ('disarm_reason', ', '.join(motor.disarm_reason) or 'none'),
-                    ('encoder_age', f'{now - seen:.3f}' if seen is not None else 'inf'),
-                )
-                reports.append(StatusReport(f'{SIDES[side]} motor', level, text, values))
-        return reports
+        return self.diagnostics.motor_status(time.monotonic())
 
     def diagnostic_reports(self) -> list:
-        """
-        Report the bus and each motor as StatusReport objects (the node appends them).
-
-        A status's level is the worst since the last report (a fault shorter than the
-        report period still shows as ERROR, with its text); ``faults``, ``last_fault`` and
-        ``last_fault_age`` count from start.
-        """
-        now = time.monotonic()
-        transport = self.transport
-        counts, counters = Counter(), Counter()
-        for _ in range(5):          # the reader may add an id while this copies
-            try:
-                counts = Counter(transport.rx_counts)
-                counters = Counter(self.counters) + Counter(transport.counters)
-                break
-            except RuntimeError:
-                continue
-        elapsed = None if self._report_time is None else now - self._report_time
-        window_counts = counts - self._report_counts
-        window = counters - self._report_counters
-        self._report_time, self._report_counts, self._report_counters = now, counts, counters
-        rates = ' '.join(f'0x{aid:x}:{n / elapsed:.0f}' for aid, n in sorted(
-            window_counts.items())) if elapsed else ''
-        health = transport.health()
-        with self._lock:
-            bus_faults = [r.text for r in list(self._active.values()) +
-                          list(self._latched.values()) if r.side is None]
-            bus_window, bus_window_text = self._bus_window, self._bus_window_text
-            self._bus_window, self._bus_window_text = DiagnosticLevel.OK, ''
-        values = (
-            ('interface', self.interface), ('channel', str(self.channel)),
-            ('protocol', self.codec.name), ('fault_recovery', self.settings.fault_recovery),
-            ('frames_per_s_by_id', rates or '-'),
-            ('rx_frames', str(sum(counts.values()))), ('tx_frames', str(counters['tx_frames'])),
-            ('rx_by_id', ' '.join(f'0x{aid:x}:{n}' for aid, n in sorted(counts.items()))),
-            ('rx_remote', str(counters['rx_remote'])), ('rx_echo', str(counters['rx_echo'])),
-            ('malformed', str(counters['malformed'])), ('unexpected', str(counters['unexpected'])),
-            ('dropped', str(counters['malformed'] + counters['unexpected']
-                            + counters['handler_errors'])),
-            ('ignored_commands', str(counters['ignored'])),
-            ('send_errors', str(counters['send_errors'])),
-            ('receive_errors', str(counters['receive_errors'])),
-            ('error_frames', str(counters['error_frames'])),
-            ('error_passive', str(counters['error_passive'])),
-            ('bus_off', str(counters['bus_off'])), ('bus_state', transport.bus_state),
-            ('reader', health or 'running'), ('last_malformed', self.last_malformed or '-'),
-            ('last_send_error', transport.last_send_error or '-'),
-            ('faults', str(counters['faults'])), ('recoveries', str(counters['recoveries'])),
-            ('rearms', str(counters['rearms'])),
-        )
-        if bus_faults or transport.bus_state == 'bus-off':
-            level = DiagnosticLevel.ERROR
-            message = '; '.join(bus_faults) or 'bus-off'
-        elif bus_window is DiagnosticLevel.ERROR:
-            level, message = bus_window, f'since the last report: {bus_window_text}'
-        elif window['malformed'] or window['unexpected'] or window['send_errors'] or \
-                window['error_frames']:
-            level = DiagnosticLevel.WARN
-            message = (f"{window['malformed']} malformed, {window['unexpected']} unexpected "
-                       f"frame(s), {window['send_errors']} send error(s), "
-                       f"{window['error_frames']} error frame(s) since the last report")
-        else:
-            level, message = DiagnosticLevel.OK, f'{self.interface} {self.channel}: running'
-        reports = [StatusReport('CAN bus', level, message, values)]
-        with self._lock:
-            for side, motor in enumerate(self._motors):
-                name = f'{SIDES[side]} motor'
-                polling = [kind for kind in (ENCODER, CURRENT, BUS)
-                           if now - motor.polled.get(kind, -math.inf) < 2.0]
-                ages = {kind: now - t for kind, t in motor.received.items()}
-                age = '-' if motor.last_fault_time is None else \
-                    f'{now - motor.last_fault_time:.3f}'
-                motor_values = (
-                    ('address', self.codec.describe(side)), ('axis_state', motor.state),
-                    ('arming', motor.arming.value),
-                    ('errors', ', '.join(motor.errors) or 'none'),
-                    ('error_code', f'0x{motor.error_code:x}'),
-                    ('bus_voltage', f'{motor.voltage:.6g}'),
-                    ('bus_current', f'{motor.bus_current:.6g}'),
-                    ('iq_measured', f'{motor.current:.6g}'),
-                    ('velocity_rev_per_s', f'{motor.velocity:.6g}'),
-                    ('encoder_age', f'{ages.get(ENCODER, math.inf):.3f}'),
-                    ('status_age', f'{ages.get(STATUS, math.inf):.3f}'),
-                    ('polling', ', '.join(polling) or 'none'),
-                    ('polls', str(sum(motor.polls.values()))),
-                    ('faults', str(motor.faults)), ('last_fault', motor.last_fault or '-'),
-                    ('last_fault_age', age), ('rebases', str(motor.rebases)),
-                )
-                level, text = self._motor_level(side, motor, now)
-                if level is DiagnosticLevel.OK and polling and CURRENT in polling:
-                    text = (f'{motor.state}; polling Iq by RTR (set its cyclic rate to avoid '
-                            'polling)')
-                if motor.window_level > level:
-                    level, text = motor.window_level, \
-                        f'since the last report: {motor.window_text}; now: {text}'
-                motor.window_level, motor.window_text = DiagnosticLevel.OK, ''
-                reports.append(StatusReport(name, level, text, motor_values))
-        return reports
+        """Report the bus and each motor as StatusReport objects (the node appends them)."""
+        return self.diagnostics.reports(time.monotonic())

@@ -364,7 +364,8 @@ def can_currents(frames: list, explain: dict, warnings: list):
     try:
         import yaml
         from ddmr_twin.drive.can.codec import CurrentFeedback
-        from ddmr_twin.drive.can.settings import can_settings_from_values, create_codec
+        from ddmr_twin.drive.can.factory import create_codec
+        from ddmr_twin.drive.can.settings import can_settings_from_values
         parameters = yaml.safe_load(text) or {}
         settings = can_settings_from_values({k: v for k, v in parameters.items()
                                              if k.startswith('can.')})

@@ -18,7 +18,7 @@ Hardware mode over CAN: codecs, the transport, and a robot emulator.
 * :mod:`~ddmr_twin.drive.can.codec`: the codec interface and the typed feedback;
   :mod:`~ddmr_twin.drive.can.odrive` (ODrive CAN Simple 0.6 / 0.5) and
   :mod:`~ddmr_twin.drive.can.dbc` (any DBC, cantools) implement it, imported lazily by
-  :func:`~ddmr_twin.drive.can.settings.create_codec`.
+  :func:`~ddmr_twin.drive.can.factory.create_codec`.
 * :mod:`~ddmr_twin.drive.can.transport`: the bus and its reader thread.
 * :class:`ddmr_twin.drive.hardware.CanDrive`: both behind ``DriveInterface``.
 * :mod:`~ddmr_twin.drive.can.emulator`: a simulated robot answering on the bus.

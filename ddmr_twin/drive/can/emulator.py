@@ -63,7 +63,8 @@ import time
 
 import can
 from ddmr_twin.drive.can import odrive
-from ddmr_twin.drive.can.settings import CanSettings, create_codec
+from ddmr_twin.drive.can.factory import create_codec
+from ddmr_twin.drive.can.settings import CanSettings
 from ddmr_twin.drive.can.units import motor_revolutions
 from ddmr_twin.errors import ConfigError, HardwareError
 

@@ -141,16 +141,6 @@ class CanSettings:
         return {'bitrate': self.bitrate, 'fd': self.fd}
 
 
-def create_codec(settings: CanSettings):
-    """Build the host codec of ``settings.protocol`` (its module imported now)."""
-    if settings.protocol == 'odrive':
-        from ddmr_twin.drive.can.odrive import OdriveCodec
-        return OdriveCodec(settings.node_ids, settings.odrive_firmware,
-                           settings.odrive_watchdog_endpoint)
-    from ddmr_twin.drive.can.dbc import DbcCodec
-    return DbcCodec(settings.dbc)
-
-
 #: the node's ``can.*`` parameters: (name, default, description, unit, low, high), the range
 #: closed ([low, high]; None: none), checked here and shown in the node's parameter table
 CAN_PARAMETERS = (
