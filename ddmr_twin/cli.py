@@ -23,7 +23,7 @@ Commands (each imports only what it needs):
 * ``study``     design studies of the thesis, Chapters 4-5 (``ddmr_twin.studies``)
 * ``node``      the ROS 2 node (``ddmr_twin.twin_node``), arguments passed to rclpy
 * ``demo``      the node in sim mode driven along the vineyard S-path (``ddmr_twin.demo``)
-* ``can-emulator`` a simulated robot answering on a CAN bus (``ddmr_twin.drive.can.emulator``)
+* ``can-emulator`` a simulated robot answering on a CAN bus (``ddmr_twin.drive.can.emulator_cli``)
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ DELEGATED = {
     'node': ('ddmr_twin.twin_node', 'main', 'run the ROS 2 twin node (--ros-args ...)'),
     'demo': ('ddmr_twin.demo', 'main', 'sim node driven along the vineyard S-path'),
     'log': ('ddmr_twin.recording.cli', 'main', 'MCAP bags: log info PATH, log recover IN OUT'),
-    'can-emulator': ('ddmr_twin.drive.can.emulator', 'main', 'a simulated robot on a CAN bus'),
+    'can-emulator': ('ddmr_twin.drive.can.emulator_cli', 'main', 'a simulated robot on a CAN bus'),
     'replay': ('ddmr_twin.calibration.cli', 'replay_main',
                'recompute the node estimates from a bag'),
     'calibrate': ('ddmr_twin.calibration.cli', 'calibrate_main',

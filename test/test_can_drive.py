@@ -214,7 +214,7 @@ def test_without_a_caller_no_set_point_goes_out_and_the_watchdog_acts(rig):
     # one writer: the service thread sends no set-points, so a node that stops (or dies)
     # leaves the controllers to their watchdog; the emulator's is off by default as on a
     # real ODrive, on here
-    from ddmr_twin.drive.can.emulator import _parser
+    from ddmr_twin.drive.can.emulator_cli import _parser
     assert _parser().parse_args([]).watchdog_timeout == 0.0
     assert CanEmulator(ROBOT).watchdog_timeout == 0.0
     r = rig(watchdog_timeout=0.2)

@@ -241,3 +241,52 @@ def test_fault_book_latches_by_default_and_keeps_a_fault_that_recurs_as_one():
     assert book.fault == 'right motor: no encoder feedback (latched until ~/clear_faults)'
     assert book.texts(0) == [] and len(book.texts(1)) == 1
     assert book.clear() == ['right motor: no encoder feedback'] and book.fault is None
+
+
+class FakeClock:
+    """Monotonic seconds that move only when the loop sleeps or a callback stalls."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def run_periodic(catch_up: float, stalls: dict, calls: int) -> tuple:
+    """Run a 100 Hz PeriodicThread on a fake clock; return call times, lateness, resyncs."""
+    from ddmr_twin.control.periodic import PeriodicThread
+    import threading
+    clock = FakeClock()
+    times, lateness, resyncs = [], [], []
+    done = threading.Event()
+
+    def callback():
+        times.append(round(clock.now, 6))
+        clock.now += stalls.get(len(times), 0.0)
+        if len(times) == calls:
+            thread.stop()
+            done.set()
+    thread = PeriodicThread('test_fake_clock', 100.0, callback, on_lateness=lateness.append,
+                            catch_up=catch_up, on_resync=lambda: resyncs.append(clock.now),
+                            clock=clock, sleep=clock.sleep)
+    assert done.wait(5.0)
+    return times, [round(x, 6) for x in lateness], resyncs
+
+
+def test_periodic_thread_catches_up_missed_periods_within_its_limit_then_resyncs():
+    # the emulator's loop (a controller's timer): a wake-up 35 ms late runs the missed
+    # periods back to back and keeps the schedule; after a 0.5 s stall it runs one and
+    # restarts the schedule from there (on_resync), never a burst of 50
+    times, lateness, resyncs = run_periodic(0.1, {3: 0.035, 8: 0.5}, 12)
+    assert times == [0.01, 0.02, 0.03, 0.065, 0.065, 0.065, 0.07, 0.08, 0.58, 0.59, 0.6, 0.61]
+    assert lateness[3:6] == [0.025, 0.015, 0.005] and lateness[8] == 0.49
+    assert resyncs == [0.58]
+    # catch_up 0 (the sim's physics loop, whose pacer runs the missed model ticks): one
+    # wake-up at once, then on the period from that wake-up
+    times, lateness, resyncs = run_periodic(0.0, {3: 0.035}, 6)
+    assert times == [0.01, 0.02, 0.03, 0.065, 0.075, 0.085] and resyncs == [0.065]
+    assert lateness[3] == 0.025

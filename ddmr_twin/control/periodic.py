@@ -58,19 +58,35 @@ class PeriodicThread:
     before the callback runs. An exception in ``callback`` does not end the thread:
     ``on_error(name, exception)`` is told of the first and of every 100th after it, and the
     next period runs as usual.
+
+    ``catch_up`` [s] (None: skip as above) keeps the deadlines instead, as a controller's
+    timer does: after a late wake-up the next deadline is still one period after the missed
+    one, so the missed periods run back to back, as long as the wake-up was at most
+    ``catch_up`` behind that next deadline; beyond, the schedule restarts one period after
+    the wake-up and ``on_resync()`` is told. ``catch_up`` 0 runs a period that is due at
+    once but never makes up a whole missed one. Lateness is then measured at the wake-up.
+    ``clock`` and ``sleep`` (monotonic seconds) are for tests on a fake clock.
     """
 
     def __init__(self, name: str, rate: float, callback: Callable[[], None],
                  speed: float = 1.0, on_error: Callable | None = None,
-                 on_lateness: Callable[[float], None] | None = None) -> None:
+                 on_lateness: Callable[[float], None] | None = None,
+                 catch_up: float | None = None, on_resync: Callable[[], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         self.name = name
         self.period = 1.0 / (rate * speed)
         self.callback = callback
         self.on_error = on_error
         self.on_lateness = on_lateness
+        self.catch_up = catch_up
+        self.on_resync = on_resync
         self.errors = 0
+        self._clock = clock
+        self._sleep = sleep
         self._running = True
-        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        loop = self._loop if catch_up is None else self._catch_up_loop
+        self._thread = threading.Thread(target=loop, name=name, daemon=True)
         self._thread.start()
 
     @property
@@ -100,6 +116,32 @@ class PeriodicThread:
             now = time.monotonic()
             if next_time <= now:
                 next_time = now + period    # late: skip the missed periods, never burst
+
+    def _catch_up_loop(self) -> None:
+        name_os_thread(self.name)
+        period, catch_up = self.period, self.catch_up
+        clock, sleep = self._clock, self._sleep
+        next_time = clock() + period
+        while self._running:
+            woke = clock()
+            if woke < next_time:
+                sleep(next_time - woke)
+                woke = clock()
+            if not self._running:
+                break
+            try:
+                if self.on_lateness is not None:
+                    self.on_lateness(max(woke - next_time, 0.0))
+                self.callback()
+            except Exception as err:  # noqa: B902 - the loop must go on; reported below
+                self.errors += 1
+                if self.on_error is not None and self.errors % 100 == 1:
+                    self.on_error(self.name, err)
+            next_time += period
+            if next_time <= woke - catch_up:
+                next_time = woke + period   # too far behind: restart the schedule
+                if self.on_resync is not None:
+                    self.on_resync()
 
     def stop(self) -> None:
         """Stop and join (idempotent)."""

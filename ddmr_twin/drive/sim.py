@@ -20,12 +20,13 @@ velocity controllers turn the set-points into torque requests, the motor model c
 to the peak torque, and the forward model advances one ``dt`` (RK4). The encoders read the
 model's wheel angles theta_3, theta_4 exactly.
 
-The loop runs in its own thread with deadline scheduling (``next += period``), not in an
-rclpy timer; one compiled call per tick does the PI loops, the motor limit and the RK4 step.
-The thread wakes every ``TICKS_PER_WAKEUP`` (2) physics periods of the steady clock and
-runs the ticks that are due (:class:`~ddmr_twin.control.clock.ModelPacer`): the model
-follows the node's clock (``clock``: system time, or ``/clock`` with ``use_sim_time``), or,
-with ``real_time_factor`` > 0, it is the clock (the node publishes it on ``/clock``). Every
+The loop runs in its own thread with deadline scheduling (a
+:class:`~ddmr_twin.control.periodic.PeriodicThread`), not in an rclpy timer; one compiled
+call per tick does the PI loops, the motor limit and the RK4 step. The thread wakes every
+``TICKS_PER_WAKEUP`` (2) physics periods of the steady clock and runs the ticks that are
+due (:class:`~ddmr_twin.control.clock.ModelPacer`): the model follows the node's clock
+(``clock``: system time, or ``/clock`` with ``use_sim_time``), or, with
+``real_time_factor`` > 0, it is the clock (the node publishes it on ``/clock``). Every
 tick advances exactly ``dt`` of model time, so the physics does not depend on the scheduling
 jitter; each wake-up's lateness (actual minus scheduled start) is recorded. The wheel states
 are stamped with the model's clock (``epoch + model time``): a late tick delays the data,
@@ -43,6 +44,7 @@ from typing import Callable
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.control.clock import ModelPacer
 from ddmr_twin.control.filters import Histogram
+from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.control.wheel_controller import pi_step, PIController, STATE_SIZE, \
     wheel_controller_gains
 from ddmr_twin.drive.base import DriveInterface, GroundTruth, LoopTiming, WheelStates
@@ -213,16 +215,22 @@ class SimDrive(DriveInterface):
             clock = self._pacer.clock
             self._pacer.start(time.monotonic_ns(), clock() if clock is not None else 0)
             self._running_clock = True
-        self._thread = threading.Thread(target=self._loop, name='ddmr_twin_physics',
-                                        daemon=True)
-        self._thread.start()
+        # wake every TICKS_PER_WAKEUP physics periods and run the ticks that are due on the
+        # drive's clock (usually TICKS_PER_WAKEUP; more at a real-time factor above 1 or
+        # after a short stall, none while the followed clock stands still): each tick is
+        # still one dt of model time with the latest set-points, and the thread sleeps half
+        # as often as it ticks (each sleep and wake-up costs more CPU than a compiled
+        # tick). A late wake-up runs at once; the pacer catches up, no burst of wake-ups.
+        self._thread = PeriodicThread('ddmr_twin_physics', self.physics_rate / TICKS_PER_WAKEUP,
+                                      self._wakeup, on_lateness=self._on_lateness,
+                                      catch_up=0.0)
 
     def stop(self) -> None:
         with self._lock:
             self._setpoint = (0.0, 0.0, 0)
         self._running = False
         if self._thread is not None:
-            self._thread.join(timeout=2.0)
+            self._thread.stop()
             self._thread = None
         with self._lock:
             for controller in self._controllers:
@@ -335,29 +343,13 @@ class SimDrive(DriveInterface):
             model.record_step(*self._torque)
             self._pacer.advanced()
 
-    def _loop(self) -> None:
-        # Wake every TICKS_PER_WAKEUP physics periods of the steady clock and run the ticks
-        # that are due on the drive's clock (usually TICKS_PER_WAKEUP; more at a real-time
-        # factor above 1 or after a short stall, none while the followed clock stands
-        # still): each tick is still one dt of model time with the latest set-points, and
-        # the thread sleeps half as often as it ticks (each sleep and wake-up costs more CPU
-        # than a compiled tick).
-        period_ns = int(round(1e9 / self.physics_rate)) * TICKS_PER_WAKEUP
-        limit_ns = self.lateness_limit * 1e9
-        next_ns = time.monotonic_ns() + period_ns
-        while self._running:
-            now = time.monotonic_ns()
-            if now < next_ns:
-                time.sleep((next_ns - now) * 1e-9)
-                now = time.monotonic_ns()
-            late_ns = now - next_ns
-            self._lateness.add(late_ns * 1e-9)
-            if late_ns > limit_ns:
-                self._overruns += 1
-            with self._lock:
-                due = self._pacer.due(now)
-            for _ in range(due):
-                self._tick()
-            next_ns += period_ns
-            if next_ns <= now:
-                next_ns = now + period_ns   # late: the pacer catches up, no burst of wake-ups
+    def _on_lateness(self, late: float) -> None:
+        self._lateness.add(late)
+        if late > self.lateness_limit:
+            self._overruns += 1
+
+    def _wakeup(self) -> None:
+        with self._lock:
+            due = self._pacer.due(time.monotonic_ns())
+        for _ in range(due):
+            self._tick()

@@ -44,24 +44,20 @@ torque over ``setpoint_period`` (10 ms) as a velocity-ramp input mode would.
 Feedback can be degraded: ``noise`` (Gaussian, on the reported velocity [rev/s] and current
 [A]), ``drop_rate`` (probability that a feedback frame is not sent), :meth:`CanEmulator.mute`
 (a motor falls silent for a while), :meth:`CanEmulator.inject_garbage` (malformed, unknown
-and error frames), :meth:`CanEmulator.inject_error` (an axis error). The command line takes
-the same as lines on stdin (``truth``, ``mute left 0.5``, ``garbage``, ``error right``,
-``quit``) and prints the ground truth as JSON lines.
+and error frames), :meth:`CanEmulator.inject_error` (an axis error). The command line
+(:mod:`~ddmr_twin.drive.can.emulator_cli`) takes the same as lines on stdin.
 """
 
 from __future__ import annotations
 
-import argparse
 from collections import Counter
-import json
 import math
 import random
-import signal
-import sys
 import threading
 import time
 
 import can
+from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.drive.can import odrive
 from ddmr_twin.drive.can.factory import create_codec
 from ddmr_twin.drive.can.settings import CanSettings
@@ -69,6 +65,7 @@ from ddmr_twin.drive.can.units import motor_revolutions
 from ddmr_twin.errors import ConfigError, HardwareError
 
 TICKS_PER_WAKEUP = 2
+RESYNC_AFTER = 0.1              # [s] a loop further behind than this does not catch up
 CATCH_UP_LIMIT = 10             # cyclic frames per kind and motor sent at most per wake-up
 STATUS_RATE = 10.0              # [Hz] DBC status message
 
@@ -144,7 +141,6 @@ class CanEmulator:
         self._reported_current = [0.0, 0.0]
         self.bus = None
         self._thread = None
-        self._running = False
         self.frames_sent = 0
         self.sent_by_id = Counter()     # arbitration id -> frames sent
         self.commands_received = 0
@@ -164,15 +160,21 @@ class CanEmulator:
                                 f'channel {self.channel!r}: {type(err).__name__}: {err}'
                                 ) from err
         self._sim = sim
-        self._running = True
-        self._thread = threading.Thread(target=self._loop, name='ddmr_twin_can_emulator',
-                                        daemon=True)
-        self._thread.start()
+        # wake every two physics ticks, or every tick when a feedback rate needs it; a late
+        # wake-up runs the missed ones (a controller's timer keeps its rates), a stall of
+        # more than RESYNC_AFTER restarts the schedule
+        self._wakeup_ticks = 1 if max(self.rates.values()) > 0.5 * self.physics_rate \
+            else TICKS_PER_WAKEUP
+        self._epoch = time.time() - self._ticks * self._sim.dt
+        first = time.monotonic() + self._wakeup_ticks / self.physics_rate
+        self._due = {kind: first for kind in self.rates}
+        self._thread = PeriodicThread('ddmr_twin_can_emulator',
+                                      self.physics_rate / self._wakeup_ticks, self._wakeup,
+                                      catch_up=RESYNC_AFTER, on_resync=self._resync)
 
     def stop(self) -> None:
-        self._running = False
         if self._thread is not None:
-            self._thread.join(timeout=2.0)
+            self._thread.stop()
             self._thread = None
         if self.bus is not None:
             self.bus.shutdown()
@@ -337,42 +339,34 @@ class CanEmulator:
         axis.enabled = enabled and axis.fault == 0 and math.isfinite(velocity)
         axis.input_velocity = velocity if axis.enabled else 0.0
 
-    def _loop(self) -> None:
-        # wake every two physics ticks, or every tick when a feedback rate needs it
-        ticks = 1 if max(self.rates.values()) > 0.5 * self.physics_rate else TICKS_PER_WAKEUP
-        period = ticks / self.physics_rate
-        self._epoch = time.time() - self._ticks * self._sim.dt
-        next_time = time.monotonic() + period
-        due = {kind: next_time for kind in self.rates}
-        while self._running:
-            delay = next_time - time.monotonic()
-            if delay > 0.0:
-                time.sleep(delay)
-            now = time.monotonic()
-            with self._lock:
-                self._receive()
-                self._watchdog(now)
-                setpoints = []
-                for side, axis in enumerate(self._axes):
-                    active = axis.running if self.protocol == 'odrive' else axis.enabled
-                    speed = axis.input_velocity * 2.0 * math.pi / self.robot.motor.gear_ratio
-                    setpoints.append(self.directions[side] * speed if active else 0.0)
-                self._sim.set_wheel_velocities(*setpoints)
-                self._sim.advance(ticks)
-                self._ticks += ticks
-                frames = self._feedback(now, due)
-                # the model's clock: the time of the state the frames report (a bus that
-                # preserves timestamps, python-can's virtual with preserve_timestamps,
-                # delivers it; others stamp on receipt)
-                model_time = self._epoch + self._ticks * self._sim.dt
-                for frame in frames:
-                    frame.timestamp = model_time
+    def _wakeup(self) -> None:
+        """Run one wake-up of the loop: commands in, physics ticks, feedback frames out."""
+        now = time.monotonic()
+        ticks = self._wakeup_ticks
+        with self._lock:
+            self._receive()
+            self._watchdog(now)
+            setpoints = []
+            for side, axis in enumerate(self._axes):
+                active = axis.running if self.protocol == 'odrive' else axis.enabled
+                speed = axis.input_velocity * 2.0 * math.pi / self.robot.motor.gear_ratio
+                setpoints.append(self.directions[side] * speed if active else 0.0)
+            self._sim.set_wheel_velocities(*setpoints)
+            self._sim.advance(ticks)
+            self._ticks += ticks
+            frames = self._feedback(now, self._due)
+            # the model's clock: the time of the state the frames report (a bus that
+            # preserves timestamps, python-can's virtual with preserve_timestamps,
+            # delivers it; others stamp on receipt)
+            model_time = self._epoch + self._ticks * self._sim.dt
             for frame in frames:
-                self._send(frame)
-            next_time += period
-            if next_time <= now - 0.1:
-                next_time = now + period        # a long stall: resynchronise
-                self._epoch = time.time() - self._ticks * self._sim.dt
+                frame.timestamp = model_time
+        for frame in frames:
+            self._send(frame)
+
+    def _resync(self) -> None:
+        """After a long stall: the model's clock restarts from the wall clock."""
+        self._epoch = time.time() - self._ticks * self._sim.dt
 
     def _watchdog(self, now: float) -> None:
         for axis in self._axes:
@@ -494,134 +488,3 @@ class CanEmulator:
             return []
         return self.codec.device_frames(side, position, velocity, current, axis.fault,
                                         self.bus_voltage, which)
-
-
-# the command line -------------------------------------------------------------------------
-def _parser() -> argparse.ArgumentParser:
-    from ddmr_twin.arguments import ArgumentParser, integer, real
-
-    parser = ArgumentParser(
-        prog='python -m ddmr_twin can-emulator',
-        description='A simulated robot on a CAN bus: two motor controllers (ODrive CAN '
-                    'Simple or a DBC-described controller) driving the forward model, '
-                    'answering the twin node in hardware mode as the real controllers would.')
-    parser.add_argument('--robot', default='nico_bot',
-                        help='the "true" robot: name in config/ or a YAML file')
-    parser.add_argument('--interface', default='socketcan', help='python-can interface')
-    parser.add_argument('--channel', default='vcan0', help='python-can channel')
-    parser.add_argument('--protocol', choices=('odrive', 'dbc'), default=None,
-                        help="default odrive (or the parameter file's can.protocol)")
-    parser.add_argument('--firmware', choices=('0.6', '0.5'), default=None,
-                        help='ODrive firmware layouts (default 0.6)')
-    parser.add_argument('--params-file', default=None,
-                        help='take the can.* settings (ids, directions, DBC mapping) from '
-                             'this node parameter file, e.g. config/can_dbc_example.yaml')
-    parser.add_argument('--noise', type=real(at_least=0.0, at_most=1e3),
-                        default=0.0,
-                        help='Gaussian noise on reported velocity [rev/s] and current [A]')
-    parser.add_argument('--drop-rate', type=real(at_least=0.0, at_most=1.0),
-                        default=0.0,
-                        help='probability that a feedback frame is not sent (0..1)')
-    parser.add_argument('--encoder-rate', type=real('Hz', at_least=1.0, at_most=10000.0),
-                        default=100.0,
-                        help='encoder feedback rate [Hz] (ODrive default 100)')
-    parser.add_argument('--iq-rate', type=real('Hz', at_least=0.0, at_most=10000.0),
-                        default=0.0,
-                        help='cyclic Iq rate [Hz] (0: on RTR only, the ODrive default)')
-    parser.add_argument('--bus-rate', type=real('Hz', at_least=0.0, at_most=10000.0),
-                        default=0.0,
-                        help='cyclic bus voltage/current rate [Hz] (0: RTR only)')
-    parser.add_argument('--watchdog-timeout', type=real('s', at_least=0.0, at_most=60.0),
-                        default=0.0,
-                        help='[s] without set-points for this an armed axis faults and goes '
-                             'IDLE (default 0: off, as a real ODrive ships)')
-    parser.add_argument('--duration', type=real('s', at_least=0.0, at_most=1e7,
-                                                why='0 runs until stopped'),
-                        default=0.0,
-                        help='stop after this [s] (0: until SIGINT/SIGTERM or quit)')
-    parser.add_argument('--seed', type=integer(at_least=0, at_most=2 ** 32 - 1), default=0,
-                        help='noise and drop seed')
-    return parser
-
-
-def _settings_from_file(path: str | None, protocol: str | None,
-                        firmware: str | None) -> CanSettings:
-    values = {}
-    if path:
-        import yaml
-        from ddmr_twin.drive.can.settings import can_values_from_tree
-        try:
-            with open(path, encoding='utf-8') as stream:
-                tree = yaml.safe_load(stream) or {}
-        except (OSError, yaml.YAMLError) as err:
-            raise ConfigError(f'--params-file {path}: {err}') from None
-        values = can_values_from_tree(tree)
-    if protocol is not None:
-        values['can.protocol'] = protocol
-    if firmware is not None:
-        values['can.odrive.firmware'] = firmware
-    from ddmr_twin.drive.can.settings import can_settings_from_values
-    return can_settings_from_values(values)
-
-
-def main(argv: list | None = None) -> int:
-    """``can-emulator``: run until SIGINT/SIGTERM, ``quit`` on stdin or ``--duration``."""
-    from ddmr_twin.config import load_robot
-    parser = _parser()
-    args = parser.parse_args(argv)
-    settings = _settings_from_file(args.params_file, args.protocol, args.firmware)
-    robot = load_robot(args.robot)
-    emulator = CanEmulator(robot, args.interface, args.channel, settings, noise=args.noise,
-                           drop_rate=args.drop_rate, encoder_rate=args.encoder_rate,
-                           iq_rate=args.iq_rate, bus_rate=args.bus_rate,
-                           watchdog_timeout=args.watchdog_timeout, seed=args.seed,
-                           bus_options={'fd': settings.fd} if args.interface in (
-                               'udp_multicast',) else {})
-    done = threading.Event()
-
-    def _stop(signum, frame):
-        done.set()
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
-    emulator.start()
-    print(json.dumps({'ready': True, 'robot': robot.name, 'protocol': settings.protocol,
-                      'interface': args.interface, 'channel': args.channel}), flush=True)
-    sides = {'left': 0, 'right': 1, 'both': None}
-
-    def _commands():
-        for line in sys.stdin:
-            words = line.split()
-            if not words:
-                continue
-            try:
-                if words[0] == 'truth':
-                    print(json.dumps(emulator.truth()), flush=True)
-                elif words[0] == 'mute':
-                    emulator.mute(sides[words[1]], float(words[2]))
-                elif words[0] == 'garbage':
-                    print(json.dumps({'garbage': emulator.inject_garbage()}), flush=True)
-                elif words[0] == 'error':
-                    emulator.inject_error(sides[words[1]],
-                                          int(words[2], 0) if len(words) > 2 else None)
-                elif words[0] == 'quit':
-                    done.set()
-                    return
-                else:
-                    print(json.dumps({'error': f'unknown command {words[0]!r}'}), flush=True)
-            except (IndexError, KeyError, ValueError) as err:
-                print(json.dumps({'error': f'{line.strip()!r}: {err}'}), flush=True)
-            else:
-                continue
-        else:
-            return              # end of stdin (e.g. /dev/null): keep running
-        done.set()
-
-    threading.Thread(target=_commands, name='can_emulator_stdin', daemon=True).start()
-    try:
-        done.wait(args.duration if args.duration > 0 else None)
-    finally:
-        truth = emulator.truth()
-        emulator.stop()
-    print(json.dumps({'final': truth}), flush=True)
-    return 0
