@@ -265,16 +265,19 @@ def run_periodic(catch_up: float, stalls: dict, calls: int) -> tuple:
     done = threading.Event()
 
     def callback():
+        if len(times) == calls:
+            return                  # done: the loop spins on until it is stopped
         times.append(round(clock.now, 6))
         clock.now += stalls.get(len(times), 0.0)
         if len(times) == calls:
-            thread.stop()
             done.set()
     thread = PeriodicThread('test_fake_clock', 100.0, callback, on_lateness=lateness.append,
                             catch_up=catch_up, on_resync=lambda: resyncs.append(clock.now),
                             clock=clock, sleep=clock.sleep)
     assert done.wait(5.0)
-    return times, [round(x, 6) for x in lateness], resyncs
+    thread.stop()
+    resyncs = [t for t in resyncs if t <= times[-1]]
+    return times, [round(x, 6) for x in lateness[:calls]], resyncs
 
 
 def test_periodic_thread_catches_up_missed_periods_within_its_limit_then_resyncs():
