@@ -293,3 +293,33 @@ def test_periodic_thread_catches_up_missed_periods_within_its_limit_then_resyncs
     times, lateness, resyncs = run_periodic(0.0, {3: 0.035}, 6)
     assert times == [0.01, 0.02, 0.03, 0.065, 0.075, 0.085] and resyncs == [0.065]
     assert lateness[3] == 0.025
+
+
+def test_the_udp_multicast_wire_layout_is_the_one_of_the_installed_python_can():
+    # the transport reads python-can's udp_multicast datagrams itself: if python-can changes
+    # their fields or can.Message's slots, this fails (the transport would fall back to
+    # python-can's own, slower unpacking, or misread a renamed field)
+    import can
+    from can.interfaces.udp_multicast.utils import pack_message
+    from ddmr_twin.drive.can import transport
+    import msgpack
+    unpack = transport.udp_multicast_unpacker()
+    assert unpack.slot_filling, 'can.Message slots changed: ' + str(can.Message.__slots__)
+    messages = [
+        can.Message(arbitration_id=0x09, is_extended_id=False, data=bytes(range(8))),
+        can.Message(arbitration_id=0x1ABCDE, is_extended_id=True, data=b'\x01\x02'),
+        can.Message(arbitration_id=0x14, is_extended_id=False, is_remote_frame=True, dlc=8),
+        can.Message(arbitration_id=0x03, is_extended_id=False, is_fd=True, bitrate_switch=True,
+                    error_state_indicator=True, data=bytes(12), channel='x'),
+    ]
+    for message in messages:
+        datagram = pack_message(message)
+        assert set(msgpack.unpackb(datagram, raw=False)) == transport.UDP_MULTICAST_FIELDS
+        ours = unpack(datagram, 123.5)
+        assert isinstance(ours, can.Message) and ours.timestamp == 123.5 and ours.is_rx
+        for slot in transport.MESSAGE_SLOTS - {'timestamp', 'is_rx'}:
+            assert getattr(ours, slot) == getattr(message, slot), slot
+        assert ours.equals(message, timestamp_delta=None)
+    with pytest.raises(ValueError, match='impossible frame'):
+        unpack(msgpack.packb({**msgpack.unpackb(pack_message(messages[0])),
+                              'arbitration_id': 0x800}), 0.0)

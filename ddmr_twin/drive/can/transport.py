@@ -25,26 +25,25 @@ that died or hangs is seen by :meth:`CanTransport.health`.
 Frames are read in batches: the reader waits for the first frame (``bus.recv(timeout)``),
 takes every frame already queued behind it (``bus.recv(0)``), hands them on, and then
 pauses ``coalesce`` seconds before it waits again, so at a high frame rate one wake-up
-serves several frames (as a network card's interrupt coalescing does). Each frame keeps its
-own receive timestamp, so odometry and the force estimates are unaffected; a frame reaches
-the drive at most ``coalesce`` later. The drive sets it to 0.4 control periods, at most
-``COALESCE`` (4 ms): feedback is consumed at the control and publish ticks, as
-ros2_control reads its hardware once per update. On the benchmark machine a wake-up cost
-about 75 us, twice a frame's reading and decoding: at 4,000 frames/s, 1 ms of coalescing
-took 46 us of CPU per frame, 2 ms 35 us and 4 ms 28 us (bench/bench_can.py).
+serves several frames (as a network card's interrupt coalescing does): a wake-up costs
+more than reading and decoding a frame. Each frame keeps its own receive timestamp, so
+odometry and the force estimates are unaffected; a frame reaches the drive at most
+``coalesce`` later. The drive sets it to 0.4 control periods, at most ``COALESCE`` (4 ms):
+feedback is consumed at the control and publish ticks, as ros2_control reads its hardware
+once per update.
 
 ``udp_multicast`` (python-can's cross-process bus, used by the tests and the emulator) has
-a faster path: python-can's ``recv`` selects on the socket, reads one datagram and builds
-the message through a validating constructor, about 45 us per frame on the benchmark
-machine, more than the whole drive spends on it. :class:`UdpMulticastReader` reads the
-same socket itself (a duplicate of ``bus.fileno()``, non-blocking reads until the queue is
-empty), unpacks each datagram (python-can's msgpack layout) into a ``can.Message`` with the
-kernel's receive timestamp, as ``recv`` does, and applies the bus's filters and drops FD
-frames on a classic bus as ``BusABC.recv`` does. The message is filled slot by slot (40 %
-cheaper than the keyword constructor); the checks that matter here (id range, data length)
-are made, and the reader falls back to python-can's ``unpack_message`` if ``can.Message``
-has slots this does not know. A test checks that both paths deliver the same frames.
-Other interfaces (socketcan, vendor drivers, virtual) use ``bus.recv``.
+a faster path than python-can's ``recv`` (a select, one datagram, a validating
+constructor per frame): :class:`UdpMulticastReader` reads the same socket itself (a
+duplicate of ``bus.fileno()``, non-blocking reads until the queue is empty), unpacks each
+datagram with :func:`udp_multicast_unpacker` into a ``can.Message`` with the kernel's
+receive timestamp, as ``recv`` does, and applies the bus's filters and drops FD frames on a
+classic bus as ``BusABC.recv`` does. :func:`udp_multicast_unpacker` is the one place that
+knows python-can's datagram layout (``UDP_MULTICAST_FIELDS``, the msgpack map of
+``can.interfaces.udp_multicast.utils.pack_message``) and the slots of ``can.Message`` it
+fills one by one; it falls back to python-can's ``unpack_message`` if ``can.Message`` has
+slots it does not know, and a test checks both against the installed python-can. Other
+interfaces (socketcan, vendor drivers, virtual) use ``bus.recv``.
 
 Sending never blocks: ``bus.send(message, timeout=0)``; a ``CanError`` (full TX queue,
 bus-off) is counted and reported to the caller, which retries next period.
@@ -366,18 +365,12 @@ class UdpMulticastReader:
     kind = 'udp_multicast'
 
     def __init__(self, bus, counters: Counter) -> None:
-        import msgpack
-        from can.interfaces.udp_multicast.utils import unpack_message
-        self._unpackb = msgpack.unpackb
-        self._unpack_message = unpack_message
+        self.unpack = udp_multicast_unpacker()
         self.counters = counters
         self.filters = [(f['can_id'], f['can_mask'], f.get('extended'))
                         for f in (bus.filters or ())]
         protocol = getattr(bus, 'protocol', None)
         self.fd = protocol is None or protocol is not can.CanProtocol.CAN_20
-        # the slot-by-slot construction knows these; anything else: python-can's own path
-        self.slot_filling = set(getattr(can.Message, '__slots__', ())) - {'__weakref__'} \
-            == _MESSAGE_SLOTS
         # a duplicate descriptor of the bus's socket: the same queue, closed on its own
         self.socket = socket.socket(fileno=os.dup(bus.fileno()))
         try:
@@ -423,11 +416,49 @@ class UdpMulticastReader:
             batch.append(message)
         return batch
 
-    def unpack(self, data: bytes, stamp: float) -> can.Message:
-        """Return the message of one datagram, received at ``stamp`` [s]."""
-        if not self.slot_filling:
-            return self._unpack_message(data, replace={'timestamp': stamp}, check=True)
-        fields = self._unpackb(data, raw=False)
+    def _matches(self, message) -> bool:
+        """``BusABC._matches_filters``: any filter whose masked id (and id type) match."""
+        arbitration_id = message.arbitration_id
+        for can_id, mask, extended in self.filters:
+            if extended is not None and extended != message.is_extended_id:
+                continue
+            if (can_id ^ arbitration_id) & mask == 0:
+                return True
+        return False
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+#: python-can's udp_multicast datagram: a msgpack map of these fields of the message
+UDP_MULTICAST_FIELDS = frozenset({
+    'timestamp', 'arbitration_id', 'is_extended_id', 'is_remote_frame', 'is_error_frame',
+    'channel', 'dlc', 'data', 'is_fd', 'bitrate_switch', 'error_state_indicator'})
+#: the slots of ``can.Message`` that :func:`udp_multicast_unpacker` fills
+MESSAGE_SLOTS = frozenset(UDP_MULTICAST_FIELDS | {'is_rx'})
+_new_message = object.__new__
+
+
+def udp_multicast_unpacker() -> Callable[[bytes, float], can.Message]:
+    """
+    Return ``unpack(datagram, stamp)``: the ``can.Message`` of one udp_multicast datagram.
+
+    The message is received at ``stamp`` [s]. It is filled slot by slot (cheaper than the
+    keyword constructor), with the checks that matter here (id range, data length: a
+    ValueError); with a ``can.Message`` whose slots are not ``MESSAGE_SLOTS``, python-can's
+    own ``unpack_message`` (with its checks) does it.
+    """
+    import msgpack
+    from can.interfaces.udp_multicast.utils import unpack_message
+    if set(getattr(can.Message, '__slots__', ())) - {'__weakref__'} != MESSAGE_SLOTS:
+        def unpack_checked(data: bytes, stamp: float) -> can.Message:
+            return unpack_message(data, replace={'timestamp': stamp}, check=True)
+        unpack_checked.slot_filling = False
+        return unpack_checked
+    unpackb = msgpack.unpackb
+
+    def unpack(data: bytes, stamp: float) -> can.Message:
+        fields = unpackb(data, raw=False)
         message = _new_message(can.Message)
         message.timestamp = stamp
         message.arbitration_id = arbitration_id = fields['arbitration_id']
@@ -446,25 +477,8 @@ class UdpMulticastReader:
                 len(payload) > (64 if is_fd else 8):
             raise ValueError(f'impossible frame: id {arbitration_id!r}, {len(payload)} bytes')
         return message
-
-    def _matches(self, message) -> bool:
-        """``BusABC._matches_filters``: any filter whose masked id (and id type) match."""
-        arbitration_id = message.arbitration_id
-        for can_id, mask, extended in self.filters:
-            if extended is not None and extended != message.is_extended_id:
-                continue
-            if (can_id ^ arbitration_id) & mask == 0:
-                return True
-        return False
-
-    def close(self) -> None:
-        self.socket.close()
-
-
-_MESSAGE_SLOTS = {'timestamp', 'arbitration_id', 'is_extended_id', 'is_remote_frame',
-                  'is_error_frame', 'channel', 'dlc', 'data', 'is_fd', 'is_rx',
-                  'bitrate_switch', 'error_state_indicator'}
-_new_message = object.__new__
+    unpack.slot_filling = True
+    return unpack
 
 
 def create_reader(bus, counters: Counter, direct: bool = True):
