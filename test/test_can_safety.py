@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Hardware-mode safety judged by the frames on the bus (issue 15).
+Hardware-mode safety judged by the frames on the bus.
 
 A CanDrive (node ids 3 and 5, the right motor mirrored) on python-can's virtual bus against
 the minimal ODrive stand-in of ``odrive_standin`` (slow arming, a reboot with a position
