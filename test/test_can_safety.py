@@ -335,8 +335,7 @@ def test_dbc_fault_latches_with_enable_zero_and_an_honest_clear(robot):
     success, message = r.drive.clear_fault()
     assert not success and 'the controller reports left motor' in message
     assert 'cleared locally' in message
-    with r.emulator._lock:
-        r.emulator._axes[0].fault = 0          # the controller's fault code returns to 0
+    r.emulator.inject_error(0, 0)           # the controller's fault code returns to 0
     time.sleep(0.3)
     mark = r.sniffer.mark()
     time.sleep(0.2)
@@ -345,8 +344,11 @@ def test_dbc_fault_latches_with_enable_zero_and_an_honest_clear(robot):
     success, message = r.drive.clear_fault()
     assert success, message
     assert wait_for(r.armed, 2.0)
+    mark = r.sniffer.mark()
     time.sleep(0.2)
-    assert commands(r.sniffer.mark() - 5)[-1][2]       # enabled again
+    # enabled again (the last command frame; the last few frames of a loaded machine's bus
+    # may all be feedback)
+    assert commands(mark)[-1][2]
 
 
 def test_estop_sends_estop_to_both_axes_and_latches(robot):
