@@ -226,6 +226,37 @@ def test_cyclic_iq_is_not_polled_during_and_after_a_feedback_gap(rig):
     assert motor.polls['current'] - before <= 3
 
 
+def test_a_bus_voltage_answer_does_not_restart_the_emulated_iq_filter():
+    # the reported Iq is the mean current since the previous Iq report (a filtered
+    # current); a bus voltage/current answer between two Iq reports used to restart that
+    # mean, so the next Iq covered only its last part while the node held it over the
+    # whole interval. The emulator's physics, un-threaded: 10 ticks of a start from rest
+    # (the current changes tick by tick), a bus answer after 4 of them
+    from ddmr_twin.drive.sim import SimDrive
+    emulator = CanEmulator(ROBOT, iq_rate=100.0)
+    sim = emulator._sim = SimDrive(ROBOT, threaded=False)
+    sim.open()
+    sim.set_wheel_velocities(2.0, 2.0)
+
+    def advance(ticks):
+        sim.advance(ticks)
+        emulator._ticks += ticks
+
+    advance(4)
+    early = sim.read().current_impulse[0]
+    for repeats, requested in (({'bus': 1}, set()), ({}, {(0, 'bus')})):
+        assert emulator._mean_current(0, sim.read(), repeats, requested) == \
+            pytest.approx(early / (4 * sim.dt), rel=1e-12)
+    advance(6)
+    states = sim.read()
+    whole = states.current_impulse[0] / (10 * sim.dt)
+    last = (states.current_impulse[0] - early) / (6 * sim.dt)
+    assert abs(whole - last) > 0.5         # the two means differ: the check can fail
+    assert emulator._mean_current(0, states, {'iq': 1}, set()) == pytest.approx(whole,
+                                                                                rel=1e-12)
+    sim.close()
+
+
 def test_without_a_caller_no_set_point_goes_out_and_the_watchdog_acts(rig):
     # one writer: the service thread sends no set-points, so a node that stops (or dies)
     # leaves the controllers to their watchdog; the emulator's is off by default as on a

@@ -441,21 +441,25 @@ class CanEmulator:
         A controller reports a filtered Iq, not one sample of its PWM-rate current; here the
         filter is the mean over the interval since the motor's previous current report (the
         sim drive integrates the currents the motor law draws, tick by tick), so that the
-        torque the node rebuilds from it has the inertial torques of every tick in it.
+        torque the node rebuilds from it has the inertial torques of every tick in it. Only
+        an Iq report closes the interval: an ODrive bus voltage/current answer (diagnostics)
+        shows the mean so far and leaves the filter running (it used to restart it, so the
+        next Iq covered only the time since the bus answer while the node held it over the
+        whole interval since the previous Iq: up to 2.9 A off, about once a second).
         """
         if self.protocol == 'odrive':
-            reporting = 'iq' in repeats or 'bus' in repeats or (side, 'iq') in requested \
-                or (side, 'bus') in requested
+            closing = 'iq' in repeats or (side, 'iq') in requested
+            reporting = closing or 'bus' in repeats or (side, 'bus') in requested
         else:
-            reporting = 'encoder' in repeats or any(s == side for s, _ in requested)
-        if not reporting or states.current_impulse is None:
-            return self._reported_current[side]
+            closing = reporting = 'encoder' in repeats or any(s == side for s, _ in requested)
         charge, ticks = self._reported[side]
-        if self._ticks > ticks:
-            self._reported_current[side] = (states.current_impulse[side] - charge) / (
-                (self._ticks - ticks) * self._sim.dt)
+        if not reporting or states.current_impulse is None or self._ticks <= ticks:
+            return self._reported_current[side]
+        mean = (states.current_impulse[side] - charge) / ((self._ticks - ticks) * self._sim.dt)
+        if closing:
+            self._reported_current[side] = mean
             self._reported[side] = (states.current_impulse[side], self._ticks)
-        return self._reported_current[side]
+        return mean
 
     def _odrive_feedback(self, side, axis, cyclic, requested, position, velocity,
                          current) -> list:
