@@ -196,7 +196,7 @@ class Executor:
             except (RuntimeError, OSError, TimeoutError) as err:
                 raise ParallelError(f'cannot start a local Dask cluster of {self.workers} '
                                     f'processes: {" ".join(str(err).split())}') from None
-            self._client = Client(self._cluster, set_as_default=False)
+            self._client = Client(self._cluster, set_as_default=False, direct_to_workers=True)
             if self.dashboard and not self.quiet:
                 import sys
                 print(f'Dask dashboard: {self._client.dashboard_link}', file=sys.stderr)
