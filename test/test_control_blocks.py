@@ -20,9 +20,9 @@ import sys
 
 from ddmr_twin.config import load_robot
 from ddmr_twin.control import AxisLimits, CommandGate, DiagnosticLevel, DiagnosticsWindow, \
-    DiagnosticThresholds, Histogram, PIController, SpeedLimiter, wheel_controller_gains, \
-    WheelOdometry
+    DiagnosticThresholds, Histogram, SpeedLimiter, WheelOdometry
 from ddmr_twin.control.diagnostics import command_report
+from ddmr_twin.control.wheel_controller import PIController, wheel_controller_gains
 from ddmr_twin.drive import create_drive
 from ddmr_twin.errors import ConfigError
 import numpy as np

@@ -13,46 +13,39 @@
 # limitations under the License.
 
 """
-Pure control building blocks of the node (no ROS): command limits, timeout, PI, odometry.
+The node's control and estimation, in plain Python (no ROS, no CAN): floats in SI units.
 
-Everything here takes plain floats and SI units, so it is unit-tested without rclpy and
-shared by the sim and hardware modes.
+What the room holds:
 
-The names below are imported on first use (PEP 562 module ``__getattr__``), not when the
-package is: ``wheel_controller`` compiles its PI step with the model's JIT helper, and the
-CAN backend, which imports ``ddmr_twin.control.diagnostics``, must not load the model.
+* ``command``: the command gate (validation, staleness, timeout) in front of ``limiter``,
+  the speed, acceleration and jerk limits (diff_drive_controller's SpeedLimiter);
+* ``odometry``: wheel odometry (exact arcs, REP-105 ``odom`` -> ``base_link``);
+* ``readings``: what a drive reports (wheel states, ground truth, loop timing);
+* ``tracking``: measured drive forces against the inverse model, per read interval;
+* ``estimator``: one publish tick's estimate from a reading (odometry, forces, caster
+  swivel and spin, power, energy);
+* ``diagnostics``: the statuses' windows and thresholds; ``node_diagnostics`` assembles
+  the node's /diagnostics statuses from them;
+* ``clock``, ``periodic``: the node's clock, the model pacer, periodic threads;
+* ``filters``: histograms, percentiles, a filtered derivative;
+* ``wheel_controller``: the PI wheel velocity loop of the sim drive.
+
+The package imports its light modules below; ``wheel_controller``, ``tracking`` and
+``estimator`` load the model (compiled kernels) and are imported from their modules, so
+the CAN backend, which imports ``ddmr_twin.control.diagnostics``, does not load the model.
 """
 
-from __future__ import annotations
+from ddmr_twin.control.command import CommandGate, CommandStatistics, VelocityCommand
+from ddmr_twin.control.diagnostics import DiagnosticLevel, DiagnosticsWindow, \
+    DiagnosticThresholds, StatusReport
+from ddmr_twin.control.filters import FilteredDerivative, Histogram
+from ddmr_twin.control.limiter import AxisLimits, SpeedLimiter
+from ddmr_twin.control.odometry import OdometryPose, WheelOdometry
+from ddmr_twin.control.readings import GroundTruth, LoopTiming, WheelStates
 
-import importlib
-
-# public name -> the submodule that defines it
-_EXPORTS = {
-    'CommandGate': 'command', 'CommandStatistics': 'command', 'VelocityCommand': 'command',
-    'DiagnosticLevel': 'diagnostics', 'DiagnosticsWindow': 'diagnostics',
-    'DiagnosticThresholds': 'diagnostics', 'StatusReport': 'diagnostics',
-    'FilteredDerivative': 'filters', 'Histogram': 'filters',
-    'AxisLimits': 'limiter', 'SpeedLimiter': 'limiter',
-    'OdometryPose': 'odometry', 'WheelOdometry': 'odometry',
-    'PIController': 'wheel_controller', 'PIGains': 'wheel_controller',
-    'wheel_controller_gains': 'wheel_controller',
-}
-
-__all__ = sorted(_EXPORTS, key=str.lower)
-
-
-def __getattr__(name: str):
-    """Import the submodule defining ``name`` on first access (PEP 562)."""
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
-    value = getattr(importlib.import_module(f'{__name__}.{module}'), name)
-    globals()[name] = value         # later look-ups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    """List the lazily imported names too."""
-    return sorted(set(globals()) | set(_EXPORTS))
+__all__ = [
+    'AxisLimits', 'CommandGate', 'CommandStatistics', 'DiagnosticLevel', 'DiagnosticsWindow',
+    'DiagnosticThresholds', 'FilteredDerivative', 'GroundTruth', 'Histogram', 'LoopTiming',
+    'OdometryPose', 'SpeedLimiter', 'StatusReport', 'VelocityCommand', 'WheelOdometry',
+    'WheelStates',
+]

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import math
 
 from ddmr_twin.config import RobotParameters
-from ddmr_twin.drive.base import WheelStates
+from ddmr_twin.control.readings import WheelStates
 from ddmr_twin.model import InverseDynamicsTracker
 from ddmr_twin.model.channels import channel_index
 

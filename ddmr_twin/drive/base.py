@@ -23,54 +23,9 @@ states and torques" (odometry, inverse model, forces, diagnostics) is shared.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
 
-import numpy as np
-
-
-@dataclass(frozen=True)
-class GroundTruth:
-    """What only a simulation knows: the true pose and the forward model's channels."""
-
-    x: float                    # base_link in the plane frame [m]
-    y: float                    # [m]
-    yaw: float                  # theta_1 [rad]
-    forward_speed: float        # v3 [m/s]
-    yaw_rate: float             # theta_1 dot [rad/s]
-    caster_angles: tuple        # (theta_5, theta_6) [rad]
-    drive_energy: float         # integral of F1 v9 + F2 v10 [J]
-    samples: object             # ddmr_twin.model.Samples of the forward model
-
-
-@dataclass(frozen=True)
-class WheelStates:
-    """One reading of both drive wheels (index 0 left W1, 1 right W2)."""
-
-    stamp_ns: int               # acquisition time, ROS system clock [ns]
-    position: tuple             # theta_3, theta_4 [rad] (encoders)
-    velocity: tuple             # theta_3 dot, theta_4 dot [rad/s]
-    effort: tuple               # wheel torque [N m] (motor torque through the gearbox)
-    current: tuple              # motor current [A]
-    saturated_steps: int = 0    # control steps with the torque request above peak, total
-    fault: str | None = None    # a drive fault (the drive is in its safe state) or None
-    ground_truth: GroundTruth | None = None     # sim only
-    # integral of the wheel torques since open() [N m s]: the node takes the mean torque of
-    # the interval between two readings from it (None: the drive only has samples)
-    effort_impulse: tuple | None = None
-    # integral of the motor currents since open() [A s], likewise for the mean current
-    current_impulse: tuple | None = None
-
-
-@dataclass(frozen=True)
-class LoopTiming:
-    """Timing of the drive's control loop, as cumulative histograms."""
-
-    period: float               # nominal period [s]
-    resolution: float           # histogram bin width [s]
-    lateness_counts: np.ndarray  # ticks per lateness bin (actual - scheduled start)
-    latency_counts: np.ndarray  # set-points per cmd_vel-stamp-to-applied latency bin
-    overruns: int               # ticks later than the lateness limit
-    ticks: int
+# the readings are control's data (its estimator consumes them): re-exported here
+from ddmr_twin.control.readings import GroundTruth, LoopTiming, WheelStates  # noqa: F401
 
 
 class DriveInterface(abc.ABC):
@@ -79,10 +34,65 @@ class DriveInterface(abc.ABC):
 
     Life cycle: ``open`` (resources: bus, model), ``start`` (the control loop runs),
     ``stop`` (safe state: zero set-points, loop halted), ``close`` (release resources).
+
+
+    Capabilities: what a drive can do beyond the abstract methods is declared here with a
+    default that means "not this drive"; a drive that can overrides it. The node asks
+    these, never ``hasattr``.
     """
 
     #: True when :meth:`read` fills ``ground_truth`` (sim)
     provides_ground_truth = False
+    #: True when the drive steps on the node's clock (sim); False: it runs in real time
+    #: whatever ROS time does, and the command gate also times out on the steady clock
+    follows_node_clock = False
+    #: True for motor controllers on a bus (hardware): ``~/motor_status``, ``~/estop``,
+    #: ``~/axis_state/*`` and the raw frames of :meth:`add_frame_tap`
+    has_motor_controllers = False
+
+    @property
+    def is_clock_source(self) -> bool:
+        """Tell whether the drive is the node's clock (:meth:`now_ns`); default False."""
+        return False
+
+    def now_ns(self) -> int:
+        """Return the drive's clock [ns] (only asked when :attr:`is_clock_source`)."""
+        raise NotImplementedError(f'{type(self).__name__} is not a clock source')
+
+    @property
+    def clock_skips(self) -> int:
+        """Count the re-anchorings of a drive's own clock to the node's (default 0)."""
+        return 0
+
+    @property
+    def holding(self) -> bool:
+        """Tell whether the motors are held at zero now (a fault, arming); default False."""
+        return False
+
+    def set_controller(self, bandwidth: float, damping: float) -> None:
+        """Retune the wheel velocity loops (sim's PI loops); default: not tunable, ignored."""
+
+    def set_terrain(self, slope_primary: float, slope_secondary: float) -> None:
+        """Take new slopes theta_2p, theta_2s [rad] (sim's plane); default: ignored."""
+
+    def take_notices(self) -> list:
+        """Return and forget the (level, text) log lines of the drive (default none)."""
+        return []
+
+    def motor_status(self) -> list:
+        """Statuses of each motor controller (``~/motor_status``); default none."""
+        return []
+
+    def add_frame_tap(self, tap) -> None:
+        """Call ``tap(direction, message)`` ('rx'/'tx') for every bus frame; default: never."""
+
+    def estop(self) -> tuple:
+        """Emergency stop, latched: return (success, message); default: not available."""
+        return False, 'no hardware drive (the node is not configured in hardware mode)'
+
+    def request_axis_state(self, side: int, state: str) -> tuple:
+        """Request a motor controller state: return (success, message); default: none."""
+        return False, 'no hardware drive (the node is not configured in hardware mode)'
 
     @abc.abstractmethod
     def open(self) -> None:  # noqa: A003 - the life-cycle verb, as in python-can

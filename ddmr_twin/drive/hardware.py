@@ -196,6 +196,8 @@ def _speed_up(previous: float, target: float, step: float) -> float:
 class CanDrive(DriveInterface):
     """Both drive motors on one CAN bus (ODrive CAN Simple or a DBC-described controller)."""
 
+    has_motor_controllers = True
+
     def __init__(self, robot: RobotParameters, can: CanSettings | None = None,
                  control_rate: float = 100.0, lateness_limit: float = 0.002,
                  acceleration_limits: tuple | None = None,

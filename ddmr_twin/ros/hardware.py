@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The node's glue to the drive backends: their options and the ``~/clear_faults`` service."""
+"""The node's glue to the drive backends: their options and services (faults, e-stop, axes)."""
 
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ def clear_faults(drive, response):
 
 def estop(drive, response):
     """Fill a ``std_srvs/Trigger`` response: the drive's emergency stop (latched)."""
-    if drive is None or not hasattr(drive, 'estop'):
+    if drive is None or not drive.has_motor_controllers:
         response.success = False
         response.message = 'no hardware drive (the node is not configured in hardware mode)'
         return response
@@ -104,7 +104,7 @@ AXIS_REQUESTS = ('idle', 'closed_loop', 'full_calibration')
 
 def axis_state(drive, side: int, state: str, response):
     """Fill a ``std_srvs/Trigger`` response of ``~/axis_state/<side>/<state>``."""
-    if drive is None or not hasattr(drive, 'request_axis_state'):
+    if drive is None or not drive.has_motor_controllers:
         response.success = False
         response.message = 'no hardware drive (the node is not configured in hardware mode)'
         return response
@@ -114,3 +114,25 @@ def axis_state(drive, side: int, state: str, response):
         response.success = False
         response.message = f'axis state request failed: {err}'
     return response
+
+
+def create_drive_services(node) -> list:
+    """
+    Create ``~/clear_faults`` and, for motor controllers, ``~/estop`` and ``~/axis_state/*``.
+
+    Each service reads ``node.drive`` when called; returns the services (to destroy).
+    """
+    from std_srvs.srv import Trigger
+    services = [node.create_service(
+        Trigger, '~/clear_faults', lambda request, response: clear_faults(node.drive,
+                                                                          response))]
+    if node.drive.has_motor_controllers:    # hardware mode
+        services.append(node.create_service(
+            Trigger, '~/estop', lambda request, response: estop(node.drive, response)))
+        for side, side_name in enumerate(AXIS_SIDES):
+            for state in AXIS_REQUESTS:
+                services.append(node.create_service(
+                    Trigger, f'~/axis_state/{side_name}/{state}',
+                    lambda request, response, side=side, state=state: axis_state(
+                        node.drive, side, state, response)))
+    return services

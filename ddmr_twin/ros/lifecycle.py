@@ -29,20 +29,23 @@ shutdown``, a lifecycle manager's shutdown).
 
 from __future__ import annotations
 
+from ddmr_twin.ros.rclpy_private import change_state_service, lifecycle_state_label, \
+    rclpy_implementation
 from lifecycle_msgs.msg import Transition
 from rclpy.clock import Clock, ClockType
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+_rclpy = rclpy_implementation()
 
 AUTOSTART_HINT = ('set autostart: false to leave the transitions to a lifecycle manager')
 
 
 def refuse_invalid_transitions(node) -> None:
     """Make ``node``'s ``~/change_state`` service refuse invalid transitions, not crash."""
-    service = node._service_change_state
+    service = change_state_service(node)
     handle = service.callback
 
     def change_state(request, response):
-        state = node._state_machine.current_state[1]
+        state = lifecycle_state_label(node)
         try:
             return handle(request, response)
         except _rclpy.RCLError:

@@ -221,36 +221,58 @@ class ForceMessages:
             message.header.stamp = stamp
 
 
-class CasterWheelIntegrator:
+class TwinMessages:
     """
-    Spin angles of the caster wheels from the chassis motion and the swivel angles.
+    The messages of the publish tick, created once and re-filled from each estimate.
 
-    A caster wheel rolls with the velocity of its king pin along its heading: the swivel
-    motion moves the contact point across the wheel only, so the rolling speed is the king
-    pin velocity (v3 - y_k w, d3 w) in base_link dotted with (cos theta_5, sin theta_5),
-    divided by the caster wheel radius.
+    ``names`` are the topics the node publishes (its publishers); the force and
+    scalar-pair topics among them are :class:`ForceMessages`.
     """
 
-    def __init__(self, wheel_base: float, half_track: float, wheel_radius: float) -> None:
-        self.wheel_base = float(wheel_base)         # d3 [m]
-        self.half_track = float(half_track)         # L3 [m]
-        self.wheel_radius = float(wheel_radius)     # caster wheel radius [m]
-        self.angles = [0.0, 0.0]
-        self.speeds = [0.0, 0.0]
+    NOT_FORCES = ('odom', '~/ground_truth', 'joint_states', '/diagnostics', '~/cmd_vel_out',
+                  '~/motor_status')
 
-    def reset(self) -> None:
-        self.angles = [0.0, 0.0]
-        self.speeds = [0.0, 0.0]
+    def __init__(self, names, frames: FrameNames, joint_names: JointNames,
+                 pose_covariance, twist_covariance) -> None:
+        self.forces = ForceMessages([n for n in names if n not in self.NOT_FORCES], frames)
+        self.messages = {'odom': odometry_template(frames.odom, frames.base, pose_covariance,
+                                                   twist_covariance)}
+        if '~/ground_truth' in names:
+            # the truth: in the shared world frame, exact (zero covariance)
+            self.messages['~/ground_truth'] = odometry_template(frames.world, frames.base)
+        self.messages['joint_states'] = joint_state_template(joint_names)
+        self.messages.update(self.forces.messages)
 
-    def update(self, dt: float, linear: float, angular: float, swivel_angles) -> tuple:
-        """Advance by ``dt`` [s] at (v3, w); return the spin angles [rad]."""
-        for side, lateral in ((0, self.half_track), (1, -self.half_track)):
-            along = linear - lateral * angular
-            across = self.wheel_base * angular
-            theta = swivel_angles[side]
-            rolling = along * math.cos(theta) + across * math.sin(theta)
-            speed = rolling / self.wheel_radius
-            if dt > 0.0:
-                self.angles[side] += 0.5 * dt * (speed + self.speeds[side])
-            self.speeds[side] = speed
-        return tuple(self.angles)
+    def fill(self, states, estimate, stamp) -> dict:
+        """Fill every message from ``estimate`` of the reading ``states``; return them."""
+        tracked = estimate.tracked
+        self.forces.fill_from_channels(tracked.values, stamp)
+        messages = self.messages
+        pose = estimate.pose
+        fill_odometry(messages['odom'], stamp, pose.x, pose.y, pose.yaw, pose.linear,
+                      pose.angular)
+        truth = states.ground_truth
+        if truth is not None and '~/ground_truth' in messages:
+            # the model's plane frame is the world frame: odometry resets do not touch it
+            fill_odometry(messages['~/ground_truth'], stamp, truth.x, truth.y, truth.yaw,
+                          truth.forward_speed, truth.yaw_rate)
+        torque, current = estimate.torque, estimate.current
+        fill_joint_state(messages['joint_states'], stamp, states.position, states.velocity,
+                         torque, estimate.caster_angles, estimate.caster_spins,
+                         estimate.caster_spin_speeds)
+        margin = messages['~/traction_margin']
+        margin.vector.z = min(margin.vector.x, margin.vector.y)
+        force = messages['~/drive_force_measured']
+        force.vector.x, force.vector.y = tracked.measured_force
+        motor_current = messages['~/motor_current']
+        motor_current.vector.x, motor_current.vector.y = current
+        motor_torque = messages['~/motor_torque']
+        motor_torque.vector.x, motor_torque.vector.y = torque
+        residual = messages.get('~/drive_force_residual')
+        if residual is not None:
+            residual.vector.x, residual.vector.y = tracked.residual or (math.nan, math.nan)
+        power = messages['~/power']
+        power.vector.y, power.vector.z = estimate.electrical_power, estimate.mechanical_power
+        energy = messages['~/energy']
+        energy.vector.x, energy.vector.y = estimate.energy
+        return messages

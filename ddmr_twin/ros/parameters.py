@@ -354,6 +354,13 @@ class OdometrySettings:
     rolling_window: int
     publish_limited_velocity: bool
 
+    @property
+    def mode(self) -> str:
+        """Return the odometry's source: 'open_loop', 'position' or 'velocity'."""
+        if self.open_loop:
+            return 'open_loop'
+        return 'position' if self.position_feedback else 'velocity'
+
 
 @dataclass(frozen=True)
 class FrameSettings:

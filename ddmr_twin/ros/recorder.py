@@ -38,6 +38,7 @@ from ddmr_twin.errors import LogError
 from ddmr_twin.recording.bag import qos_from_rclpy, qos_profile
 from ddmr_twin.recording.cdr import serializer
 from ddmr_twin.recording.definitions import CAN_FRAME, TF_MESSAGE
+from ddmr_twin.ros.rclpy_private import declared_parameters
 
 CAN_TOPICS = {'rx': '~/can/rx', 'tx': '~/can/tx'}
 
@@ -82,7 +83,7 @@ class NodeRecorder:
         candidates['cmd_vel'] = next(t.type for t in topic_table if t.name == 'cmd_vel') \
             if settings.use_stamped_vel else 'geometry_msgs/msg/Twist'
         drive = node.drive
-        if hasattr(drive, 'add_frame_tap'):
+        if drive.has_motor_controllers:
             candidates.update({name: CAN_FRAME for name in CAN_TOPICS.values()})
         self._selected = {}
         for name, type_name in candidates.items():
@@ -92,8 +93,8 @@ class NodeRecorder:
                 self._selected[name] = (resolved, TF_MESSAGE if name == '/tf' else type_name)
         self._encoders = {name: serializer(type_name) or serialize_message
                           for name, (_, type_name) in self._selected.items()}
-        if hasattr(drive, 'add_frame_tap') and any(n in self._selected
-                                                   for n in CAN_TOPICS.values()):
+        if drive.has_motor_controllers and any(n in self._selected
+                                               for n in CAN_TOPICS.values()):
             drive.add_frame_tap(self._on_frame)
         self._services = [
             node.create_service(Trigger, '~/log/start', self._on_start_service),
@@ -119,7 +120,8 @@ class NodeRecorder:
         except PackageNotFoundError:
             package_version = 'unknown'
         node = self.node
-        parameters = {name: _plain(p.value) for name, p in sorted(node._parameters.items())}
+        parameters = {name: _plain(p.value) for name, p in sorted(
+            declared_parameters(node).items())}
         return {
             'robot_name': node.robot.name,
             'mode': node.settings.mode,
@@ -220,7 +222,7 @@ class NodeRecorder:
 
     def _refresh_clock(self) -> None:
         drive = self.node.drive
-        self._system_clock = not (getattr(drive, 'is_clock_source', False)
+        self._system_clock = not ((drive is not None and drive.is_clock_source)
                                   or self._clock.ros_time_is_active)
 
     def _on_published(self, topic: str, message) -> None:

@@ -42,11 +42,13 @@ import time
 from typing import Callable
 
 from ddmr_twin.control.periodic import name_os_thread
+from ddmr_twin.ros.rclpy_private import rclpy_implementation
 from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.guard_condition import GuardCondition
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+_rclpy = rclpy_implementation()
 
 WAIT_TIMEOUT_NS = 500_000_000   # the loop checks that it should go on at least this often
 
