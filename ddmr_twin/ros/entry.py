@@ -73,8 +73,8 @@ def usage(prog: str) -> str:
     for spec in PARAMETERS:
         default = 'from the robot' if spec.default is None else repr(spec.default)
         unit = f' [{spec.unit}]' if spec.unit else ''
-        bounds = f', {spec.low:g} to {spec.high:g}' if spec.low is not None else ''
-        lines.append(f'  {spec.name} = {default}{unit}{bounds}: {spec.description}')
+        lines.append(f'  {spec.name} = {default}{unit}{spec.bounds_text()}: '
+                     f'{spec.description}')
     lines.append('  robot.* : the robot model, as the robot section of config/*.yaml')
     return '\n'.join(lines)
 

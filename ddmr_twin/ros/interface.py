@@ -31,6 +31,9 @@ from dataclasses import dataclass
 import sys
 
 from ddmr_twin.model.channels import channel_index, CHANNELS
+# DIFF_DRIVE_CONTROLLER: the table of diff_drive_controller parameters, shown here
+from ddmr_twin.ros.diff_drive_controller import DIFF_DRIVE_CONTROLLER, \
+    diff_drive_controller_table_markdown  # noqa: F401
 
 
 @dataclass(frozen=True)
@@ -260,70 +263,6 @@ DIAGNOSTICS = (
 )
 
 
-_SAME = 'same name, sign and meaning'
-_LIMIT = 'same; NaN disables'
-_SYMMETRIC = ('accepted; this limiter is symmetric: NaN or the magnitude of the forward limit '
-              'is used, a different value gives a WARN')
-_DEPRECATED_FLAG = ('accepted; false disables those limits with the same deprecation WARN as '
-                    'diff_drive_controller')
-
-# Every parameter of diff_drive_controller (ros2_controllers, jazzy branch,
-# diff_drive_controller/src/diff_drive_controller_parameter.yaml): Jazzy default, what the
-# node does with it. test_ros_frames.py checks that each is a declared node parameter.
-DIFF_DRIVE_CONTROLLER = (
-    ('left_wheel_names', '[]', 'joint_states name of the left drive wheel (one name: one '
-     'wheel per side); default wheel_left_joint'),
-    ('right_wheel_names', '[]', 'likewise, right; default wheel_right_joint'),
-    ('wheel_separation', '0.0', 'checked against robot.drive_wheels.track_width: start-up '
-     'error (exit 2) when they differ by more than 1 %; 0: not checked'),
-    ('wheel_radius', '0.0', 'checked against robot.drive_wheels.radius likewise'),
-    ('wheel_separation_multiplier', '1.0', 'applied to odometry and the wheel set-points, '
-     'at run time too'),
-    ('left_wheel_radius_multiplier', '1.0', 'likewise, left wheel radius'),
-    ('right_wheel_radius_multiplier', '1.0', 'likewise, right wheel radius'),
-    ('tf_frame_prefix_enable', 'true', 'same: prefixes odom, base and the force frames'),
-    ('tf_frame_prefix', '""', 'same: empty means the node namespace (/robot1 -> robot1/)'),
-    ('odom_frame_id', 'odom', _SAME),
-    ('base_frame_id', 'base_link', _SAME),
-    ('pose_covariance_diagonal', '[0.0 x 6]', 'same; default [0.001 x 5, 0.01]'),
-    ('twist_covariance_diagonal', '[0.0 x 6]', 'same; default [0.001 x 5, 0.01]'),
-    ('open_loop', 'false', 'same: odometry integrates the limited command'),
-    ('position_feedback', 'true', 'same: false integrates the wheel speeds x dt'),
-    ('enable_odom_tf', 'true', 'same (needs tf2_ros; without it, one INFO line at start)'),
-    ('cmd_vel_timeout', '0.5', 'same; 0 disables the timeout, with a WARN'),
-    ('publish_limited_velocity', 'false', 'same: ~/cmd_vel_out (TwistStamped)'),
-    ('velocity_rolling_window_size', '10', 'same meaning (mean of the odom twist); default 1: '
-     'the drive measures the wheel speeds, it does not difference positions'),
-    ('publish_rate', '50.0', 'same: odom, TF, joint_states and force topics'),
-    *((f'{axis}.{name}', '.nan', text) for axis in ('linear.x', 'angular.z')
-      for name, text in (
-          ('has_velocity_limits', _DEPRECATED_FLAG),
-          ('has_acceleration_limits', _DEPRECATED_FLAG),
-          ('has_jerk_limits', _DEPRECATED_FLAG),
-          ('max_velocity', _LIMIT), ('min_velocity', _LIMIT + '; NaN: -max_velocity'),
-          ('max_acceleration', _LIMIT),
-          ('max_deceleration', _LIMIT + '; <= 0; a positive value is taken as its magnitude, '
-           'with a WARN'),
-          ('min_acceleration', 'deprecated: used as max_deceleration when that is NaN, with '
-           'a WARN'),
-          ('max_acceleration_reverse', _SYMMETRIC),
-          ('max_deceleration_reverse', _SYMMETRIC),
-          ('max_jerk', _LIMIT),
-          ('min_jerk', _SYMMETRIC))),
-)
-
-
-def diff_drive_controller_table_markdown() -> str:
-    """Return README.md's table of diff_drive_controller's parameters."""
-    lines = ['| diff_drive_controller parameter | Jazzy default | this node |', '|---|---|---|']
-    for name, default, text in DIFF_DRIVE_CONTROLLER:
-        if name.endswith(('has_velocity_limits', 'has_acceleration_limits',
-                          'has_jerk_limits')):
-            default = 'true'
-        lines.append(f'| `{name}` | `{default}` | {text} |')
-    return '\n'.join(lines)
-
-
 def topic_table_markdown() -> str:
     """Return the topic table of README.md."""
     lines = ['| topic | type | field | meaning | unit | thesis symbol |',
@@ -347,13 +286,7 @@ def parameter_table_markdown() -> str:
              '|---|---|---|---|---|---|']
     for spec in PARAMETERS:
         default = 'from robot' if spec.default is None else f'`{spec.default!r}`'
-        if spec.nan_disables:
-            span = {1: '>= 0 or NaN (off)', -1: '<= 0 or NaN (off)',
-                    0: 'any sign or NaN (off)'}[spec.sign]
-        elif spec.low is not None:
-            span = f'[{spec.low:g}, {spec.high:g}]'
-        else:
-            span = ''
+        span = spec.range_text()
         lines.append(f'| `{spec.name}` | {default} | {spec.unit} | {span} | '
                      f'{"no" if spec.read_only else "yes"} | {spec.description} |')
     return '\n'.join(lines)

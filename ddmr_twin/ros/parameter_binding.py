@@ -29,6 +29,7 @@ import math
 from typing import Callable
 
 from ddmr_twin.errors import ConfigError
+from ddmr_twin.parameter_spec import alternatives
 from ddmr_twin.ros.entry import coerce_overrides, declaration_message, integers_as_floats
 from ddmr_twin.ros.parameters import check_robot_geometry, NodeSettings, PARAMETER_INDEX, \
     PARAMETERS, settings_from_values, unknown_parameters
@@ -42,6 +43,8 @@ def parameter_descriptor(spec) -> ParameterDescriptor:
     text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
     descriptor = ParameterDescriptor(description=text, read_only=spec.read_only,
                                      dynamic_typing=spec.any_type)
+    if spec.choices:
+        descriptor.additional_constraints = f'one of {alternatives(spec.choices)}'
     if isinstance(spec.default, int) and not isinstance(spec.default, bool) and \
             spec.low is not None:
         descriptor.integer_range = [IntegerRange(from_value=int(spec.low),

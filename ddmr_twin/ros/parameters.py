@@ -13,8 +13,13 @@
 # limitations under the License.
 
 """
-The node's parameters: one table (name, default, range, description) and their validation.
+The node's parameters: one table of specs, and their validation into NodeSettings.
 
+:data:`PARAMETERS` holds every parameter as a
+:class:`ddmr_twin.parameter_spec.ParameterSpec` (the ``can.*`` ones are
+:data:`ddmr_twin.drive.can.settings.CAN_PARAMETERS`); each spec's type, range and choices
+are checked by :meth:`ParameterSpec.check`, and what relates parameters to each other
+(joint names distinct, diff_drive_controller's limits, ``log.*``) here.
 ``settings_from_values`` is the single validation path, used at start-up (a bad parameter
 file makes the node exit non-zero with the parameter's name) and for run-time updates
 (refused with the same message as ``SetParametersResult.reason``).
@@ -28,69 +33,23 @@ from typing import Any, Mapping
 
 from ddmr_twin.control.diagnostics import DiagnosticThresholds
 from ddmr_twin.control.limiter import AxisLimits
-from ddmr_twin.drive.can.settings import ANY_TYPE, CAN_PARAMETERS, can_settings_from_values, \
+from ddmr_twin.drive.can.settings import CAN_PARAMETERS, can_settings_from_values, \
     can_warnings, CanSettings
 from ddmr_twin.errors import ConfigError
+from ddmr_twin.parameter_spec import ParameterSpec
+from ddmr_twin.ros.diff_drive_controller import axis_limits, limit_parameters
+# re-exported: the node's check of diff_drive_controller's geometry against the robot
+from ddmr_twin.ros.diff_drive_controller import check_robot_geometry  # noqa: F401, I100
 
 NAN = math.nan
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One node parameter."""
-
-    name: str
-    default: Any                # None: taken from the robot (see description)
-    description: str
-    unit: str = ''
-    low: float | None = None    # closed range [low, high] (declared as FloatingPointRange)
-    high: float | None = None
-    read_only: bool = False
-    nan_disables: bool = False  # NaN allowed (disables a limit): no FloatingPointRange
-    sign: int = 1               # with nan_disables: 1 >= 0, -1 <= 0, 0 either sign
-    any_type: bool = False      # a number or a string (declared with dynamic typing)
-
-
-def _limits(axis: str, unit: str, velocity: float, accel: float, decel: float) -> list:
-    per_s = f'{unit}/s'
-    return [
-        ParameterSpec(f'{axis}.max_velocity', velocity, f'{axis} upper velocity limit',
-                      unit, nan_disables=True),
-        ParameterSpec(f'{axis}.min_velocity', NAN, f'{axis} lower velocity limit (<= 0; NaN: '
-                      '-max_velocity)', unit, nan_disables=True, sign=-1),
-        ParameterSpec(f'{axis}.max_acceleration', accel, f'{axis} limit while speeding up',
-                      per_s, nan_disables=True),
-        ParameterSpec(f'{axis}.max_deceleration', decel, f'{axis} limit while slowing down '
-                      '(also the cmd_vel timeout braking); <= 0 as in diff_drive_controller, '
-                      'a positive value is taken as its magnitude with a WARN', per_s,
-                      nan_disables=True, sign=0),
-        ParameterSpec(f'{axis}.max_jerk', NAN, f'{axis} jerk limit', f'{per_s}/s',
-                      nan_disables=True),
-        # diff_drive_controller's asymmetric and deprecated limits (Jazzy): accepted
-        ParameterSpec(f'{axis}.max_acceleration_reverse', NAN, f'{axis} speeding up in '
-                      'reverse (<= 0; NaN: -max_acceleration); this limiter is symmetric: a '
-                      'different magnitude gives a WARN', per_s, nan_disables=True, sign=-1),
-        ParameterSpec(f'{axis}.max_deceleration_reverse', NAN, f'{axis} slowing down in '
-                      'reverse (>= 0; NaN: -max_deceleration); symmetric, as above', per_s,
-                      nan_disables=True),
-        ParameterSpec(f'{axis}.min_jerk', NAN, f'{axis} lower jerk limit (<= 0; NaN: '
-                      '-max_jerk); symmetric, as above', f'{per_s}/s', nan_disables=True,
-                      sign=-1),
-        ParameterSpec(f'{axis}.min_acceleration', NAN, 'deprecated in diff_drive_controller: '
-                      'max_deceleration when that is NaN (WARN)', per_s, nan_disables=True,
-                      sign=0),
-        *(ParameterSpec(f'{axis}.has_{kind}_limits', True, 'deprecated in '
-                        f'diff_drive_controller: false disables the {kind} limits (WARN)',
-                        read_only=True)
-          for kind in ('velocity', 'acceleration', 'jerk')),
-    ]
 
 
 PARAMETERS = [
     ParameterSpec('robot_preset', 'archie_junior', 'robot of config/ (name or YAML path) '
                   'used when the parameter file has no robot section', read_only=True),
     ParameterSpec('mode', 'sim', "drive backend: 'sim' (forward model) or 'hardware' "
-                  '(motor controllers over CAN, can.*)', read_only=True),
+                  '(motor controllers over CAN, can.*)', read_only=True,
+                  choices=('sim', 'hardware')),
     ParameterSpec('physics_rate', 1000.0, 'forward model and wheel controller rate (sim)',
                   'Hz', 10.0, 10000.0, read_only=True),
     ParameterSpec('control_rate', 100.0, 'command limiter rate (set-points to the drive)',
@@ -108,8 +67,8 @@ PARAMETERS = [
     ParameterSpec('cmd_vel_timeout', 0.5, 'after this without a fresh command the robot '
                   'brakes to zero; stamped commands older than this are dropped; 0 disables '
                   'the timeout (WARN), as in diff_drive_controller', 's', 0.0, 60.0),
-    *_limits('linear.x', 'm/s', 1.0, 0.5, -1.0),
-    *_limits('angular.z', 'rad/s', 1.0, 1.0, -2.0),
+    *limit_parameters('linear.x', 'm/s', 1.0, 0.5, -1.0),
+    *limit_parameters('angular.z', 'rad/s', 1.0, 1.0, -2.0),
     ParameterSpec('cmd_vel_reject.linear', 100.0, '|linear.x| above this is rejected as '
                   'absurd (not clamped)', 'm/s', 0.0, 1.0e6),
     ParameterSpec('cmd_vel_reject.angular', 100.0, '|angular.z| above this is rejected',
@@ -155,7 +114,8 @@ PARAMETERS = [
     ParameterSpec('sim.real_time_factor', 1.0, 'with sim.publish_clock: simulated time per '
                   'real time, as far as the CPU allows (achieved: /diagnostics clock)', '',
                   0.01, 100.0, read_only=True),
-    # ---- frames, joints, diagnostics hysteresis, diff_drive_controller (issue 10) ----
+    # frames and joints, odometry and diagnostics hysteresis (diff_drive_controller's
+    # names where it has the parameter)
     ParameterSpec('tf_frame_prefix_enable', True, 'prefix odom/base and force frames with '
                   'tf_frame_prefix or the node namespace (diff_drive_controller)',
                   read_only=True),
@@ -219,7 +179,7 @@ PARAMETERS = [
                   'publishes, the cmd_vel it receives and (hardware) the raw CAN frames',
                   read_only=True),
     ParameterSpec('log.compression', 'zstd', "chunk compression: 'zstd', 'lz4' or 'none'",
-                  read_only=True),
+                  read_only=True, choices=('zstd', 'lz4', 'none')),
     ParameterSpec('log.max_size_mb', 0.0, 'start the next file of the bag at this size (0: '
                   'off)', 'MiB', 0.0, 1.0e6, read_only=True),
     ParameterSpec('log.max_duration', 0.0, 'start the next file after this much recording '
@@ -242,11 +202,10 @@ PARAMETERS = [
     ParameterSpec('foxglove.address', '127.0.0.1', 'address the Foxglove server binds to '
                   '(127.0.0.1: this machine only; 0.0.0.0 or another address lets anyone who '
                   'reaches it watch every topic)', read_only=True),
-    # hardware mode over CAN (ddmr_twin.drive.can.settings holds the table and validation)
-    *(ParameterSpec(name, default, description, unit, low, high, read_only=True,
-                    any_type=name in ANY_TYPE)
-      for name, default, description, unit, low, high in CAN_PARAMETERS),
+    # hardware mode over CAN (ddmr_twin.drive.can.settings holds their table and settings)
+    *CAN_PARAMETERS,
 ]
+_CAN_NAMES = tuple(spec.name for spec in CAN_PARAMETERS)
 
 # Parameters of rclpy itself and of ROS 2 tools that a parameter file may carry: no WARN
 FOREIGN_PREFIXES = ('qos_overrides.', 'robot.')
@@ -283,16 +242,13 @@ class VisualSettings:
 
 
 def _visual_settings(values: Mapping[str, Any]) -> VisualSettings:
-    port = values['foxglove.port']
-    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-        raise ConfigError(f'foxglove.port = {port!r}: expected an integer in [0, 65535] '
-                          '(0: a free port)')
-    address = _text(values, 'foxglove.address').strip()
+    address = _value(values, 'foxglove.address').strip()
     if not address:
         raise ConfigError("foxglove.address = '': expected an address such as 127.0.0.1")
-    return VisualSettings(_flag(values, 'markers.enabled'),
-                          _number(values, 'markers.newtons_per_metre'),
-                          _flag(values, 'foxglove.enabled'), port, address)
+    return VisualSettings(_value(values, 'markers.enabled'),
+                          _value(values, 'markers.newtons_per_metre'),
+                          _value(values, 'foxglove.enabled'), _value(values, 'foxglove.port'),
+                          address)
 
 
 @dataclass(frozen=True)
@@ -385,43 +341,13 @@ class NameSettings:
     caster_wheel_joints: tuple
 
 
-def _number(values: Mapping[str, Any], name: str) -> float:
-    spec = PARAMETER_INDEX[name]
-    value = values[name]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f'{name} = {value!r}: expected a number')
-    value = float(value)
-    if spec.default is None and math.isnan(value):
-        return value            # NaN: taken from the robot
-    if spec.nan_disables:
-        if math.isnan(value):
-            return value
-        if spec.sign > 0 and not 0.0 <= value < math.inf:
-            raise ConfigError(f'{name} = {value!r}: allowed range is [0, inf) or NaN (off)')
-        if spec.sign < 0 and not -math.inf < value <= 0.0:
-            raise ConfigError(f'{name} = {value!r}: allowed range is (-inf, 0] or NaN (off)')
-        if not math.isfinite(value):
-            raise ConfigError(f'{name} = {value!r}: must be finite or NaN (off)')
-        return value
-    if not math.isfinite(value) or (spec.low is not None and value < spec.low) or \
-            (spec.high is not None and value > spec.high):
-        raise ConfigError(f'{name} = {value!r}: allowed range is [{spec.low:g}, {spec.high:g}]'
-                          f' {spec.unit}'.rstrip())
-    return value
+def _value(values: Mapping[str, Any], name: str):
+    """Return the value of ``name`` checked by its spec (type, range, choices)."""
+    return PARAMETER_INDEX[name].check(values[name])
 
 
-def _text(values: Mapping[str, Any], name: str) -> str:
-    value = values[name]
-    if not isinstance(value, str):
-        raise ConfigError(f'{name} = {value!r}: expected a string')
-    return value
-
-
-def _flag(values: Mapping[str, Any], name: str) -> bool:
-    value = values[name]
-    if not isinstance(value, bool):
-        raise ConfigError(f'{name} = {value!r}: expected true or false')
-    return value
+def _check(name: str, value):
+    return PARAMETER_INDEX[name].check(value)
 
 
 def _diagonal(values: Mapping[str, Any], name: str) -> tuple:
@@ -445,68 +371,6 @@ def _names(values: Mapping[str, Any], name: str, count: int) -> tuple:
     return tuple(value)
 
 
-def _axis(values: Mapping[str, Any], axis: str, warnings: list) -> AxisLimits:
-    """Limits of one axis in this limiter's terms, from diff_drive_controller's names."""
-    get = {limit: _number(values, f'{axis}.{limit}') for limit in (
-        'max_velocity', 'min_velocity', 'max_acceleration', 'max_deceleration', 'max_jerk',
-        'max_acceleration_reverse', 'max_deceleration_reverse', 'min_jerk',
-        'min_acceleration')}
-    deceleration = get['max_deceleration']
-    if math.isnan(deceleration) and not math.isnan(get['min_acceleration']):
-        warnings.append(f'{axis}.min_acceleration is deprecated (diff_drive_controller): '
-                        'used as max_deceleration')
-        deceleration = get['min_acceleration']
-    if deceleration > 0.0:
-        warnings.append(f'{axis}.max_deceleration = {deceleration:g}: diff_drive_controller '
-                        f'(Jazzy) expects <= 0; using {-deceleration:g}')
-    deceleration = abs(deceleration)
-    for reverse, forward, value in (('max_acceleration_reverse', 'max_acceleration',
-                                     get['max_acceleration']),
-                                    ('max_deceleration_reverse', 'max_deceleration',
-                                     deceleration),
-                                    ('min_jerk', 'max_jerk', get['max_jerk'])):
-        given = get[reverse]
-        if not math.isnan(given) and not abs(abs(given) - value) <= 1e-12 * max(1.0, value):
-            warnings.append(f'{axis}.{reverse} = {given:g}: this limiter is symmetric; '
-                            f'using |{axis}.{forward}| = {value:g} in reverse too')
-    velocity = (get['max_velocity'], get['min_velocity'])
-    acceleration = (get['max_acceleration'], deceleration)
-    jerk = get['max_jerk']
-    for kind in ('velocity', 'acceleration', 'jerk'):
-        if not _flag(values, f'{axis}.has_{kind}_limits'):
-            warnings.append(f'{axis}.has_{kind}_limits is deprecated (diff_drive_controller):'
-                            f' set the {kind} limits to .nan instead; disabling them')
-            if kind == 'velocity':
-                velocity = (NAN, NAN)
-            elif kind == 'acceleration':
-                acceleration = (NAN, NAN)
-            else:
-                jerk = NAN
-    return AxisLimits(velocity[0], velocity[1], acceleration[0], acceleration[1],
-                      jerk).validated(axis)
-
-
-def check_robot_geometry(settings: 'NodeSettings', track_width: float,
-                         radius: float) -> None:
-    """
-    Raise ConfigError when diff_drive_controller's wheel_separation / wheel_radius disagree.
-
-    The robot file is the source of both: a parameter file that differs by more than 1 %
-    describes another robot (calibration belongs in the multipliers).
-    """
-    for name, given, actual, source in (
-            ('wheel_separation', settings.odometry.wheel_separation, track_width,
-             'robot.drive_wheels.track_width'),
-            ('wheel_radius', settings.odometry.wheel_radius, radius,
-             'robot.drive_wheels.radius')):
-        multiplier = 'wheel_separation_multiplier' if name == 'wheel_separation' \
-            else 'left/right_wheel_radius_multiplier'
-        if given > 0.0 and abs(given - actual) > 0.01 * actual:
-            raise ConfigError(f'{name} = {given:g} m disagrees with {source} = {actual:g} m of '
-                              'the robot file (more than 1 %): fix one of them, or use '
-                              f'{multiplier} for calibration')
-
-
 def unknown_parameters(names) -> list:
     """Names of a parameter file that neither this node nor rclpy knows (sorted)."""
     return sorted(n for n in names if n not in PARAMETER_INDEX and n not in FOREIGN_NAMES
@@ -514,22 +378,19 @@ def unknown_parameters(names) -> list:
 
 
 def _log_settings(values: Mapping[str, Any]) -> LogSettings:
-    compression = _text(values, 'log.compression')
-    if compression not in ('zstd', 'lz4', 'none'):
-        raise ConfigError(f"log.compression = {compression!r}: expected 'zstd', 'lz4' or "
-                          "'none'")
-    directory = _text(values, 'log.directory')
+    compression = _value(values, 'log.compression')
+    directory = _value(values, 'log.directory')
     if not directory.strip():
         raise ConfigError("log.directory = '': expected a folder name")
     topics = values['log.topics']
     if isinstance(topics, str) or not all(isinstance(t, str) and t.strip() for t in topics):
         raise ConfigError(f'log.topics = {topics!r}: expected a list of topic names')
     return LogSettings(
-        enabled=_flag(values, 'log.enabled'), directory=directory,
+        enabled=_value(values, 'log.enabled'), directory=directory,
         topics=tuple(t.strip() for t in topics), compression=compression,
-        max_size_mb=_number(values, 'log.max_size_mb'),
-        max_duration=_number(values, 'log.max_duration'),
-        flush_period=_number(values, 'log.flush_period'))
+        max_size_mb=_value(values, 'log.max_size_mb'),
+        max_duration=_value(values, 'log.max_duration'),
+        flush_period=_value(values, 'log.flush_period'))
 
 
 def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
@@ -537,22 +398,20 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     missing = [spec.name for spec in PARAMETERS if spec.name not in values]
     if missing:
         raise ConfigError(f'{missing[0]}: missing parameter')
-    mode = _text(values, 'mode')
-    if mode not in ('sim', 'hardware'):
-        raise ConfigError(f"mode = {mode!r}: expected 'sim' or 'hardware'")
-    number = lambda name: _number(values, name)  # noqa: E731
+    mode = _value(values, 'mode')
+    number = lambda name: _value(values, name)  # noqa: E731
     warnings: list = []
-    linear = _axis(values, 'linear.x', warnings)
-    angular = _axis(values, 'angular.z', warnings)
+    linear = axis_limits(values, 'linear.x', warnings, _check)
+    angular = axis_limits(values, 'angular.z', warnings, _check)
     if number('cmd_vel_timeout') == 0.0:
         warnings.append('cmd_vel_timeout = 0: the command timeout is disabled, the robot '
                         'keeps the last command until a new one arrives')
     swivels = _names(values, 'caster_swivel_joint_names', 2)
     caster_wheels = _names(values, 'caster_wheel_joint_names', 2)
     names = NameSettings(
-        _flag(values, 'tf_frame_prefix_enable'), _text(values, 'tf_frame_prefix'),
-        _text(values, 'sim.world_frame_id'),
-        FrameSettings(*(_text(values, f'frames.{n}') for n in (
+        _value(values, 'tf_frame_prefix_enable'), _value(values, 'tf_frame_prefix'),
+        _value(values, 'sim.world_frame_id'),
+        FrameSettings(*(_value(values, f'frames.{n}') for n in (
             'wheel_left_contact', 'wheel_right_contact', 'caster_left_king_pin',
             'caster_right_king_pin'))),
         (_names(values, 'left_wheel_names', 1)[0], _names(values, 'right_wheel_names', 1)[0]),
@@ -560,27 +419,20 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     joints = [*names.wheel_joints, *swivels, *caster_wheels]
     if len(set(joints)) != len(joints):
         raise ConfigError(f'joint names {joints}: must be distinct')
-    window = values['velocity_rolling_window_size']
-    if isinstance(window, bool) or not isinstance(window, int) or not 1 <= window <= 1000:
-        raise ConfigError(f'velocity_rolling_window_size = {window!r}: expected an integer in '
-                          '[1, 1000]')
-    clear_windows = values['diagnostics.loop_clear_windows']
-    if isinstance(clear_windows, bool) or not isinstance(clear_windows, int) or \
-            not 1 <= clear_windows <= 100:
-        raise ConfigError(f'diagnostics.loop_clear_windows = {clear_windows!r}: expected an '
-                          'integer in [1, 100]')
+    window = _value(values, 'velocity_rolling_window_size')
+    clear_windows = _value(values, 'diagnostics.loop_clear_windows')
     odometry = OdometrySettings(
         number('wheel_separation'), number('wheel_radius'),
         number('wheel_separation_multiplier'), number('left_wheel_radius_multiplier'),
-        number('right_wheel_radius_multiplier'), _flag(values, 'open_loop'),
-        _flag(values, 'position_feedback'), window,
-        _flag(values, 'publish_limited_velocity'))
+        number('right_wheel_radius_multiplier'), _value(values, 'open_loop'),
+        _value(values, 'position_feedback'), window,
+        _value(values, 'publish_limited_velocity'))
     return NodeSettings(
-        robot_preset=_text(values, 'robot_preset'), mode=mode,
+        robot_preset=_value(values, 'robot_preset'), mode=mode,
         physics_rate=number('physics_rate'), control_rate=number('control_rate'),
         publish_rate=number('publish_rate'), diagnostics_rate=number('diagnostics_rate'),
-        use_stamped_vel=_flag(values, 'use_stamped_vel'),
-        apply_cmd_vel_on_arrival=_flag(values, 'apply_cmd_vel_on_arrival'),
+        use_stamped_vel=_value(values, 'use_stamped_vel'),
+        apply_cmd_vel_on_arrival=_value(values, 'apply_cmd_vel_on_arrival'),
         cmd_vel_timeout=number('cmd_vel_timeout'),
         linear=linear, angular=angular,
         reject_linear=number('cmd_vel_reject.linear'),
@@ -590,9 +442,9 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         initial_heading=number('sim.initial_heading'),
         slope_primary=number('sim.slope_primary'),
         slope_secondary=number('sim.slope_secondary'),
-        odom_frame_id=_text(values, 'odom_frame_id'),
-        base_frame_id=_text(values, 'base_frame_id'),
-        enable_odom_tf=_flag(values, 'enable_odom_tf'),
+        odom_frame_id=_value(values, 'odom_frame_id'),
+        base_frame_id=_value(values, 'base_frame_id'),
+        enable_odom_tf=_value(values, 'enable_odom_tf'),
         pose_covariance_diagonal=_diagonal(values, 'pose_covariance_diagonal'),
         twist_covariance_diagonal=_diagonal(values, 'twist_covariance_diagonal'),
         thresholds=DiagnosticThresholds(
@@ -602,12 +454,12 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
             number('diagnostics.residual_warn'),
             number('diagnostics.loop_lateness_limit'),
             number('diagnostics.loop_late_fraction'), clear_windows),
-        hardware_id=_text(values, 'diagnostics.hardware_id'),
+        hardware_id=_value(values, 'diagnostics.hardware_id'),
         odometry=odometry, names=names, warnings=tuple(warnings + can_warnings(
-            {name: values[name] for name, *_ in CAN_PARAMETERS})),
-        autostart=_flag(values, 'autostart'),
-        publish_clock=_flag(values, 'sim.publish_clock'),
+            {name: values[name] for name in _CAN_NAMES})),
+        autostart=_value(values, 'autostart'),
+        publish_clock=_value(values, 'sim.publish_clock'),
         real_time_factor=number('sim.real_time_factor'),
         log=_log_settings(values),
         visual=_visual_settings(values),
-        can=can_settings_from_values({name: values[name] for name, *_ in CAN_PARAMETERS}))
+        can=can_settings_from_values({name: values[name] for name in _CAN_NAMES}))

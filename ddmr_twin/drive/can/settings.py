@@ -15,18 +15,27 @@
 """
 The bus and controller settings of hardware mode (the node's ``can.*`` parameters).
 
-Plain validated dataclasses: importing this module imports neither python-can nor cantools
-(the node's parameter table uses it in sim mode too).
+Plain validated dataclasses over one table, :data:`CAN_PARAMETERS` (each a
+:class:`ddmr_twin.parameter_spec.ParameterSpec`: type, default, unit, range, choices), which
+the node's parameter table includes. Importing this module imports neither python-can nor
+cantools (the node's parameters use it in sim mode too).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 
 from ddmr_twin.errors import ConfigError
+from ddmr_twin.parameter_spec import ParameterSpec
 
 PROTOCOLS = ('odrive', 'dbc')
+RECOVERY_POLICIES = ('latch', 'auto')
+
+
+_DBC_FIELDS = ('file', 'left_id_offset', 'right_id_offset', 'velocity_setpoint',
+               'velocity_setpoint_scale', 'enable', 'position', 'position_unit',
+               'counts_per_revolution', 'counter_bits', 'velocity', 'velocity_scale',
+               'current', 'current_scale', 'fault', 'bus_voltage')
 
 
 @dataclass(frozen=True)
@@ -51,21 +60,16 @@ class DbcMapping:
     bus_voltage: str = 'MotorStatus.BusVoltage'
 
     def __post_init__(self) -> None:
+        for name in _DBC_FIELDS:
+            CAN_INDEX[f'can.dbc.{name}'].check(getattr(self, name))     # type, range, choice
         for name in ('velocity_setpoint_scale', 'counts_per_revolution', 'velocity_scale',
                      'current_scale'):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value != 0):
-                raise ConfigError(f'can.dbc.{name} = {value!r}: expected a finite non-zero '
-                                  'number')
-        if self.position_unit not in ('counts', 'revolutions'):
-            raise ConfigError(f'can.dbc.position_unit = {self.position_unit!r}: expected '
-                              "'counts' or 'revolutions'")
-        for name in ('left_id_offset', 'right_id_offset', 'counter_bits'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f'can.dbc.{name} = {value!r}: expected an integer >= 0')
-        if self.counter_bits > 64:
-            raise ConfigError(f'can.dbc.counter_bits = {self.counter_bits}: at most 64')
+            if getattr(self, name) == 0:
+                raise ConfigError(f'can.dbc.{name} = 0: expected a finite non-zero number')
+        for name in ('left_id_offset', 'right_id_offset'):
+            if getattr(self, name) < 0:
+                raise ConfigError(f'can.dbc.{name} = {getattr(self, name)!r}: expected an '
+                                  'integer >= 0')
         if self.left_id_offset == self.right_id_offset:
             raise ConfigError('can.dbc.left_id_offset = can.dbc.right_id_offset: the two '
                               'controllers need different ids')
@@ -75,11 +79,6 @@ class DbcMapping:
         if not (self.position or self.velocity):
             raise ConfigError('can.dbc.position and can.dbc.velocity are both empty: one of '
                               'them is required')
-
-
-def _integer(name: str, value, low: int, high: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ConfigError(f'{name} = {value!r}: expected an integer in [{low}, {high}]')
 
 
 @dataclass(frozen=True)
@@ -107,34 +106,22 @@ class CanSettings:
     def __post_init__(self) -> None:
         if not self.interface:
             raise ConfigError("can.interface = '': expected a python-can interface name")
-        _integer('can.bitrate', self.bitrate, *RANGES['can.bitrate'])
-        if self.protocol not in PROTOCOLS:
-            raise ConfigError(f"can.protocol = {self.protocol!r}: expected 'odrive' or 'dbc'")
-        for side, name in enumerate(('left', 'right')):
-            _integer(f'can.{name}.node_id', self.node_ids[side], *RANGES[f'can.{name}.node_id'])
-            if self.directions[side] not in (1, -1) or isinstance(self.directions[side], bool):
-                raise ConfigError(f'can.{name}.direction = {self.directions[side]!r}: '
-                                  'expected 1 or -1')
+        for name, value in (('can.bitrate', self.bitrate), ('can.protocol', self.protocol),
+                            ('can.left.node_id', self.node_ids[0]),
+                            ('can.right.node_id', self.node_ids[1]),
+                            ('can.left.direction', self.directions[0]),
+                            ('can.right.direction', self.directions[1]),
+                            ('can.feedback_timeout', self.feedback_timeout),
+                            ('can.heartbeat_timeout', self.heartbeat_timeout),
+                            ('can.auto_recovery_window', self.auto_recovery_window),
+                            ('can.auto_recovery_limit', self.auto_recovery_limit),
+                            ('can.odrive.watchdog_endpoint', self.odrive_watchdog_endpoint),
+                            ('can.odrive.firmware', self.odrive_firmware),
+                            ('can.fault_recovery', self.fault_recovery)):
+            CAN_INDEX[name].check(value)        # type, range, choices: the one table below
         if self.protocol == 'odrive' and self.node_ids[0] == self.node_ids[1]:
             raise ConfigError(f'can.left.node_id = can.right.node_id = {self.node_ids[0]}: '
                               'the two motors need different node ids')
-        for name, value in (('can.feedback_timeout', self.feedback_timeout),
-                            ('can.heartbeat_timeout', self.heartbeat_timeout),
-                            ('can.auto_recovery_window', self.auto_recovery_window)):
-            low, high = RANGES[name]
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and
-                                               math.isfinite(value) and low <= value <= high):
-                raise ConfigError(f'{name} = {value!r}: allowed range is [{low:g}, {high:g}] s')
-        _integer('can.auto_recovery_limit', self.auto_recovery_limit,
-                 *RANGES['can.auto_recovery_limit'])
-        _integer('can.odrive.watchdog_endpoint', self.odrive_watchdog_endpoint,
-                 *RANGES['can.odrive.watchdog_endpoint'])
-        if self.odrive_firmware not in ('0.6', '0.5'):
-            raise ConfigError(f'can.odrive.firmware = {self.odrive_firmware!r}: expected '
-                              "'0.6' or '0.5'")
-        if self.fault_recovery not in RECOVERY_POLICIES:
-            raise ConfigError(f'can.fault_recovery = {self.fault_recovery!r}: expected '
-                              "'latch' or 'auto'")
 
     def bus_options(self) -> dict:
         """Keyword arguments of ``can.Bus`` (besides interface and channel)."""
@@ -151,75 +138,84 @@ def create_codec(settings: CanSettings):
     return DbcCodec(settings.dbc)
 
 
-#: the node's ``can.*`` parameters: (name, default, description, unit, low, high), the range
-#: closed ([low, high]; None: none), checked here and shown in the node's parameter table
+def _can(name: str, default, description: str, unit: str = '', low=None, high=None,
+         choices: tuple = (), any_type: bool = False) -> ParameterSpec:
+    return ParameterSpec(name, default, description, unit, low, high, read_only=True,
+                         choices=choices, any_type=any_type)
+
+
+#: the node's ``can.*`` parameters (read-only: the bus is opened at configure), checked
+#: here and shown in the node's parameter table
 CAN_PARAMETERS = (
-    ('can.interface', 'socketcan', 'python-can interface (socketcan, udp_multicast, virtual, '
-     'pcan, ...)', ''),
-    ('can.channel', 'can0', 'python-can channel (can0, vcan0, a multicast group, ...)', ''),
-    ('can.bitrate', 500000, 'bus bit rate (ignored by virtual buses)', 'bit/s', 1000,
-     8_000_000),
-    ('can.fd', False, 'CAN FD bus', ''),
-    ('can.protocol', 'odrive', "motor controller protocol: 'odrive' (CAN Simple) or 'dbc'", ''),
-    ('can.left.node_id', 0, 'ODrive node id of the left motor (W1)', '', 0, 63),
-    ('can.right.node_id', 1, 'ODrive node id of the right motor (W2)', '', 0, 63),
-    ('can.left.direction', 1, 'sign from forward rotation of the left wheel to its '
-     "controller's positive direction (+1 or -1)", ''),
-    ('can.right.direction', -1, 'the same for the right wheel (mirrored mounting: -1)', ''),
-    ('can.feedback_timeout', 0.1, 'a motor without encoder feedback for this is a fault: '
-     'both motors are commanded to zero', 's', 0.005, 10.0),
-    ('can.heartbeat_timeout', 0.3, 'a controller status (ODrive heartbeat, DBC status '
-     'message) older than this is unknown: both motors at zero, a fault (ODrive sends its '
-     'heartbeat every 0.1 s)', 's', 0.01, 10.0),
-    ('can.fault_recovery', 'latch', "'latch': every fault holds both motors at zero until "
-     "~/clear_faults; 'auto': feedback faults end with their cause and a controller fault "
-     'is cleared and re-armed after 1 s, at most can.auto_recovery_limit times in '
-     'can.auto_recovery_window, then it latches', ''),
-    ('can.auto_recovery_limit', 3, 'automatic recoveries (can.fault_recovery auto) allowed '
-     'in can.auto_recovery_window; the next fault latches', '', 0, 1000),
-    ('can.auto_recovery_window', 60.0, 'the window of can.auto_recovery_limit', 's', 1.0,
-     86400.0),
-    ('can.odrive.firmware', '0.6', "ODrive frame layouts: '0.6' (Pro, S1, Micro) or '0.5' "
-     '(v3.6); the numbers 0.6 and 0.5 are accepted too', ''),
-    ('can.odrive.watchdog_endpoint', 0, 'endpoint id of <axis>.config.enable_watchdog in '
-     "the firmware's flat_endpoints.json (0.6): read at arming (Read_Endpoint), a WARN when "
-     'the watchdog is off; 0: not read (the ids depend on the firmware build), a WARN that '
-     'it cannot be checked', '', 0, 65535),
-    ('can.auto_rearm', False, "deprecated: true is can.fault_recovery 'auto' (with a WARN)",
-     ''),
-    ('can.emulator', False, 'run the CAN emulator in the node on a virtual bus (no '
-     'hardware)', ''),
-    ('can.emulator_robot', '', "the emulator's robot ('' = the node's robot)", ''),
-    ('can.dbc.file', '', 'DBC file (path, or a name in config/), with can.protocol: dbc', ''),
-    ('can.dbc.left_id_offset', 0, 'added to every frame id of the DBC for the left '
-     'controller', ''),
-    ('can.dbc.right_id_offset', 1, 'the same for the right controller', ''),
-    ('can.dbc.velocity_setpoint', 'MotorCommand.VelocitySetpoint', 'velocity set-point '
-     'signal (Message.Signal)', ''),
-    ('can.dbc.velocity_setpoint_scale', 60.0, 'set-point signal units per motor rev/s (60: '
-     'rpm)', ''),
-    ('can.dbc.enable', 'MotorCommand.Enable', "enable signal of the command message ('' = "
-     'none)', ''),
-    ('can.dbc.position', 'MotorFeedback.EncoderCount', "encoder position signal ('' = "
-     'integrate the velocity)', ''),
-    ('can.dbc.position_unit', 'counts', "'counts' or 'revolutions'", ''),
-    ('can.dbc.counts_per_revolution', 4096.0, 'encoder counts per motor revolution', ''),
-    ('can.dbc.counter_bits', 16, 'width of the wrapping counter (0: no wrap)', ''),
-    ('can.dbc.velocity', 'MotorFeedback.Speed', "velocity signal ('' = differentiate the "
-     'position)', ''),
-    ('can.dbc.velocity_scale', 60.0, 'velocity signal units per motor rev/s (60: rpm)', ''),
-    ('can.dbc.current', 'MotorFeedback.Current', "motor current signal ('' = none)", ''),
-    ('can.dbc.current_scale', 1.0, 'current signal units per ampere', ''),
-    ('can.dbc.fault', 'MotorStatus.Fault', "fault code signal, 0 = none ('' = none)", ''),
-    ('can.dbc.bus_voltage', 'MotorStatus.BusVoltage', "bus voltage signal ('' = none)", ''),
+    _can('can.interface', 'socketcan', 'python-can interface (socketcan, udp_multicast, '
+         'virtual, pcan, ...)'),
+    _can('can.channel', 'can0', 'python-can channel (can0, vcan0, a multicast group, ...)'),
+    _can('can.bitrate', 500000, 'bus bit rate (ignored by virtual buses)', 'bit/s', 1000,
+         8_000_000),
+    _can('can.fd', False, 'CAN FD bus'),
+    _can('can.protocol', 'odrive', "motor controller protocol: 'odrive' (CAN Simple) or "
+         "'dbc'", choices=PROTOCOLS),
+    _can('can.left.node_id', 0, 'ODrive node id of the left motor (W1)', '', 0, 63),
+    _can('can.right.node_id', 1, 'ODrive node id of the right motor (W2)', '', 0, 63),
+    _can('can.left.direction', 1, 'sign from forward rotation of the left wheel to its '
+         "controller's positive direction (+1 or -1)", choices=(1, -1)),
+    _can('can.right.direction', -1, 'the same for the right wheel (mirrored mounting: -1)',
+         choices=(1, -1)),
+    _can('can.feedback_timeout', 0.1, 'a motor without encoder feedback for this is a '
+         'fault: both motors are commanded to zero', 's', 0.005, 10.0),
+    _can('can.heartbeat_timeout', 0.3, 'a controller status (ODrive heartbeat, DBC status '
+         'message) older than this is unknown: both motors at zero, a fault (ODrive sends '
+         'its heartbeat every 0.1 s)', 's', 0.01, 10.0),
+    _can('can.fault_recovery', 'latch', "'latch': every fault holds both motors at zero "
+         "until ~/clear_faults; 'auto': feedback faults end with their cause and a "
+         'controller fault is cleared and re-armed after 1 s, at most '
+         'can.auto_recovery_limit times in can.auto_recovery_window, then it latches',
+         choices=RECOVERY_POLICIES),
+    _can('can.auto_recovery_limit', 3, 'automatic recoveries (can.fault_recovery auto) '
+         'allowed in can.auto_recovery_window; the next fault latches', '', 0, 1000),
+    _can('can.auto_recovery_window', 60.0, 'the window of can.auto_recovery_limit', 's', 1.0,
+         86400.0),
+    _can('can.odrive.firmware', '0.6', "ODrive frame layouts: '0.6' (Pro, S1, Micro) or "
+         "'0.5' (v3.6); the numbers 0.6 and 0.5 are accepted too", choices=('0.6', '0.5'),
+         any_type=True),
+    _can('can.odrive.watchdog_endpoint', 0, 'endpoint id of <axis>.config.enable_watchdog '
+         "in the firmware's flat_endpoints.json (0.6): read at arming (Read_Endpoint), a "
+         'WARN when the watchdog is off; 0: not read (the ids depend on the firmware build), '
+         'a WARN that it cannot be checked', '', 0, 65535),
+    _can('can.auto_rearm', False, "deprecated: true is can.fault_recovery 'auto' (with a "
+         'WARN)'),
+    _can('can.emulator', False, 'run the CAN emulator in the node on a virtual bus (no '
+         'hardware)'),
+    _can('can.emulator_robot', '', "the emulator's robot ('' = the node's robot)"),
+    _can('can.dbc.file', '', 'DBC file (path, or a name in config/), with can.protocol: '
+         'dbc'),
+    _can('can.dbc.left_id_offset', 0, 'added to every frame id of the DBC for the left '
+         'controller'),
+    _can('can.dbc.right_id_offset', 1, 'the same for the right controller'),
+    _can('can.dbc.velocity_setpoint', 'MotorCommand.VelocitySetpoint', 'velocity set-point '
+         'signal (Message.Signal)'),
+    _can('can.dbc.velocity_setpoint_scale', 60.0, 'set-point signal units per motor rev/s '
+         '(60: rpm)'),
+    _can('can.dbc.enable', 'MotorCommand.Enable', "enable signal of the command message ('' "
+         '= none)'),
+    _can('can.dbc.position', 'MotorFeedback.EncoderCount', "encoder position signal ('' = "
+         'integrate the velocity)'),
+    _can('can.dbc.position_unit', 'counts', 'unit of the position signal',
+         choices=('counts', 'revolutions')),
+    _can('can.dbc.counts_per_revolution', 4096.0, 'encoder counts per motor revolution'),
+    _can('can.dbc.counter_bits', 16, 'width of the wrapping counter (0: no wrap)', '', 0, 64),
+    _can('can.dbc.velocity', 'MotorFeedback.Speed', "velocity signal ('' = differentiate "
+         'the position)'),
+    _can('can.dbc.velocity_scale', 60.0, 'velocity signal units per motor rev/s (60: rpm)'),
+    _can('can.dbc.current', 'MotorFeedback.Current', "motor current signal ('' = none)"),
+    _can('can.dbc.current_scale', 1.0, 'current signal units per ampere'),
+    _can('can.dbc.fault', 'MotorStatus.Fault', "fault code signal, 0 = none ('' = none)"),
+    _can('can.dbc.bus_voltage', 'MotorStatus.BusVoltage', "bus voltage signal ('' = none)"),
 )
-CAN_PARAMETERS = tuple(entry + (None, None) if len(entry) == 4 else entry
-                       for entry in CAN_PARAMETERS)
-CAN_DEFAULTS = {name: default for name, default, *_ in CAN_PARAMETERS}
-RANGES = {name: (low, high) for name, _, _, _, low, high in CAN_PARAMETERS if low is not None}
-RECOVERY_POLICIES = ('latch', 'auto')
-#: parameters that take a number or a string (declared with dynamic typing)
-ANY_TYPE = ('can.odrive.firmware',)
+CAN_INDEX = {spec.name: spec for spec in CAN_PARAMETERS}
+CAN_DEFAULTS = {spec.name: spec.default for spec in CAN_PARAMETERS}
+#: the closed ranges [low, high] of the numeric ``can.*`` parameters
+RANGES = {spec.name: (spec.low, spec.high) for spec in CAN_PARAMETERS if spec.low is not None}
 
 
 def can_values_from_tree(tree: dict) -> dict:
@@ -252,19 +248,7 @@ def can_settings_from_values(values: dict) -> CanSettings:
         raise ConfigError(f'can.odrive.firmware = {firmware!r}: expected 0.6 or 0.5 (or the '
                           "strings '0.6', '0.5')")
     for name, value in merged.items():
-        default = CAN_DEFAULTS[name]
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ConfigError(f'{name} = {value!r}: expected true or false')
-        elif isinstance(default, str):
-            if not isinstance(value, str):
-                raise ConfigError(f'{name} = {value!r}: expected a string')
-        elif isinstance(default, float):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f'{name} = {value!r}: expected a number')
-            merged[name] = float(value)
-        elif isinstance(value, float) and value.is_integer():
-            merged[name] = int(value)
+        merged[name] = CAN_INDEX[name].check(value)
     dbc = DbcMapping(**{name[len('can.dbc.'):]: value for name, value in merged.items()
                         if name.startswith('can.dbc.')})
     return CanSettings(
