@@ -51,7 +51,7 @@ DELEGATED = {
                   'fit robot parameters to logged drives'),
     'calibrate-fleet': ('ddmr_twin.calibration.fleet', 'fleet_main',
                         'calibrate every robot of a fleet, on a Dask cluster'),
-    'urdf': ('ddmr_twin.ros.robot_description', 'urdf_command', 'URDF of a robot file'),
+    'urdf': ('ddmr_twin.cli', 'urdf_main', 'URDF of a robot file'),
     'compile': ('ddmr_twin.precompile', 'main', 'fill the compile cache (an install step)'),
 }
 # commands that say so on one line when numba compiles (the node logs it itself)
@@ -63,6 +63,28 @@ MAX_WHEEL_TORQUE = 1.0e5        # [N m] beyond any wheel motor of a field robot
 MAX_WHEEL_FORCE = 1.0e6         # [N]
 MAX_DURATION = 1.0e6            # [s] about 11 days simulated
 MAX_STEPS = 100_000_000         # a few minutes of compiled RK4 on one core
+
+
+def urdf_main(argv) -> int:
+    """``python -m ddmr_twin urdf --robot NAME [-o FILE]``: write the URDF (default stdout)."""
+    from ddmr_twin.arguments import output_file
+    from ddmr_twin.config import load_robot
+    from ddmr_twin.ros.robot_description import urdf_from_robot
+    parser = ArgumentParser(
+        prog='python -m ddmr_twin urdf',
+        description='Write a URDF generated from a robot file (chassis, drive wheels, caster '
+                    'swivel and wheel joints, contact and king pin frames, inertias) for '
+                    'robot_state_publisher.')
+    parser.add_argument('--robot', required=True, help='robot of config/ (name or YAML path)')
+    parser.add_argument('-o', '--output', type=output_file(('.urdf', '.xml')),
+                        help='output file (default: stdout)')
+    args = parser.parse_args(list(argv))
+    text = urdf_from_robot(load_robot(args.robot))
+    if args.output is None:
+        print(text, end='')
+    else:
+        args.output.write_text(text, encoding='utf-8')
+    return 0
 
 
 def _simulate_parser() -> argparse.ArgumentParser:

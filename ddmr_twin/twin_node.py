@@ -51,7 +51,8 @@ from ddmr_twin.ros.entry import run_node
 from ddmr_twin.ros.foxglove_server import FoxgloveBridge
 from ddmr_twin.ros.hardware import drive_options, drive_summary
 from ddmr_twin.ros.interface import TOPICS
-from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions
+from ddmr_twin.ros.lifecycle import end_context_after_response, refuse_invalid_transitions, \
+    start_up
 from ddmr_twin.ros.node_io import NodeIO
 from ddmr_twin.ros.parameter_binding import ParameterBinding
 from ddmr_twin.ros.parameters import NodeSettings
@@ -148,27 +149,8 @@ class TwinNode(NodeIO, LifecycleNode):
 
     # life cycle ------------------------------------------------------------------------
     def startup(self) -> bool:
-        """
-        Configure and activate (what a lifecycle manager would do); False on failure.
-
-        With ``autostart: false`` only the parameters are checked (a bad file still stops
-        the node at start-up) and the node stays Unconfigured.
-        """
-        if not self.get_parameter('autostart').value:
-            try:
-                self.parameters.settings()
-            except ConfigError as err:
-                self.configure_error = err
-                return False
-            self.get_logger().info('autostart: false: Unconfigured, waiting for a lifecycle '
-                                   'manager (~/change_state)')
-            return True
-        self.trigger_configure()
-        if self.configure_error is not None or self.settings is None:
-            return False
-        self.trigger_activate()
-        self.autostarted = self._active
-        return self.drive is not None and self._active
+        """Configure and activate, or with ``autostart: false`` check the parameters."""
+        return start_up(self)
 
     def now_ns(self) -> int:
         """Return the node's clock [ns]: ROS time, or the simulation's when it is the source."""

@@ -13,10 +13,24 @@
 # limitations under the License.
 
 """
-ROS-facing tables of the twin node: its parameters and its topics, as plain data.
+The ROS 2 side of the twin node (rclpy and messages); ``ddmr_twin.twin_node`` wires it.
 
-The node declares and publishes from these tables, the node tables of README.md ("The twin
-node") are generated from them (``python -m ddmr_twin.ros.interface README.md --write``),
-``python -m ddmr_twin node --help`` prints the parameters, and a test checks the live node
-against them.
+What the room holds:
+
+* tables as plain data: ``parameters`` (every parameter's spec, validated into
+  ``NodeSettings``), ``diff_drive_controller`` (that controller's parameters in this node's
+  terms), ``interface`` (topics, services, statuses; the generated README tables:
+  ``python -m ddmr_twin.ros.interface README.md --write``);
+* binding to rclpy: ``parameter_binding`` (declare, read back, run-time changes),
+  ``rclpy_private`` (the private rclpy attributes used, one function each), ``lifecycle``
+  (autostart, refused transitions, shutdown), ``entry`` (the command line, ``--help``,
+  start-up errors);
+* the node's input and output: ``node_io`` (publishers, the ``cmd_vel`` input, services and
+  the periodic callbacks), ``subscription_thread`` (``cmd_vel`` on its own thread),
+  ``cmd_vel`` (a WARN when a publisher cannot reach the node), ``messages`` (frames, and
+  the messages filled from each estimate), ``hardware`` (drive options, the fault and
+  e-stop services);
+* live monitoring and recording: ``markers`` and ``force_arrows`` (``~/force_markers``),
+  ``robot_description`` (the URDF), ``foxglove_server`` and ``foxglove_layout``, and
+  ``recorder`` (MCAP bags, ``log.*``).
 """

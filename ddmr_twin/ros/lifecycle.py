@@ -14,7 +14,10 @@
 
 
 """
-Lifecycle glue of the node: refusing invalid transitions, ending the process on shutdown.
+Lifecycle glue of the node: autostart, refusing invalid transitions, ending on shutdown.
+
+:func:`start_up` configures and activates the node at start-up (``autostart: true``), or
+only checks its parameters and leaves it Unconfigured for a lifecycle manager.
 
 rclpy's ``LifecycleNode`` answers a ``~/change_state`` request that is invalid in the
 current state (``configure`` while active, what a lifecycle manager sends to a node that
@@ -79,3 +82,28 @@ def end_context_after_response(node) -> None:
 
     timers.append(node.create_timer(0.0, shut_down,
                                     clock=Clock(clock_type=ClockType.STEADY_TIME)))
+
+
+def start_up(node) -> bool:
+    """
+    Configure and activate ``node`` (what a lifecycle manager would do); False on failure.
+
+    With ``autostart: false`` only the parameters are checked (a bad file still stops the
+    node at start-up) and the node stays Unconfigured.
+    """
+    from ddmr_twin.errors import ConfigError
+    if not node.get_parameter('autostart').value:
+        try:
+            node.parameters.settings()
+        except ConfigError as err:
+            node.configure_error = err
+            return False
+        node.get_logger().info('autostart: false: Unconfigured, waiting for a lifecycle '
+                               'manager (~/change_state)')
+        return True
+    node.trigger_configure()
+    if node.configure_error is not None or node.settings is None:
+        return False
+    node.trigger_activate()
+    node.autostarted = node._active
+    return node.drive is not None and node._active

@@ -231,24 +231,3 @@ def joint_transform(joint: UrdfJoint, position: float = 0.0) -> tuple:
         return joint.origin, (joint.axis[0] * s, joint.axis[1] * s, joint.axis[2] * s,
                               math.cos(half))
     return joint.origin, (0.0, 0.0, 0.0, 1.0)
-
-
-def urdf_command(argv) -> int:
-    """``python -m ddmr_twin urdf --robot NAME [-o FILE]``: write the URDF (default stdout)."""
-    from ddmr_twin.arguments import ArgumentParser, output_file
-    from ddmr_twin.config import load_robot
-    parser = ArgumentParser(
-        prog='python -m ddmr_twin urdf',
-        description='Write a URDF generated from a robot file (chassis, drive wheels, caster '
-                    'swivel and wheel joints, contact and king pin frames, inertias) for '
-                    'robot_state_publisher.')
-    parser.add_argument('--robot', required=True, help='robot of config/ (name or YAML path)')
-    parser.add_argument('-o', '--output', type=output_file(('.urdf', '.xml')),
-                        help='output file (default: stdout)')
-    args = parser.parse_args(list(argv))
-    text = urdf_from_robot(load_robot(args.robot))
-    if args.output is None:
-        print(text, end='')
-    else:
-        args.output.write_text(text, encoding='utf-8')
-    return 0
