@@ -155,7 +155,7 @@ class ParameterSpec:
         if self.low is not None:
             return f', {self.low:g} to {self.high:g}'
         if self.choices:
-            return f', {alternatives(self.choices)}'
+            return f', one of {", ".join(repr(choice) for choice in self.choices)}'
         return ''
 
 

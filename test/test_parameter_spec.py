@@ -70,7 +70,7 @@ def test_choices_reach_the_table_the_help_and_the_can_settings():
     table = parameter_table_markdown()
     assert "| `mode` | `'sim'` |  | 'sim' or 'hardware' |" in table
     assert '| `can.dbc.counter_bits` | `16` |  | [0, 64] |' in table
-    assert "  log.compression = 'zstd', 'zstd', 'lz4' or 'none': chunk" in usage('node')
+    assert "  log.compression = 'zstd', one of 'zstd', 'lz4', 'none': chunk" in usage('node')
     with pytest.raises(ConfigError, match="can.protocol = 'canopen': expected 'odrive' or"):
         CanSettings(protocol='canopen')
     with pytest.raises(ConfigError, match=r'can.dbc.counter_bits = 65: expected an integer '

@@ -178,7 +178,7 @@ PARAMETERS = [
                   "('/ddmr_twin/chassis'), shell patterns allowed; '*': everything the node "
                   'publishes, the cmd_vel it receives and (hardware) the raw CAN frames',
                   read_only=True),
-    ParameterSpec('log.compression', 'zstd', "chunk compression: 'zstd', 'lz4' or 'none'",
+    ParameterSpec('log.compression', 'zstd', 'chunk compression of the MCAP files',
                   read_only=True, choices=('zstd', 'lz4', 'none')),
     ParameterSpec('log.max_size_mb', 0.0, 'start the next file of the bag at this size (0: '
                   'off)', 'MiB', 0.0, 1.0e6, read_only=True),
