@@ -73,6 +73,8 @@ GIL_SWITCH_INTERVAL = 5e-4      # [s] as the sim drive: bus frames wait at most 
 class CanDrive(DriveInterface):
     """Both drive motors on one CAN bus (ODrive CAN Simple or a DBC-described controller)."""
 
+    has_motor_controllers = True
+
     def __init__(self, robot: RobotParameters, can: CanSettings | None = None,
                  control_rate: float = 100.0, lateness_limit: float = 0.002,
                  acceleration_limits: tuple | None = None,

@@ -14,7 +14,10 @@
 
 
 """
-Lifecycle glue of the node: refusing invalid transitions, ending the process on shutdown.
+Lifecycle glue of the node: autostart, refusing invalid transitions, ending on shutdown.
+
+:func:`start_up` configures and activates the node at start-up (``autostart: true``), or
+only checks its parameters and leaves it Unconfigured for a lifecycle manager.
 
 rclpy's ``LifecycleNode`` answers a ``~/change_state`` request that is invalid in the
 current state (``configure`` while active, what a lifecycle manager sends to a node that
@@ -29,20 +32,23 @@ shutdown``, a lifecycle manager's shutdown).
 
 from __future__ import annotations
 
+from ddmr_twin.ros.rclpy_private import change_state_service, lifecycle_state_label, \
+    rclpy_implementation
 from lifecycle_msgs.msg import Transition
 from rclpy.clock import Clock, ClockType
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+_rclpy = rclpy_implementation()
 
 AUTOSTART_HINT = ('set autostart: false to leave the transitions to a lifecycle manager')
 
 
 def refuse_invalid_transitions(node) -> None:
     """Make ``node``'s ``~/change_state`` service refuse invalid transitions, not crash."""
-    service = node._service_change_state
+    service = change_state_service(node)
     handle = service.callback
 
     def change_state(request, response):
-        state = node._state_machine.current_state[1]
+        state = lifecycle_state_label(node)
         try:
             return handle(request, response)
         except _rclpy.RCLError:
@@ -76,3 +82,28 @@ def end_context_after_response(node) -> None:
 
     timers.append(node.create_timer(0.0, shut_down,
                                     clock=Clock(clock_type=ClockType.STEADY_TIME)))
+
+
+def start_up(node) -> bool:
+    """
+    Configure and activate ``node`` (what a lifecycle manager would do); False on failure.
+
+    With ``autostart: false`` only the parameters are checked (a bad file still stops the
+    node at start-up) and the node stays Unconfigured.
+    """
+    from ddmr_twin.errors import ConfigError
+    if not node.get_parameter('autostart').value:
+        try:
+            node.parameters.settings()
+        except ConfigError as err:
+            node.configure_error = err
+            return False
+        node.get_logger().info('autostart: false: Unconfigured, waiting for a lifecycle '
+                               'manager (~/change_state)')
+        return True
+    node.trigger_configure()
+    if node.configure_error is not None or node.settings is None:
+        return False
+    node.trigger_activate()
+    node.autostarted = node._active
+    return node.drive is not None and node._active
