@@ -89,7 +89,7 @@ class _Share:
 def read_and_prepare(job: BagJob):
     """Read and prepare one bag: a :class:`~ddmr_twin.calibration.fit.Dataset`."""
     from ddmr_twin.calibration.bag import read_drive_log
-    from ddmr_twin.calibration.fit import prepare
+    from ddmr_twin.calibration.dataset import prepare
     log = read_drive_log(job.path, job.joints, job.topic)
     dataset = prepare(log, job.robot, job.options, job.slope, None, job.heading,
                       job.recorded_with)
@@ -156,7 +156,7 @@ def _subset(windows, part: np.ndarray):
 
 def _share_windows(share: _Share, robot, options) -> list:
     """Return the forward method's windows of the share's units (a split bag's part)."""
-    from ddmr_twin.calibration.fit import shooting_windows
+    from ddmr_twin.calibration.residuals import shooting_windows
     windows = []
     for i, part, parts in share.units:
         w = shooting_windows(share.datasets[i], robot, options)
@@ -173,7 +173,7 @@ def _residuals_of(share: _Share, robot, scales, options) -> list:
     Windows of the forward method start from ``robot``'s kinematics, as
     :func:`~ddmr_twin.calibration.fit.residual_rms` computes them here.
     """
-    from ddmr_twin.calibration.fit import forward_residual, inverse_residual
+    from ddmr_twin.calibration.residuals import forward_residual, inverse_residual
     datasets = [share.datasets[i] for i, _, _ in share.units]
     if options.method == 'forward':
         return [forward_residual(d, robot, scales, w)
@@ -183,7 +183,7 @@ def _residuals_of(share: _Share, robot, scales, options) -> list:
 
 def _excitation_of(share: _Share, robot) -> dict:
     """Run on a worker: the excitation statistics of the share's datasets (index -> them)."""
-    from ddmr_twin.calibration.fit import excitation_statistics
+    from ddmr_twin.calibration.excitation import excitation_statistics
     return {i: excitation_statistics(d, robot) for i, d in share.datasets.items()}
 
 
@@ -191,18 +191,18 @@ class _ShareProblem:
     """Run on a worker: the fit problem of one share, units in the share's order."""
 
     def __init__(self, share: _Share, robot, parameters, options) -> None:
-        from ddmr_twin.calibration.fit import _Problem
+        from ddmr_twin.calibration.problem import Problem
         self.units = share.units
         datasets = [share.datasets[i] for i, _, _ in self.units]
         windows = _share_windows(share, robot, options) if options.method == 'forward' \
             else None
-        self.problem = _Problem(datasets, robot, parameters, options, windows=windows)
+        self.problem = Problem(datasets, robot, parameters, options, windows=windows)
 
     def evaluate(self, us: np.ndarray) -> list:
         return [self.problem.local(u) for u in us]
 
     def labels(self, length: float) -> list:
-        from ddmr_twin.calibration.fit import block_labels
+        from ddmr_twin.calibration.problem import block_labels
         return [block_labels(d, w, length, 0) for d, w in
                 zip(self.problem.datasets, self.problem.windows or [None] * len(self.units))]
 
@@ -356,7 +356,7 @@ def load(executor, jobs: Sequence[BagJob], method: str, skip_bad: bool = False,
 
 class RemoteProblem:
     """
-    The residuals of data on the workers, as :class:`~ddmr_twin.calibration.fit._Problem`.
+    The residuals of data on the workers, as :class:`~ddmr_twin.calibration.problem.Problem`.
 
     Each worker builds its share's problem once (a future of its own, so Dask runs every
     evaluation where the data are); :meth:`many` is one round for several parameter vectors.
@@ -413,7 +413,7 @@ class RemoteProblem:
         return np.concatenate([r.ravel() for r in self.per_dataset(u)])
 
     def groups(self) -> np.ndarray:
-        from ddmr_twin.calibration.fit import block_length
+        from ddmr_twin.calibration.problem import block_length
         length = block_length([s.duration for s in self.data.summaries], self.options)
         executor = self.data.executor
         replies = executor.gather([executor.submit(_labels, p, length)
