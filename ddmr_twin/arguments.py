@@ -321,41 +321,6 @@ def step_count(duration: float, dt: float, *, limit: int = 100_000_000) -> int:
     return max(1, int(round(steps)))
 
 
-class progress_printer:  # noqa: N801 - used like a function
-    """
-    Progress callback ``(done, total)``: ``label: 45 % (3.2 s)`` on one stderr line.
-
-    It prints only when stderr is a terminal (and not ``quiet``), from one second into the
-    run (short runs stay quiet), at most 5 times a second, and ends the line when
-    ``done >= total``. The model reports through such callbacks and
-    never prints itself.
-    """
-
-    def __init__(self, label: str, quiet: bool = False, unit: str = 'steps') -> None:
-        import time
-        self._clock = time.monotonic
-        self.label = label
-        self.unit = unit
-        self.enabled = not quiet and sys.stderr.isatty()
-        self.start = self._clock()
-        self._last = -1.0
-
-    def __call__(self, done: int, total: int) -> None:
-        if not self.enabled or total <= 0:
-            return
-        now = self._clock()
-        if done < total and (now - self.start < 1.0 or now - self._last < 0.2):
-            return
-        if done >= total and self._last < 0.0:
-            return                  # finished before the first line: nothing to close
-        self._last = now
-        sys.stderr.write(f'\r{self.label}: {done}/{total} {self.unit} '
-                         f'({100.0 * done / total:3.0f} %, {now - self.start:.1f} s)\x1b[K')
-        if done >= total:
-            sys.stderr.write('\n')
-        sys.stderr.flush()
-
-
 def _one_line(text: str) -> str:
     return ' '.join(str(text).split())
 
@@ -468,5 +433,5 @@ def pop_debug(argv: Sequence[str]) -> tuple:
 
 
 __all__ = ['ArgumentParser', 'input_file', 'integer', 'number_list', 'output_directory',
-           'output_file', 'pair', 'pop_debug', 'positive_int', 'progress_printer', 'real',
+           'output_file', 'pair', 'pop_debug', 'positive_int', 'real',
            'run_guarded', 'step_count']

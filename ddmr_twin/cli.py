@@ -35,8 +35,8 @@ import math
 import sys
 from typing import Sequence
 
-from ddmr_twin.arguments import (ArgumentParser, pair, pop_debug, progress_printer, real,
-                                 run_guarded, step_count)
+from ddmr_twin.arguments import ArgumentParser, pair, pop_debug, real, run_guarded, step_count
+from ddmr_twin.progress import Progress
 
 # command -> (module, function, one-line help); the function takes the remaining argv
 DELEGATED = {
@@ -45,7 +45,7 @@ DELEGATED = {
     'demo': ('ddmr_twin.demo', 'main', 'sim node driven along the vineyard S-path'),
     'log': ('ddmr_twin.recording.cli', 'main', 'MCAP bags: log info PATH, log recover IN OUT'),
     'can-emulator': ('ddmr_twin.drive.can.emulator', 'main', 'a simulated robot on a CAN bus'),
-    'replay': ('ddmr_twin.calibration.cli', 'replay_main',
+    'replay': ('ddmr_twin.ros.replay_command', 'replay_main',
                'recompute the node estimates from a bag'),
     'calibrate': ('ddmr_twin.calibration.cli', 'calibrate_main',
                   'fit robot parameters to logged drives'),
@@ -121,7 +121,7 @@ def simulate_command(argv: Sequence[str]) -> int:
     result = simulate(robot, torques, args.duration, dt=args.dt, method=args.method,
                       initial_heading=math.radians(args.initial_heading_deg),
                       caster_angles=tuple(math.radians(a) for a in args.caster_angles_deg),
-                      record_every=steps, progress=progress_printer('simulate'))
+                      record_every=steps, progress=Progress('simulate'))
     x, y, yaw = (v + 0.0 for v in result.states.in_start_frame(-1))
     final = result.states.final()
     report = {'x': x, 'y': y, 'yaw': yaw, 'v': final.forward_speed + 0.0,

@@ -415,7 +415,7 @@ def test_little_excitation_is_warned_about(mixed_drive):
 
 def test_batch_progress_and_skip_bad(truth_bag, tmp_path, run_cli, monkeypatch):
     """A non-terminal stderr gets progress lines; --skip-bad leaves out an unreadable bag."""
-    from ddmr_twin.calibration import cli
+    from ddmr_twin.progress import Progress
     bag, _ = truth_bag
     broken = tmp_path / 'broken.mcap'
     broken.write_bytes(b'\x89MCAP0\r\n' + b'\x00' * 64)
@@ -431,7 +431,7 @@ def test_batch_progress_and_skip_bad(truth_bag, tmp_path, run_cli, monkeypatch):
                      '--out', tmp_path / 'a.yaml', '--quiet')
     assert strict.returncode == 2 and strict.stderr.startswith('error: ')
     assert 'joint names found: a, b' in strict.stderr and not (tmp_path / 'a.yaml').exists()
-    monkeypatch.setattr(cli._Progress, 'PERIOD', 0.0)      # a line at every step
+    monkeypatch.setattr(Progress, 'PERIOD', 0.0)           # a line at every step
     result = run_cli('calibrate', bag, missing_joints, broken, '--robot', NOMINAL, '--fit',
                      f'{K1L},{K1R}', '--out', tmp_path / 'b.yaml', '--skip-bad',
                      '--workers', '2')

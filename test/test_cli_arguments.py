@@ -18,6 +18,7 @@ import argparse
 
 from ddmr_twin import arguments as a
 from ddmr_twin.errors import ConfigError
+from ddmr_twin.progress import Progress
 import pytest
 
 
@@ -174,7 +175,7 @@ def test_progress_on_a_terminal_only_for_long_runs(monkeypatch):
     terminal = FakeTerminal()
     monkeypatch.setattr(a.sys, 'stderr', terminal)
     now = [0.0]
-    progress = a.progress_printer('simulate')
+    progress = Progress('simulate')
     progress._clock = lambda: now[0]
     progress.start = 0.0
     progress(10, 100)                       # within the first second: quiet
@@ -188,11 +189,11 @@ def test_progress_on_a_terminal_only_for_long_runs(monkeypatch):
     now[0] = 3.0
     progress(100, 100)
     assert terminal.text.endswith('100/100 steps (100 %, 3.0 s)\x1b[K\n')
-    short = a.progress_printer('simulate')
+    short = Progress('simulate')
     short(100, 100)                         # finished before the first line: nothing
     assert terminal.text.count('\n') == 1
     monkeypatch.setattr(terminal, 'isatty', lambda: False)
-    piped = a.progress_printer('simulate')
+    piped = Progress('simulate')
     piped._clock = lambda: 5.0
     piped(1, 2)
     assert terminal.text.count('\r') == 2   # not a terminal: nothing new

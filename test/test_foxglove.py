@@ -537,7 +537,7 @@ def test_replay_streams_a_bag_with_the_bag_time(tmp_path):
     from visualization_msgs.msg import MarkerArray
     from test_calibration_bag import write_bag
     from ddmr_twin.calibration.bag import read_drive_log
-    from ddmr_twin.calibration.live import stream_replay
+    from ddmr_twin.ros.replay_output import stream_replay
     from ddmr_twin.calibration.replay import replay
     bag, (t, *_) = write_bag(tmp_path, 'drive', n=100)
     log = read_drive_log(bag)
@@ -581,7 +581,7 @@ def test_replay_streams_a_bag_with_the_bag_time(tmp_path):
 
 def test_replay_rate_only_with_foxglove(tmp_path, capsys):
     from test_calibration_bag import write_bag
-    from ddmr_twin.calibration.cli import replay_main
+    from ddmr_twin.ros.replay_command import replay_main
     bag, _ = write_bag(tmp_path, 'drive', n=20)
     with pytest.raises(SystemExit) as exit_info:
         replay_main([str(bag), '--robot', 'archie_junior', '--rate', '2'])

@@ -13,11 +13,21 @@
 # limitations under the License.
 
 """
-The calibration's name for :mod:`ddmr_twin.recording.drive_log` (bags read there only).
+The calibration's names for the bag reading of :mod:`ddmr_twin.recording` (read there only).
 
 Reading bags (MCAP, rosbag2 sqlite3, ROS 1) is the recording package's job, shared by
 ``log``, ``replay`` and ``calibrate``; this module keeps the calibration's imports working.
 """
 
-from ddmr_twin.recording.drive_log import *  # noqa: F401,F403 - the same names
-from ddmr_twin.recording.drive_log import __all__  # noqa: F401
+from ddmr_twin.recording.bag_messages import (bag_files, BagContents, BagMessage, iter_messages,
+                                              list_topics)
+from ddmr_twin.recording.can_currents import can_currents
+from ddmr_twin.recording.cdr import decode_joint_state
+from ddmr_twin.recording.drive_log import (DEFAULT_JOINTS, DEFAULT_TOPIC, DriveLog, INTERVAL_MEAN,
+                                           read_drive_log, recorded_terrain, RecordedTerrain,
+                                           recording_robot)
+
+__all__ = ['BagContents', 'BagMessage', 'bag_files', 'can_currents', 'decode_joint_state',
+           'DEFAULT_JOINTS', 'DEFAULT_TOPIC', 'DriveLog', 'INTERVAL_MEAN', 'iter_messages',
+           'list_topics', 'read_drive_log', 'recorded_terrain', 'RecordedTerrain',
+           'recording_robot']

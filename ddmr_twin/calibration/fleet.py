@@ -164,7 +164,8 @@ def fit_robot(name: str, bags: list, executor, robot, keys, options, read,
     ``calibrate --out`` (:func:`~ddmr_twin.calibration.robot_file.write_calibrated`: its
     header and the check that the written file reproduces the fit).
     """
-    from ddmr_twin.calibration.cli import _Progress, _skipped, load_datasets
+    from ddmr_twin.calibration.cli import load_datasets, was_skipped
+    from ddmr_twin.progress import Progress
     from ddmr_twin.calibration.fit import calibrate
     from ddmr_twin.calibration.robot_file import write_calibrated
     from ddmr_twin.parallel import ParallelError
@@ -173,10 +174,10 @@ def fit_robot(name: str, bags: list, executor, robot, keys, options, read,
     try:
         data = load_datasets(bags, read['joints'], read['topic'], robot, options,
                              [read['slope']] * len(bags), [read['heading']] * len(bags),
-                             executor, _Progress(False), read['recorded_with'],
+                             executor, Progress(quiet=True), read['recorded_with'],
                              read.get('skip_bad', False), fit.skipped)
         summaries = data if isinstance(data, list) else data.summaries
-        fit.bags = [b for b in fit.bags if not _skipped(b, fit.skipped)]   # the bags used
+        fit.bags = [b for b in fit.bags if not was_skipped(b, fit.skipped)]   # the bags used
         if not summaries:
             raise CalibrationError(f'none of the {len(bags)} bags could be used')
         fit.seconds = sum(getattr(d, 'duration', None) or float(d.time[-1])
@@ -331,9 +332,8 @@ def _input_path(text: str) -> Path:
 
 def build_parser():
     """Build the parser of ``python -m ddmr_twin calibrate-fleet``."""
-    from ddmr_twin.arguments import ArgumentParser, output_directory, real
-    from ddmr_twin.calibration.cli import _add_input_options, _add_parallel_options
-    from ddmr_twin.calibration.fit import METHODS
+    from ddmr_twin.arguments import ArgumentParser, output_directory
+    from ddmr_twin.calibration.options import add_fit_options
     parser = ArgumentParser(
         prog='python -m ddmr_twin calibrate-fleet',
         description='Calibrate every robot of a fleet from its bags (grouped by the robot '
@@ -343,77 +343,39 @@ def build_parser():
     parser.add_argument('inputs', type=_input_path, nargs='+', metavar='IN',
                         help='bags (rosbag2 directories or .mcap files) or folders searched '
                              'for them')
-    parser.add_argument('--robot', required=True,
-                        help='robot name in config/ or a robot YAML file: the initial values '
-                             'of every robot')
-    parser.add_argument('--fit', required=True, metavar='KEY[,KEY...]',
-                        help='robot-file keys under robot, dotted, and torque_scale_left/right '
-                             '(as calibrate)')
     parser.add_argument('--out-dir', type=output_directory, required=True, metavar='DIR',
                         help='folder of the calibrated robot files, fleet.csv and fleet.png')
     parser.add_argument('--group-by', choices=GROUPINGS, default='auto',
                         help='robot: the robot name the ddmr_twin node records in the bag; '
                              "folder: the bag's parent folder; auto (default): the recorded "
                              'name where a bag has one, else the folder')
-    parser.add_argument('--method', choices=METHODS, default='inverse',
-                        help='inverse (default) or forward')
-    parser.add_argument('--slope-deg', type=real('deg', at_least=-45.0, at_most=45.0),
-                        default=None, help='primary slope theta_2p of every bag [deg] '
-                                           '(default: what a ddmr_twin recording says, else '
-                                           'the robot file)')
-    parser.add_argument('--heading-deg', type=real('deg', at_least=-360.0, at_most=360.0),
-                        default=None, help='initial heading theta_1i of every bag [deg] '
-                                           '(default: what a ddmr_twin recording says, '
-                                           'else 0)')
-    parser.add_argument('--torque-from', choices=('auto', 'effort', 'current'),
-                        default='auto', help='measured torque: JointState effort or rebuilt '
-                                             'from motor current (auto: current if logged)')
-    parser.add_argument('--recorded-with', default=None, metavar='NAME|FILE',
-                        help='robot file the recording nodes ran with (as calibrate)')
-    parser.add_argument('--smoothing', type=real('s', above=0.0, at_most=10.0), default=0.3,
-                        help='Savitzky-Golay window [s] (default 0.3)')
-    parser.add_argument('--window', type=real('s', above=0.0, at_most=60.0), default=2.0,
-                        help='forward method: shooting window [s] (default 2)')
     parser.add_argument('--no-plot', action='store_true', help='do not draw fleet.png')
-    parser.add_argument('--quiet', action='store_true', help='no progress line')
-    parser.add_argument('--skip-bad', action='store_true',
-                        help='leave out a bag that cannot be read or used, with a warning '
-                             "(default: a bad bag fails its robot's fit)")
-    _add_input_options(parser)
-    _add_parallel_options(parser)
+    add_fit_options(parser, per_bag=False, initial='the initial values of every robot',
+                    skip_bad="a bad bag fails its robot's fit")
     return parser
 
 
 def fleet_main(argv: Sequence[str]) -> int:
     """``calibrate-fleet``: see the module docstring; the exit status counts failures."""
-    from ddmr_twin.arguments import keep_created, progress_printer
-    from ddmr_twin.calibration.cli import _robot_source
-    from ddmr_twin.calibration.fit import FitOptions, fit_parameters
-    from ddmr_twin.errors import ConfigError
+    from ddmr_twin.arguments import keep_created
+    from ddmr_twin.calibration.options import fit_setup, radians_or_none
     from ddmr_twin.parallel import from_arguments
+    from ddmr_twin.progress import Progress
     parser = build_parser()
     args = parser.parse_args(argv)
-    robot, robot_path = _robot_source(args.robot)
-    recorded_with = _robot_source(args.recorded_with)[0] if args.recorded_with else None
-    keys = [k for k in args.fit.split(',') if k.strip()]
-    try:
-        fit_parameters(robot, keys)
-    except ConfigError as err:
-        parser.error(f'argument --fit: {err}')
+    robot, robot_path, recorded_with, keys, options = fit_setup(parser, args)
     bags = find_bags(args.inputs)
     if not bags:
         parser.error('argument IN: no bags found (rosbag2 directories or .mcap files)')
     groups = group_bags(bags, args.group_by)
-    options = FitOptions(method=args.method, smoothing_window=args.smoothing,
-                         torque_source=args.torque_from, window=args.window)
     read = {'joints': args.joints, 'topic': args.topic, 'recorded_with': recorded_with,
-            'slope': None if args.slope_deg is None else math.radians(args.slope_deg),
-            'heading': None if args.heading_deg is None else math.radians(args.heading_deg),
+            'slope': radians_or_none(args.slope_deg),
+            'heading': radians_or_none(args.heading_deg),
             'skip_bad': args.skip_bad}
     start = time.monotonic()
     with from_arguments(args, quiet=args.quiet) as executor:
         fits = calibrate_fleet(groups, executor, robot, keys, options, read,
-                               progress_printer('calibrate-fleet', args.quiet, 'robots'),
+                               Progress('calibrate-fleet', args.quiet, 'robots', batch=True),
                                (args.out_dir, robot_path))
     elapsed = time.monotonic() - start
     out = args.out_dir

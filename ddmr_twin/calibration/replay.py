@@ -27,9 +27,8 @@ of the two samples; / r1) and their residual, not evaluated near standstill. Wit
 robot parameters (a calibrated file) the same log gives other forces: that is how a
 calibration is checked.
 
-:func:`replay_messages` turns the result into the node's messages (plain dicts, the types
-and fields of ``ddmr_twin.ros.interface.TOPICS``) for a bag writer; nothing here imports
-rclpy.
+:func:`ddmr_twin.ros.replay_output.replay_messages` turns the result into the node's
+messages (the node's topic table is the ``ros`` layer's); nothing here imports rclpy.
 """
 
 from __future__ import annotations
@@ -174,18 +173,6 @@ def replay(log: DriveLog, robot: RobotParameters, initial_heading: float = 0.0) 
                         residual, np.asarray(electrical, dtype=float), mechanical, energy)
 
 
-def _stamp(ns: int) -> dict:
-    return {'sec': int(ns // 1_000_000_000), 'nanosec': int(ns % 1_000_000_000)}
-
-
-def _set(message: dict, path: str, value) -> None:
-    *parents, leaf = path.split('.')
-    node = message
-    for parent in parents:
-        node = node.setdefault(parent, {})
-    node[leaf] = value
-
-
 def resolve_topic(name: str, namespace: str = '', node: str = 'ddmr_twin') -> str:
     """Return the absolute name of a node topic (``~/x``: ``/<ns>/<node>/x``)."""
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
@@ -196,75 +183,4 @@ def resolve_topic(name: str, namespace: str = '', node: str = 'ddmr_twin') -> st
     return f'{ns}/{name}'
 
 
-def replay_messages(result: ReplayResult, namespace: str = '', node: str = 'ddmr_twin',
-                    base_frame: str = 'base_link', odom_frame: str = 'odom'):
-    """
-    Yield (topic, type name, dict message, stamp ns) for every row, like the node publishes.
-
-    Topics are those of ``ddmr_twin.ros.interface.TOPICS`` the node publishes in hardware
-    mode (no ground truth, /diagnostics, /tf, markers or robot description), resolved under
-    ``namespace``.
-    """
-    from ddmr_twin.ros.interface import TOPICS
-
-    topics = [t for t in TOPICS if t.direction == 'pub' and not t.sim_only
-              and t.name not in ('/diagnostics', '/tf', '~/force_markers', 'robot_description')]
-    from ddmr_twin.model.channels import channel_index
-    setters = {t.name: [(f.path, channel_index(f.channel), f.sign) for f in t.fields
-                        if f.channel] for t in topics}
-    log = result.log
-    for i in range(result.time.size):
-        stamp_ns = log.start_ns + int(round(result.time[i] * 1e9))
-        stamp = _stamp(stamp_ns)
-        values = result.channels[i]
-        x, y, yaw, linear, angular = (float(v) for v in result.pose[i])
-        for topic in topics:
-            message: dict = {'header': {'stamp': stamp, 'frame_id': base_frame}}
-            for path, index, sign in setters[topic.name]:
-                _set(message, path, sign * float(values[index]))
-            name = topic.name
-            if topic.type == 'nav_msgs/msg/Odometry':
-                message['header']['frame_id'] = odom_frame
-                message['child_frame_id'] = base_frame
-                message['pose'] = {'pose': {
-                    'position': {'x': x, 'y': y, 'z': 0.0},
-                    'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw),
-                                    'w': math.cos(0.5 * yaw)}},
-                    'covariance': [0.0] * 36}
-                message['twist'] = {'twist': {'linear': {'x': linear, 'y': 0.0, 'z': 0.0},
-                                              'angular': {'x': 0.0, 'y': 0.0, 'z': angular}},
-                                    'covariance': [0.0] * 36}
-            elif topic.type == 'sensor_msgs/msg/JointState':
-                message['name'] = ['wheel_left_joint', 'wheel_right_joint',
-                                   'caster_left_swivel_joint', 'caster_right_swivel_joint']
-                message['position'] = [float(log.position[i, 0]), float(log.position[i, 1]),
-                                       *(float(c) for c in result.caster_angles[i])]
-                message['velocity'] = [float(log.velocity[i, 0]), float(log.velocity[i, 1]),
-                                       math.nan, math.nan]
-                message['effort'] = [float(log.effort[i, 0]), float(log.effort[i, 1]),
-                                     math.nan, math.nan]
-            elif name == '~/traction_margin':
-                message['vector']['z'] = min(message['vector']['x'], message['vector']['y'])
-            elif name == '~/drive_force_measured':
-                message['vector'] = {'x': float(result.measured_force[i, 0]),
-                                     'y': float(result.measured_force[i, 1]), 'z': 0.0}
-            elif name == '~/drive_force_residual':
-                message['vector'] = {'x': float(result.residual[i, 0]),
-                                     'y': float(result.residual[i, 1]), 'z': 0.0}
-            elif name == '~/power':
-                message['vector']['y'] = float(result.electrical_power[i])
-                message['vector']['z'] = float(result.mechanical_power[i])
-            elif name == '~/energy':
-                message['vector'] = {'x': float(result.energy[i, 0]),
-                                     'y': float(result.energy[i, 1]), 'z': 0.0}
-            for key in ('vector', 'wrench'):
-                if key in message and key == 'vector':
-                    message['vector'] = {a: message['vector'].get(a, 0.0) for a in 'xyz'}
-            if 'wrench' in message:
-                for part in ('force', 'torque'):
-                    message['wrench'][part] = {a: message['wrench'].get(part, {}).get(a, 0.0)
-                                               for a in 'xyz'}
-            yield resolve_topic(name, namespace, node), topic.type, message, stamp_ns
-
-
-__all__ = ['replay', 'replay_messages', 'ReplayResult', 'resolve_topic']
+__all__ = ['replay', 'ReplayResult', 'resolve_topic']

@@ -20,11 +20,12 @@ hands :class:`BagWriter` ``(topic, type, message, stamp)``; offline tools (``rep
 ``calibrate``) use it without rclpy by passing plain dict trees.
 """
 
-from ddmr_twin.recording.bag import BagWriter, qos_profile
+from ddmr_twin.recording.bag import BagWriter
 from ddmr_twin.recording.can_frame import encode_can_frame, frame_to_cdr
 from ddmr_twin.recording.definitions import CAN_FRAME, message_definition, \
     type_description_hash
 from ddmr_twin.recording.queue import QueuedWriter
+from ddmr_twin.recording.rosbag2_metadata import qos_profile
 
 __all__ = ['BagWriter', 'CAN_FRAME', 'encode_can_frame', 'frame_to_cdr', 'message_definition',
            'QueuedWriter', 'qos_profile', 'type_description_hash']

@@ -29,8 +29,9 @@ from pathlib import Path
 from typing import Callable
 
 from ddmr_twin.errors import LogError
-from ddmr_twin.recording.bag import bag_metadata, dump_yaml, METADATA_FILE, METADATA_NAME, \
-    write_metadata_yaml
+from ddmr_twin.recording.bag import METADATA_NAME
+from ddmr_twin.recording.rosbag2_metadata import (bag_metadata, dump_yaml, METADATA_FILE,
+                                                  write_metadata_yaml)
 
 MAGIC = b'\x89MCAP0\r\n'
 

@@ -35,9 +35,9 @@ import time
 
 from ddmr_twin.control.diagnostics import DiagnosticLevel, StatusReport
 from ddmr_twin.errors import LogError
-from ddmr_twin.recording.bag import qos_from_rclpy, qos_profile
 from ddmr_twin.recording.cdr import serializer
 from ddmr_twin.recording.definitions import CAN_FRAME, TF_MESSAGE
+from ddmr_twin.recording.rosbag2_metadata import qos_from_rclpy, qos_profile
 
 CAN_TOPICS = {'rx': '~/can/rx', 'tx': '~/can/tx'}
 

@@ -12,14 +12,18 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-
 """
-``replay BAG --foxglove``: the recomputed estimates streamed to the Foxglove app.
+The replay's output as the node publishes it: messages for a bag, or a Foxglove stream.
 
-The messages are those :func:`ddmr_twin.calibration.replay.replay_messages` writes to a bag
-(odometry, joint_states, the force topics with the measured and the model drive forces and
-their residual), plus ``~/force_markers`` (:func:`ddmr_twin.ros.force_arrows.force_arrows`
-on the recomputed sample), ``robot_description``, ``/tf_static`` and ``/tf``, served by
+:func:`replay_messages` turns a :class:`~ddmr_twin.calibration.replay.ReplayResult` into
+the node's messages (plain dicts, the types and fields of
+``ddmr_twin.ros.interface.TOPICS``) for a bag writer (``replay --out``).
+
+:func:`stream_replay` (``replay BAG --foxglove``) streams them to the Foxglove app: the
+messages of :func:`replay_messages` (odometry, joint_states, the force topics with the
+measured and the model drive forces and their residual), plus ``~/force_markers``
+(:func:`ddmr_twin.ros.force_arrows.force_arrows` on the recomputed sample),
+``robot_description``, ``/tf_static`` and ``/tf``, served by
 :class:`ddmr_twin.ros.foxglove_server.FoxgloveStream`. They go out at the bag's pace
 (``rate`` times real time) stamped and logged with the bag's time, which is also the
 server time: Foxglove's timeline follows the bag. Streaming starts when the first client
@@ -32,11 +36,95 @@ from __future__ import annotations
 import math
 import time
 
+from ddmr_twin.calibration.replay import ReplayResult, resolve_topic
 from ddmr_twin.ros import force_arrows as fa
 
 MARKERS = '~/force_markers'
 DESCRIPTION = 'robot_description'
 TF_MESSAGE = 'tf2_msgs/msg/TFMessage'
+
+
+def _stamp(ns: int) -> dict:
+    return {'sec': int(ns // 1_000_000_000), 'nanosec': int(ns % 1_000_000_000)}
+
+
+def _set(message: dict, path: str, value) -> None:
+    *parents, leaf = path.split('.')
+    node = message
+    for parent in parents:
+        node = node.setdefault(parent, {})
+    node[leaf] = value
+
+
+def replay_messages(result: ReplayResult, namespace: str = '', node: str = 'ddmr_twin',
+                    base_frame: str = 'base_link', odom_frame: str = 'odom'):
+    """
+    Yield (topic, type name, dict message, stamp ns) for every row, like the node publishes.
+
+    Topics are those of ``ddmr_twin.ros.interface.TOPICS`` the node publishes in hardware
+    mode (no ground truth, /diagnostics, /tf, markers or robot description), resolved under
+    ``namespace``.
+    """
+    from ddmr_twin.ros.interface import TOPICS
+
+    topics = [t for t in TOPICS if t.direction == 'pub' and not t.sim_only
+              and t.name not in ('/diagnostics', '/tf', '~/force_markers', 'robot_description')]
+    from ddmr_twin.model.channels import channel_index
+    setters = {t.name: [(f.path, channel_index(f.channel), f.sign) for f in t.fields
+                        if f.channel] for t in topics}
+    log = result.log
+    for i in range(result.time.size):
+        stamp_ns = log.start_ns + int(round(result.time[i] * 1e9))
+        stamp = _stamp(stamp_ns)
+        values = result.channels[i]
+        x, y, yaw, linear, angular = (float(v) for v in result.pose[i])
+        for topic in topics:
+            message: dict = {'header': {'stamp': stamp, 'frame_id': base_frame}}
+            for path, index, sign in setters[topic.name]:
+                _set(message, path, sign * float(values[index]))
+            name = topic.name
+            if topic.type == 'nav_msgs/msg/Odometry':
+                message['header']['frame_id'] = odom_frame
+                message['child_frame_id'] = base_frame
+                message['pose'] = {'pose': {
+                    'position': {'x': x, 'y': y, 'z': 0.0},
+                    'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(0.5 * yaw),
+                                    'w': math.cos(0.5 * yaw)}},
+                    'covariance': [0.0] * 36}
+                message['twist'] = {'twist': {'linear': {'x': linear, 'y': 0.0, 'z': 0.0},
+                                              'angular': {'x': 0.0, 'y': 0.0, 'z': angular}},
+                                    'covariance': [0.0] * 36}
+            elif topic.type == 'sensor_msgs/msg/JointState':
+                message['name'] = ['wheel_left_joint', 'wheel_right_joint',
+                                   'caster_left_swivel_joint', 'caster_right_swivel_joint']
+                message['position'] = [float(log.position[i, 0]), float(log.position[i, 1]),
+                                       *(float(c) for c in result.caster_angles[i])]
+                message['velocity'] = [float(log.velocity[i, 0]), float(log.velocity[i, 1]),
+                                       math.nan, math.nan]
+                message['effort'] = [float(log.effort[i, 0]), float(log.effort[i, 1]),
+                                     math.nan, math.nan]
+            elif name == '~/traction_margin':
+                message['vector']['z'] = min(message['vector']['x'], message['vector']['y'])
+            elif name == '~/drive_force_measured':
+                message['vector'] = {'x': float(result.measured_force[i, 0]),
+                                     'y': float(result.measured_force[i, 1]), 'z': 0.0}
+            elif name == '~/drive_force_residual':
+                message['vector'] = {'x': float(result.residual[i, 0]),
+                                     'y': float(result.residual[i, 1]), 'z': 0.0}
+            elif name == '~/power':
+                message['vector']['y'] = float(result.electrical_power[i])
+                message['vector']['z'] = float(result.mechanical_power[i])
+            elif name == '~/energy':
+                message['vector'] = {'x': float(result.energy[i, 0]),
+                                     'y': float(result.energy[i, 1]), 'z': 0.0}
+            for key in ('vector', 'wrench'):
+                if key in message and key == 'vector':
+                    message['vector'] = {a: message['vector'].get(a, 0.0) for a in 'xyz'}
+            if 'wrench' in message:
+                for part in ('force', 'torque'):
+                    message['wrench'][part] = {a: message['wrench'].get(part, {}).get(a, 0.0)
+                                               for a in 'xyz'}
+            yield resolve_topic(name, namespace, node), topic.type, message, stamp_ns
 
 
 class _Encoders:
@@ -79,7 +167,6 @@ def stream_replay(result, namespace: str = '', address: str = '127.0.0.1', port:
     given, ends the stream early when it returns True. After the last row the server stays
     up ``linger`` seconds, for the clients' queues to drain, then closes.
     """
-    from ddmr_twin.calibration.replay import replay_messages, resolve_topic
     from ddmr_twin.ros.foxglove_server import FoxgloveStream, TransformTree
     from ddmr_twin.ros.robot_description import urdf_from_robot
 
@@ -162,4 +249,4 @@ def _period(rows) -> float:
     return (rows[-1][0] - rows[0][0]) * 1e-9 / (len(rows) - 1)
 
 
-__all__ = ['stream_replay']
+__all__ = ['replay_messages', 'stream_replay']
