@@ -59,53 +59,6 @@ def thread_seconds(pid: int) -> dict:
     return times
 
 
-class TcpCluster:
-    """
-    A ``dask scheduler`` and ``workers`` ``dask worker`` processes on 127.0.0.1 (free port).
-
-    What a user's existing cluster is to ``--scheduler``; one thread per worker, no nanny,
-    no dashboard. A context manager: the processes are stopped at its end.
-    """
-
-    def __init__(self, workers: int = 2) -> None:
-        import socket
-        with socket.socket() as s:
-            s.bind(('127.0.0.1', 0))
-            port = s.getsockname()[1]
-        self.address = f'tcp://127.0.0.1:{port}'
-        self.processes = []
-        self._start(['scheduler', '--host', '127.0.0.1', '--port', str(port),
-                     '--no-dashboard', '--dashboard-address', '127.0.0.1:0'])
-        for _ in range(workers):
-            self._start(['worker', self.address, '--host', '127.0.0.1', '--nthreads', '1',
-                         '--no-nanny', '--no-dashboard', '--dashboard-address', '127.0.0.1:0',
-                         '--death-timeout', '30'])
-        from distributed import Client
-        with Client(self.address, timeout=30, set_as_default=False) as client:
-            client.wait_for_workers(workers, timeout=60)
-
-    def _start(self, args) -> None:
-        import subprocess
-        self.processes.append(subprocess.Popen(
-            [sys.executable, '-m', 'dask', *args], stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL, start_new_session=True))
-
-    def __enter__(self) -> 'TcpCluster':
-        return self
-
-    def __exit__(self, *exc) -> None:
-        import signal
-        import subprocess
-        for process in self.processes[1:] + self.processes[:1]:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGTERM)
-                try:
-                    process.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    os.killpg(process.pid, signal.SIGKILL)
-                    process.wait(timeout=10)
-
-
 def stop_node_process(executor, node, context, process) -> None:
     """
     End a node benchmark: this process's executor, node and rclpy context, then the node.

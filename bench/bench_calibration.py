@@ -170,7 +170,7 @@ def fleet_estimate(per_bag_read: float, per_bag_evaluation: float, evaluations: 
 
 def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> None:
     """Measure the Dask fleet figures (module docstring) into ``figures``."""
-    from _common import TcpCluster
+    from ddmr_twin.parallel import LoopbackCluster
     start = time.perf_counter()
     bags = make_fleet(tmp, count, minutes)
     figures['fleet_synthesis_s'] = time.perf_counter() - start
@@ -182,7 +182,7 @@ def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> Non
             figures[f'fleet_{method}_workers_{workers}_s'] = elapsed
             figures[f'fleet_{method}_workers_{workers}_read_s'] = result['read_seconds']
             figures[f'fleet_{method}_evaluations'] = result['evaluations']
-        with TcpCluster(2) as cluster:
+        with LoopbackCluster(2) as cluster:
             figures[f'fleet_{method}_tcp_2_s'], _ = calibrate(
                 bags, KEYS, method, out, ['--scheduler', cluster.address])
             figures[f'fleet_{method}_round_trip'] = round_trips(cluster.address, bags, KEYS,

@@ -104,9 +104,8 @@ def main() -> int:
 
     tcp = None
     if not args.no_tcp:
-        from _common import TcpCluster
-        from ddmr_twin.parallel import Executor
-        with TcpCluster(args.workers) as cluster:
+        from ddmr_twin.parallel import Executor, LoopbackCluster
+        with LoopbackCluster(args.workers) as cluster:
             with Executor(scheduler=cluster.address) as executor:
                 executor.client
                 start = time.perf_counter()

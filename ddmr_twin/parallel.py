@@ -329,6 +329,75 @@ class Executor:
 
 
 @contextlib.contextmanager
+class LoopbackCluster:
+    """
+    A ``dask scheduler`` and ``workers`` ``dask worker`` processes on 127.0.0.1 (free port).
+
+    What a user's existing cluster is to ``--scheduler``, for the tests and the benchmarks:
+    separate processes over TCP, one thread per worker, no nanny, no dashboard, listening on
+    the loopback interface only. :meth:`add_worker` starts one more (a test then kills it);
+    :meth:`stop` (or the end of a ``with`` block) ends them all: the workers first (a worker
+    whose scheduler is gone retries for a while), then the scheduler.
+    """
+
+    def __init__(self, workers: int = 2) -> None:
+        import socket
+        with socket.socket() as s:
+            s.bind(('127.0.0.1', 0))
+            self.port = s.getsockname()[1]
+        self.address = f'tcp://127.0.0.1:{self.port}'
+        self.processes: list = []
+        try:
+            self.scheduler = self._start(['scheduler', '--host', '127.0.0.1', '--port',
+                                          str(self.port), '--no-dashboard',
+                                          '--dashboard-address', '127.0.0.1:0'])
+            self.workers = [self.add_worker() for _ in range(workers)]
+            self.wait_for(workers)
+        except BaseException:
+            self.stop()
+            raise
+
+    def _start(self, args):
+        import subprocess
+        import sys
+        process = subprocess.Popen([sys.executable, '-m', 'dask', *args],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   start_new_session=True)
+        self.processes.append(process)
+        return process
+
+    def add_worker(self):
+        """Start one more worker process (one thread); returns its ``Popen``."""
+        return self._start(['worker', self.address, '--host', '127.0.0.1', '--nthreads', '1',
+                            '--no-nanny', '--no-dashboard', '--dashboard-address',
+                            '127.0.0.1:0', '--death-timeout', '30'])
+
+    def wait_for(self, count: int) -> None:
+        """Wait until ``count`` workers are connected to the scheduler (at most 60 s)."""
+        from distributed import Client
+        with Client(self.address, timeout=30, set_as_default=False) as client:
+            client.wait_for_workers(count, timeout=60)
+
+    def stop(self) -> None:
+        """End every process this cluster started (SIGTERM, then SIGKILL after 5 s)."""
+        import signal
+        import subprocess
+        for process in self.processes[1:] + self.processes[:1]:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGTERM)
+                try:
+                    process.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    os.killpg(process.pid, signal.SIGKILL)
+                    process.wait(timeout=10)
+
+    def __enter__(self) -> 'LoopbackCluster':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
 def _workers_ignore_ctrl_c():
     """
     Start processes that ignore SIGINT: Ctrl-C on a terminal is this process's to handle.
@@ -356,5 +425,5 @@ def _accepts_n_workers() -> bool:
     return 'n_workers' in inspect.signature(Client.scheduler_info).parameters
 
 
-__all__ = ['add_arguments', 'default_workers', 'Executor', 'from_arguments', 'ParallelError',
-           'SCHEDULER_VARIABLE']
+__all__ = ['add_arguments', 'default_workers', 'Executor', 'from_arguments', 'LoopbackCluster',
+           'ParallelError', 'SCHEDULER_VARIABLE']

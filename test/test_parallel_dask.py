@@ -42,7 +42,7 @@ from ddmr_twin.calibration import synthetic as syn
 from ddmr_twin.calibration.bag import DEFAULT_JOINTS
 from ddmr_twin.config import load_robot
 from ddmr_twin.errors import CalibrationError
-from ddmr_twin.parallel import Executor, ParallelError
+from ddmr_twin.parallel import Executor, LoopbackCluster, ParallelError
 from ddmr_twin.recording import BagWriter
 import pytest
 
@@ -134,52 +134,10 @@ def local_cluster():
     executor.close()
 
 
-class _RemoteCluster:
-    """``dask scheduler`` and ``dask worker`` processes on 127.0.0.1."""
-
-    def __init__(self) -> None:
-        self.port = _free_port()
-        self.address = f'tcp://127.0.0.1:{self.port}'
-        self.processes = []
-        self.scheduler = self._start(['scheduler', '--host', '127.0.0.1', '--port',
-                                      str(self.port), '--no-dashboard',
-                                      '--dashboard-address', '127.0.0.1:0'])
-        self.workers = [self.add_worker() for _ in range(2)]
-        self.wait_for(2)
-
-    def _start(self, args):
-        process = subprocess.Popen([sys.executable, '-m', 'dask', *args],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                   start_new_session=True)
-        self.processes.append(process)
-        return process
-
-    def add_worker(self):
-        return self._start(['worker', self.address, '--host', '127.0.0.1', '--nthreads', '1',
-                            '--no-nanny', '--no-dashboard', '--dashboard-address',
-                            '127.0.0.1:0', '--death-timeout', '30'])
-
-    def wait_for(self, count: int) -> None:
-        from distributed import Client
-        with Client(self.address, timeout=30, set_as_default=False) as client:
-            client.wait_for_workers(count, timeout=60)
-
-    def stop(self) -> None:
-        # the workers first (a worker whose scheduler is gone retries for a while), then it
-        for process in self.processes[1:] + self.processes[:1]:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGTERM)
-                try:
-                    process.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    os.killpg(process.pid, signal.SIGKILL)
-                    process.wait(timeout=10)
-
-
 @pytest.fixture(scope='module')
 def remote_cluster():
     """Start a scheduler and two workers as separate processes (TCP on 127.0.0.1)."""
-    cluster = _RemoteCluster()
+    cluster = LoopbackCluster()
     yield cluster
     cluster.stop()
     assert all(p.poll() is not None for p in cluster.processes)
