@@ -85,3 +85,15 @@ def test_an_upward_import_breaks_the_contract(tmp_path):
     assert run.returncode == 1, run.stdout + run.stderr
     assert 'ddmr_twin.calibration.replay -> ddmr_twin.ros.interface' in run.stdout, run.stdout
     assert 'layers (docs/ARCHITECTURE.md) BROKEN' in run.stdout
+
+
+def test_the_model_imports_a_submodule_only_for_a_name_used():
+    code = ('import sys; import ddmr_twin.model as m; '
+            'before = sorted(k for k in sys.modules if k.startswith("ddmr_twin.model.")); '
+            'm.MotorModel; '
+            'after = sorted(k for k in sys.modules if k.startswith("ddmr_twin.model.")); '
+            'names = [n for n in m.__all__ if getattr(m, n) is None]; '
+            'print(before, "forward" in str(after), names)')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         cwd=ROOT, timeout=120)
+    assert run.stdout.split('\n')[0] == '[] False []', run.stdout + run.stderr

@@ -17,48 +17,40 @@ The DDMR dynamics model of the thesis (Chapter 3, validated set-ups of Chapter 4
 
 Pure numpy, compiled with numba where it is installed; never imports ROS or CAN.
 
-The names below are imported on first use (PEP 562 module ``__getattr__``), not when the
-package is: the CAN backend uses the motor law (:mod:`ddmr_twin.model.motor`) and must not
-load the integrator.
+Lazy names: ``from ddmr_twin.model import ForwardModel`` imports only the submodule that
+defines the name, on first use (a PEP 562 module ``__getattr__``), not the whole package:
+the CAN backend and the hardware torque estimate use the motor law
+(:mod:`ddmr_twin.model.motor`) and must not load the integrator and its compiled kernels.
+To add a public name, add it to its submodule's row of ``_PUBLIC``; ``__all__`` follows.
 """
 
 from __future__ import annotations
 
 import importlib
 
-# public name -> the submodule that defines it
-_EXPORTS = {
-    'RIG_CONFIGURATIONS': 'caster_rig', 'RIG_SPEEDS': 'caster_rig', 'RigResult': 'caster_rig',
-    'RigTire': 'caster_rig', 'simulate_caster_rig': 'caster_rig',
-    'channel_index': 'channels', 'CHANNELS': 'channels',
-    'BatchResult': 'forward', 'DEFAULT_DT': 'forward', 'dynamics': 'forward',
-    'ForwardModel': 'forward', 'initial_state': 'forward', 'METHODS': 'forward',
-    'outputs': 'forward', 'simulate': 'forward', 'simulate_batch': 'forward',
-    'inverse_dynamics': 'inverse', 'inverse_summary_batch': 'inverse',
-    'InverseDynamicsTracker': 'inverse',
-    'MotorModel': 'motor', 'traction_margin': 'motor',
-    'pack': 'parameters', 'pack_many': 'parameters',
-    'FiguresOfMerit': 'results', 'InverseResult': 'results', 'Samples': 'results',
-    'SimulationResult': 'results', 'StateSeries': 'results', 'VehicleState': 'results',
-    'constant_motion': 'trajectories', 'Motion': 'trajectories', 's_path': 'trajectories',
-    'spin': 'trajectories', 'study_trajectory': 'trajectories', 'TRAJECTORIES': 'trajectories',
+# submodule -> the public names it defines
+_PUBLIC = {
+    'caster_rig': ('RIG_CONFIGURATIONS', 'RIG_SPEEDS', 'RigResult', 'RigTire',
+                   'simulate_caster_rig'),
+    'channels': ('channel_index', 'CHANNELS'),
+    'forward': ('BatchResult', 'DEFAULT_DT', 'dynamics', 'ForwardModel', 'initial_state',
+                'METHODS', 'outputs', 'simulate', 'simulate_batch'),
+    'inverse': ('inverse_dynamics', 'inverse_summary_batch', 'InverseDynamicsTracker'),
+    'motor': ('MotorModel', 'traction_margin'),
+    'parameters': ('pack', 'pack_many'),
+    'results': ('FiguresOfMerit', 'InverseResult', 'Samples', 'SimulationResult',
+                'StateSeries', 'VehicleState'),
+    'trajectories': ('constant_motion', 'Motion', 's_path', 'spin', 'study_trajectory',
+                     'TRAJECTORIES'),
 }
-
-__all__ = [
-    'BatchResult', 'CHANNELS', 'channel_index', 'constant_motion', 'DEFAULT_DT', 'dynamics',
-    'FiguresOfMerit', 'ForwardModel', 'initial_state', 'inverse_dynamics',
-    'inverse_summary_batch', 'InverseDynamicsTracker', 'InverseResult', 'METHODS', 'Motion',
-    'MotorModel', 'outputs', 'pack', 'pack_many', 'RIG_CONFIGURATIONS', 'RIG_SPEEDS',
-    'RigResult', 'RigTire', 's_path', 'Samples', 'simulate', 'simulate_batch',
-    'simulate_caster_rig', 'SimulationResult', 'spin', 'StateSeries', 'study_trajectory',
-    'traction_margin', 'TRAJECTORIES', 'VehicleState',
-]
+_SOURCE = {name: module for module, names in _PUBLIC.items() for name in names}
+__all__ = sorted(_SOURCE, key=str.lower)
 
 
 def __getattr__(name: str):
     """Import the submodule defining ``name`` on first access (PEP 562)."""
     try:
-        module = _EXPORTS[name]
+        module = _SOURCE[name]
     except KeyError:
         raise AttributeError(f'module {__name__!r} has no attribute {name!r}') from None
     value = getattr(importlib.import_module(f'{__name__}.{module}'), name)
@@ -68,4 +60,4 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     """List the lazily imported names too."""
-    return sorted(set(globals()) | set(_EXPORTS))
+    return sorted(set(globals()) | set(_SOURCE))
