@@ -15,9 +15,21 @@
 """
 Bag replay and offline calibration of the model (numpy/scipy; never imports rclpy).
 
-``bag`` reads drive logs from MCAP bags into arrays; ``fit`` calibrates robot parameters
-from them; ``robot_file`` writes the calibrated values back into the robot YAML text;
-``replay`` recomputes the node's estimates from a log; ``cli`` holds the ``replay`` and
-``calibrate`` commands; ``remote`` keeps prepared bags on Dask workers (the data of a fit
-on a cluster, :mod:`ddmr_twin.parallel`); ``fleet`` is the ``calibrate-fleet`` command.
+* ``replay``: the node's hardware-mode estimates recomputed from a drive log (the node's
+  own blocks); its output as the node publishes it is ``ddmr_twin.ros.replay_output``.
+* The fit, bottom up: ``dataset`` (a log resampled, smoothed and masked; the inverse pass;
+  :class:`FitOptions`), ``parameters`` (the fitted keys and their ranges), ``residuals``
+  (inverse and forward method), ``problem`` (all datasets as one least-squares problem
+  and its batched Jacobian), ``excitation`` (is there enough motion for the keys?),
+  ``solver`` (the robust solve, the sandwich covariance, what is not identified) and
+  ``fit`` (:func:`~ddmr_twin.calibration.fit.calibrate`, the results; it re-exports the
+  names above).
+* ``remote``: the prepared bags kept on Dask workers (:mod:`ddmr_twin.parallel`), the same
+  problem evaluated there; ``synthetic``: drives with a known truth, for tests and
+  benchmarks.
+* ``robot_file`` writes the calibrated values back into the robot YAML text (after
+  replaying them); ``report`` draws the fit (matplotlib, lazily).
+* Commands: ``cli`` (``calibrate``), ``fleet`` (``calibrate-fleet``), their shared options
+  in ``options``; ``bag``: the calibration's names for :mod:`ddmr_twin.recording`'s bag
+  reading.
 """

@@ -13,7 +13,15 @@
 # limitations under the License.
 
 """
-MCAP recording in rosbag2's layout: the writer, ``log info`` and ``log recover``.
+MCAP bags in rosbag2's layout, written and read without rclpy: the writer and the readers.
+
+Writing: ``bag`` (:class:`BagWriter`: MCAP files, rotation, crash-safe flushing),
+``rosbag2_metadata`` (``metadata.yaml`` and QoS profiles), ``queue`` (:class:`QueuedWriter`,
+a writer thread), ``definitions`` (message schemas), ``cdr`` and ``can_frame`` (encoders).
+Reading: ``bag_messages`` (any bag, MCAP, rosbag2 sqlite3 or ROS 1, as one message stream),
+``drive_log`` (a bag's drive wheels as arrays, for ``replay`` and ``calibrate``),
+``can_currents`` (motor currents from recorded CAN frames), ``reading`` (``log info``,
+``log recover``); ``cli`` is the ``log`` command.
 
 Knows MCAP and rosbag2 but not the node: the node's recorder (``ddmr_twin.ros.recorder``)
 hands :class:`BagWriter` ``(topic, type, message, stamp)``; offline tools (``replay``,

@@ -19,6 +19,9 @@ One module per study, each a plain function that returns small result objects:
 :mod:`.sensitivity` (Sec. 5.3.1), :mod:`.table` (sensitivity summary), :mod:`.compare_scale`
 (Sec. 5.3.2), :mod:`.stability` and :mod:`.chassis` (Sec. 5.4), :mod:`.inertia` (Sec. 5.5),
 :mod:`.case_study` (Sec. 5.6), :mod:`.caster_rig` (Sec. 4.1) and :mod:`.solidworks`
-(Sec. 4.2). :mod:`.cli` is the command layer (printing, files, plots through
-:mod:`.plotting`, which imports matplotlib only when a plot is drawn).
+(Sec. 4.2). The command layer: :mod:`.cli` (the parser), :mod:`.sweep_commands` (the
+many-case studies, on the executor of :mod:`ddmr_twin.parallel`),
+:mod:`.experiment_commands` (the single experiments), :mod:`.command_output` (what they
+print), files through :mod:`.common`, plots through :mod:`.plotting` (matplotlib only when
+a plot is drawn).
 """
