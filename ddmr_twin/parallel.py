@@ -328,7 +328,6 @@ class Executor:
                     pass
 
 
-@contextlib.contextmanager
 class LoopbackCluster:
     """
     A ``dask scheduler`` and ``workers`` ``dask worker`` processes on 127.0.0.1 (free port).
@@ -398,6 +397,7 @@ class LoopbackCluster:
         self.stop()
 
 
+@contextlib.contextmanager
 def _workers_ignore_ctrl_c():
     """
     Start processes that ignore SIGINT: Ctrl-C on a terminal is this process's to handle.
