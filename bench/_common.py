@@ -24,6 +24,7 @@ the PyPI ROS wheels) unless set, and the repository on ``PYTHONPATH`` and ``sys.
 import os
 from pathlib import Path
 import sys
+import time
 
 REPO = Path(__file__).resolve().parents[1]
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
@@ -77,3 +78,24 @@ def stop_node_process(executor, node, context, process) -> None:
         process.wait(timeout=10)
     except subprocess.TimeoutExpired:
         process.kill()
+
+
+def send_commands(node, executor, publisher, start: float, duration: float) -> None:
+    """
+    Publish the benchmarks' cmd_vel from ``start`` for ``duration`` [s], spinning ``executor``.
+
+    TwistStamped at 50 Hz, stamped with ``node``'s clock: linear.x 0.1 / 0.05 m/s every
+    other second, angular.z +-0.05 rad/s every other half second (monotonic seconds).
+    """
+    from geometry_msgs.msg import TwistStamped
+    next_send = start
+    while time.monotonic() - start < duration:
+        now = time.monotonic()
+        if now >= next_send:
+            message = TwistStamped()
+            message.header.stamp = node.get_clock().now().to_msg()
+            message.twist.linear.x = 0.1 if int(now - start) % 2 == 0 else 0.05
+            message.twist.angular.z = 0.05 if int(2 * (now - start)) % 2 == 0 else -0.05
+            publisher.publish(message)
+            next_send += 1.0 / 50.0
+        executor.spin_once(timeout_sec=0.002)

@@ -47,7 +47,7 @@ import threading
 import time
 
 # sets the environment
-from _common import cpu_seconds, REPO, stop_node_process, thread_seconds
+from _common import cpu_seconds, REPO, send_commands, stop_node_process, thread_seconds
 
 CONFIGS = {
     'base': [],
@@ -132,17 +132,7 @@ def measure(name: str, duration: float) -> dict:
         windows.clear()
         cpu0, wall0 = cpu_seconds(process.pid), time.monotonic()
         threads0 = thread_seconds(process.pid)
-        next_send = wall0
-        while time.monotonic() - wall0 < duration:
-            now = time.monotonic()
-            if now >= next_send:
-                message = TwistStamped()
-                message.header.stamp = node.get_clock().now().to_msg()
-                message.twist.linear.x = 0.1 if int(now - wall0) % 2 == 0 else 0.05
-                message.twist.angular.z = 0.05 if int(2 * (now - wall0)) % 2 == 0 else -0.05
-                publisher.publish(message)
-                next_send += 1.0 / 50.0
-            executor.spin_once(timeout_sec=0.002)
+        send_commands(node, executor, publisher, wall0, duration)
         cpu1, wall1 = cpu_seconds(process.pid), time.monotonic()
         threads1 = thread_seconds(process.pid)
         publish = (threads1.get('ddmr_twin_publi', 0.0) - threads0.get('ddmr_twin_publi', 0.0))

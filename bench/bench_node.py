@@ -38,7 +38,7 @@ import sys
 import threading
 import time
 
-from _common import cpu_seconds, REPO, stop_node_process   # sets the environment
+from _common import cpu_seconds, REPO, send_commands, stop_node_process   # sets the environment
 
 
 def baseline_child() -> None:
@@ -107,17 +107,7 @@ def measure(command: list, duration: float, drive: bool) -> dict:
         else:
             time.sleep(2.0)
         cpu0, wall0 = cpu_seconds(process.pid), time.monotonic()
-        next_send = wall0
-        while time.monotonic() - wall0 < duration:
-            now = time.monotonic()
-            if now >= next_send:      # both get the same 50 Hz commands
-                message = TwistStamped()
-                message.header.stamp = node.get_clock().now().to_msg()
-                message.twist.linear.x = 0.1 if int(now - wall0) % 2 == 0 else 0.05
-                message.twist.angular.z = 0.05 if int(2 * (now - wall0)) % 2 == 0 else -0.05
-                publisher.publish(message)
-                next_send += 1.0 / 50.0
-            executor.spin_once(timeout_sec=0.002)
+        send_commands(node, executor, publisher, wall0, duration)   # the same for both
         cpu1, wall1 = cpu_seconds(process.pid), time.monotonic()
         if drive:
             end = time.monotonic() + 1.5

@@ -83,9 +83,8 @@ def node_functions() -> list:
 def warm_node(robot=None) -> None:
     """Make every call the node's ``configure`` and its run time make into compiled code."""
     from ddmr_twin.config import load_robot
-    from ddmr_twin.control.tracking import DriveForceTracker
+    from ddmr_twin.control.estimator import warm_up_force_model
     from ddmr_twin.control.wheel_controller import PIController, wheel_controller_gains
-    from ddmr_twin.drive.base import WheelStates
     from ddmr_twin.drive.sim import SimDrive
     robot = robot if robot is not None else load_robot('archie_junior')
     drive = SimDrive(robot, threaded=False)
@@ -95,13 +94,7 @@ def warm_node(robot=None) -> None:
     drive.close()
     controller = PIController(wheel_controller_gains(robot, 10.0, 1.0), 100.0)
     controller.update(1.0, 0.0, 1e-3)
-    tracker = DriveForceTracker(robot)          # the force model (inverse, online)
-    radius = robot.drive_wheels.radius
-    for step, speed in enumerate((0.0, 0.05, 0.1, 0.15)):
-        t = 0.02 * step
-        angle = speed * t / radius
-        tracker.update(WheelStates(int(t * 1e9), (angle, angle), (speed / radius,) * 2,
-                                   (1.0, 1.0), (0.5, 0.5), 0, None))
+    warm_up_force_model(robot)                  # the force model (inverse, online)
 
 
 def warm_offline() -> None:

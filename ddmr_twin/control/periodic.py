@@ -94,6 +94,17 @@ class PeriodicThread:
         """Return the OS thread id (for per-thread CPU time)."""
         return self._thread.native_id
 
+    def _run_period(self, late: float) -> None:
+        """Report the lateness [s] (clamped at 0) and run the callback; errors are counted."""
+        try:
+            if self.on_lateness is not None:
+                self.on_lateness(max(late, 0.0))
+            self.callback()
+        except Exception as err:  # noqa: B902 - the loop must go on; reported below
+            self.errors += 1
+            if self.on_error is not None and self.errors % 100 == 1:
+                self.on_error(self.name, err)
+
     def _loop(self) -> None:
         name_os_thread(self.name)
         period = self.period
@@ -104,14 +115,7 @@ class PeriodicThread:
                 time.sleep(delay)
             if not self._running:
                 break
-            try:
-                if self.on_lateness is not None:
-                    self.on_lateness(max(time.monotonic() - next_time, 0.0))
-                self.callback()
-            except Exception as err:  # noqa: B902 - the loop must go on; reported below
-                self.errors += 1
-                if self.on_error is not None and self.errors % 100 == 1:
-                    self.on_error(self.name, err)
+            self._run_period(time.monotonic() - next_time)
             next_time += period
             now = time.monotonic()
             if next_time <= now:
@@ -129,14 +133,7 @@ class PeriodicThread:
                 woke = clock()
             if not self._running:
                 break
-            try:
-                if self.on_lateness is not None:
-                    self.on_lateness(max(woke - next_time, 0.0))
-                self.callback()
-            except Exception as err:  # noqa: B902 - the loop must go on; reported below
-                self.errors += 1
-                if self.on_error is not None and self.errors % 100 == 1:
-                    self.on_error(self.name, err)
+            self._run_period(woke - next_time)
             next_time += period
             if next_time <= woke - catch_up:
                 next_time = woke + period   # too far behind: restart the schedule

@@ -333,8 +333,7 @@ class FoxgloveBridge:
             return
         header = getattr(message, 'header', None)
         if header is not None:
-            stamp = header.stamp
-            stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            stamp_ns = _ns(header.stamp)
         elif topic == '/clock':
             stamp_ns = _ns(message.clock)
         else:
