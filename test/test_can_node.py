@@ -301,7 +301,10 @@ def test_odrive_over_udp_multicast_against_the_emulator_process():
 
 
 def test_dbc_controller_with_the_in_node_emulator(capfd):
-    h = Harness(overrides(**COMMON, can__emulator=True, can__protocol='dbc',
+    # the counter's wrap and the DBC path are under test here, not the timeouts: loose ones
+    # keep a starved test machine from latching a feedback fault
+    settings = {**COMMON, 'can.feedback_timeout': 1.0, 'can.heartbeat_timeout': 1.5}
+    h = Harness(overrides(**settings, can__emulator=True, can__protocol='dbc',
                           can__dbc__file='generic_motor_controller.dbc'),
                 topics={**TOPICS, 'ddmr_twin/motor_status': DiagnosticArray})
     try:
@@ -317,7 +320,8 @@ def test_dbc_controller_with_the_in_node_emulator(capfd):
         def motor_revolutions() -> float:
             return abs(emulator.truth()['wheel_angles'][0]) * 30.0 / (2 * math.pi)
         assert h.drive_until(0.6, 0.0, lambda: motor_revolutions() > 21.0, 15.0), \
-            motor_revolutions()
+            (motor_revolutions(), {name: (status.level, status.message, {
+                v.key: v.value for v in status.values}) for name, status in statuses(h).items()})
         h.drive(0.0, 0.0, 0.8)
         truth = emulator.truth()
         assert h.wait_recorded()        # at rest: odometry of now is that of the truth

@@ -229,6 +229,24 @@ def test_rebasing_continues_the_wheel_angle_by_the_trapezoid_of_the_velocities()
         scale * (before + 10.0 + 0.06))
 
 
+def test_bunched_stamps_are_no_reboot_but_a_reset_between_regular_frames_is():
+    # a sender that catches up after a stall (or an adapter stamping on receipt) bunches
+    # the stamps: two readings 0.1 s (can.feedback_timeout) of travel apart stamped 2 ms
+    # apart are not a reboot; a reset to 0 at the same speed is
+    store = FeedbackStore(ROBOT, CanSettings(), odrive.OdriveCodec())
+    motor = store.motors[0]
+    assert store.settings.feedback_timeout == 0.1
+    store.apply(EncoderFeedback(0, 5.0, 17.0), 100.000, 1.000)
+    store.apply(EncoderFeedback(0, 5.0 + 17.0 * 0.102, 17.0), 100.002, 1.002)
+    assert motor.rebases == 0
+    # the bound: 0.5 rev + 17 rev/s (2 ms + 0.1 s) beyond the 2 ms trapezoid
+    store.apply(EncoderFeedback(0, 6.734 + 0.034 + 0.5 + 1.734 + 0.01, 17.0), 100.004,
+                1.004)
+    assert motor.rebases == 1
+    store.apply(EncoderFeedback(0, 0.0, 17.0), 100.014, 1.014)     # a reset to 0
+    assert motor.rebases == 2 and 'rebooted' in motor.reboots[-1].text
+
+
 def test_fault_book_latches_by_default_and_keeps_a_fault_that_recurs_as_one():
     counters = Counter()
     book = FaultBook('latch', 3, 60.0, counters, lambda level, text: None)

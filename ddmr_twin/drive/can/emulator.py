@@ -152,9 +152,16 @@ class CanEmulator:
         sim = SimDrive(self.robot, physics_rate=self.physics_rate,
                        controller_bandwidth=self.controller_bandwidth, threaded=False)
         sim.open()
+        options = dict(self.bus_options)
+        if self.interface == 'virtual':
+            # the frames carry the model's clock (see _wakeup), as a controller's frames
+            # carry the time of their state: python-can's virtual bus restamps on send
+            # otherwise, and a wake-up that catches up would bunch the stamps of states
+            # further apart than the stamps say
+            options.setdefault('preserve_timestamps', True)
         try:
             self.bus = can.Bus(interface=self.interface, channel=self.channel,
-                               ignore_config=True, **self.bus_options)
+                               ignore_config=True, **options)
         except Exception as err:  # noqa: B902 - backends raise CanError, OSError, ...
             raise HardwareError(f'cannot open the CAN bus: interface {self.interface!r}, '
                                 f'channel {self.channel!r}: {type(err).__name__}: {err}'
@@ -355,9 +362,8 @@ class CanEmulator:
             self._sim.advance(ticks)
             self._ticks += ticks
             frames = self._feedback(now, self._due)
-            # the model's clock: the time of the state the frames report (a bus that
-            # preserves timestamps, python-can's virtual with preserve_timestamps,
-            # delivers it; others stamp on receipt)
+            # the model's clock: the time of the state the frames report (the virtual bus
+            # is opened to preserve it; udp_multicast and real buses stamp on receipt)
             model_time = self._epoch + self._ticks * self._sim.dt
             for frame in frames:
                 frame.timestamp = model_time

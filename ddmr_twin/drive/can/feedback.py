@@ -195,13 +195,15 @@ class FeedbackStore:
         step = position - expected
         # across a feedback gap any speed between the two readings explains a distance
         # within half their difference of the trapezoid; between regular frames, anything
-        # from "did not move" to "moved twice as far" (the emulator's physics lags the wall
-        # clock on a loaded machine); a reboot to 0 after some travel is neither
-        if dt > self.settings.feedback_timeout:
-            spread = 0.5 * abs(velocity - speed)
-        else:
-            spread = max(abs(speed), abs(velocity))
-        if abs(step) <= REBASE_TOLERANCE + spread * dt:
+        # from "did not move" to "moved twice as far". Either way a stamp may be off the
+        # time of its reading by up to can.feedback_timeout, the lateness the node accepts
+        # of a frame: an adapter that stamps on receipt, or a sender that catches up after a
+        # stall (the emulator in another process on a loaded machine), bunches the stamps
+        # of readings further apart. A reboot to 0 after some travel is none of these.
+        timeout = self.settings.feedback_timeout
+        fastest = max(abs(speed), abs(velocity))
+        spread = 0.5 * abs(velocity - speed) if dt > timeout else fastest
+        if abs(step) <= REBASE_TOLERANCE + spread * dt + fastest * timeout:
             return
         motor.origin += step            # the wheel angle continues from the expected one
         motor.rebases += 1
