@@ -140,16 +140,13 @@ def test_node_bags_calibrate_to_the_truth(node_bags, mode, source, tmp_path, cap
         true = TRUTH[row['key']]
         assert row['identifiable'], row
         assert abs(row['fitted'] - true) <= TOLERANCE[row['key']] * true, row
-        # hardware mode: the yaw inertia came out 0.3-1 % low in loaded runs (15.80-15.96;
-        # 16.0-16.09 in quiet ones) with intervals of +-0.3-1 %: a systematic error the
-        # noise intervals do not describe. Its cause (measured): set-points that arrive
-        # late (the node's control thread starved: p99 gaps of 25-43 ms instead of 10 ms)
-        # let the controller's 10 ms feed-forward ramp end early, the wheel torque changes
-        # sign inside one 10 ms Iq report, and the mean current of such a window cannot be
-        # turned back into torque when the motor law has another efficiency braking than
-        # driving (eta and 1/eta). Not seen in sim mode. Allowed: 1 % beyond.
-        slack = 0.01 * true if mode == 'hardware' and row['key'] == IG else 0.0
-        assert row['ci95'][0] - slack <= true <= row['ci95'][1] + slack, row
+        # hardware mode: late set-points (a starved control thread) used to end the
+        # controllers' 10 ms input ramp early, so the wheel torque changed sign inside one
+        # 10 ms Iq report and the mean current could not be turned back into torque (eta
+        # driving, 1/eta braking): the yaw inertia came out 0.3-1 % low with intervals of
+        # +-0.3-1 % under load. The emulator's input ramp lasts the frames' interval now
+        print('ROW', mode, source, row['key'], row['fitted'], row['ci95'])
+        assert row['ci95'][0] <= true <= row['ci95'][1], row
         group, name = row['key'].split('.')
         value = getattr(getattr(calibrated, group), name)
         assert value == pytest.approx(row['fitted'], rel=1e-6)

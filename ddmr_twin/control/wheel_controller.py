@@ -124,6 +124,11 @@ class PIController:
         """Integral of the speed error [rad]."""
         return float(self.state[0])
 
+    @property
+    def ramp_remaining(self) -> int:
+        """Ticks the reference still ramps towards the last set-point (0: it is there)."""
+        return int(self.state[5])
+
     def reset(self) -> None:
         self.state[:] = 0.0
 

@@ -136,7 +136,7 @@ class CanDrive(DriveInterface):
             name = self.settings.emulator_robot
             truth = load_robot(name) if name else self.robot
             self.emulator = CanEmulator(truth, interface='virtual', channel=self.channel,
-                                        settings=self.settings)
+                                        settings=self.settings, setpoint_period=self.period)
             self.emulator.start()
         try:
             self.transport.open()

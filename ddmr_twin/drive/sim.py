@@ -179,6 +179,11 @@ class SimDrive(DriveInterface):
             for controller in self._controllers:
                 controller.gains = gains
 
+    def setpoint_ramp_remaining(self) -> float:
+        """Return the time [s] the wheel controllers' reference ramps still run (the longer)."""
+        with self._lock:
+            return max(controller.ramp_remaining for controller in self._controllers) * self.dt
+
     def set_terrain(self, slope_primary: float, slope_secondary: float) -> None:
         """Use the two-angle slope theta_2p, theta_2s [rad] from the next tick on."""
         with self._lock:

@@ -38,8 +38,9 @@ and holds zero until commands return.
 
 The reported current (Iq, or the DBC current signal) is the mean of the motor law's current
 (:mod:`ddmr_twin.model.motor`) since that motor's previous current report, as a
-controller's filtered current is; the sim drive spreads a set-point step's feed-forward
-torque over ``setpoint_period`` (10 ms) as a velocity-ramp input mode would.
+controller's filtered current is. The controllers interpolate their input as a velocity-ramp
+input mode would (:mod:`~ddmr_twin.drive.can.emulated_axis`: over the set-point frames'
+interval, so a late frame does not flip the wheel torque within one current report).
 
 Feedback can be degraded: ``noise`` (Gaussian, on the reported velocity [rev/s] and current
 [A]), ``drop_rate`` (probability that a feedback frame is not sent), :meth:`CanEmulator.mute`
@@ -59,6 +60,7 @@ import time
 import can
 from ddmr_twin.control.periodic import PeriodicThread
 from ddmr_twin.drive.can import odrive
+from ddmr_twin.drive.can.emulated_axis import EmulatedAxis, input_ramp
 from ddmr_twin.drive.can.factory import create_codec
 from ddmr_twin.drive.can.settings import CanSettings
 from ddmr_twin.drive.can.units import motor_revolutions
@@ -68,27 +70,6 @@ TICKS_PER_WAKEUP = 2
 RESYNC_AFTER = 0.1              # [s] a loop further behind than this does not catch up
 CATCH_UP_LIMIT = 10             # cyclic frames per kind and motor sent at most per wake-up
 STATUS_RATE = 10.0              # [Hz] DBC status message
-
-
-class _Axis:
-
-    def __init__(self, offset: float) -> None:
-        self.state = odrive.IDLE
-        self.velocity_mode = False
-        self.input_velocity = 0.0   # [rev/s]
-        self.last_input = None      # monotonic time of the last set-point
-        self.error = 0
-        self.offset = offset        # encoder position at wheel angle 0 [rev]
-        self.muted_until = 0.0
-        self.enabled = False        # DBC
-        self.fault = 0              # DBC fault code
-        self.limits = None          # Set_Limits: (velocity [rev/s], current [A])
-        self.disarm_reason = 0      # the errors of the last disarm (0.6 Get_Error)
-        self.calibrated_at = 0.0    # a full calibration ends at this monotonic time
-
-    @property
-    def running(self) -> bool:
-        return self.state == odrive.CLOSED_LOOP_CONTROL
 
 
 class CanEmulator:
@@ -101,14 +82,15 @@ class CanEmulator:
                  watchdog_timeout: float = 0.0, physics_rate: float = 1000.0,
                  controller_bandwidth: float = 10.0, bus_voltage: float = 48.0,
                  encoder_offsets: tuple = (12.25, -3.5), seed: int = 0,
-                 bus_options: dict | None = None) -> None:
+                 bus_options: dict | None = None, setpoint_period: float = 0.01) -> None:
         for name, value, low, high in (('noise', noise, 0.0, 1e3),
                                        ('drop_rate', drop_rate, 0.0, 1.0),
                                        ('encoder_rate', encoder_rate, 1.0, 10000.0),
                                        ('heartbeat_rate', heartbeat_rate, 0.1, 1000.0),
                                        ('iq_rate', iq_rate, 0.0, 10000.0),
                                        ('bus_rate', bus_rate, 0.0, 10000.0),
-                                       ('watchdog_timeout', watchdog_timeout, 0.0, 60.0)):
+                                       ('watchdog_timeout', watchdog_timeout, 0.0, 60.0),
+                                       ('setpoint_period', setpoint_period, 1e-3, 1.0)):
             if not (math.isfinite(value) and low <= value <= high):
                 raise ConfigError(f'{name} = {value!r}: allowed range is [{low:g}, {high:g}]')
         self.robot = robot
@@ -127,10 +109,11 @@ class CanEmulator:
         self.watchdog_timeout = watchdog_timeout
         self.physics_rate = physics_rate
         self.controller_bandwidth = controller_bandwidth
+        self.setpoint_period = setpoint_period
         self.bus_voltage = bus_voltage
         self.bus_options = dict(bus_options or {})
         self._random = random.Random(seed)
-        self._axes = (_Axis(encoder_offsets[0]), _Axis(encoder_offsets[1]))
+        self._axes = (EmulatedAxis(encoder_offsets[0]), EmulatedAxis(encoder_offsets[1]))
         self._lock = threading.Lock()
         self._pending = []          # RTR answers: (side, kind)
         self._sim = None
@@ -150,14 +133,13 @@ class CanEmulator:
     def start(self) -> None:
         from ddmr_twin.drive.sim import SimDrive
         sim = SimDrive(self.robot, physics_rate=self.physics_rate,
-                       controller_bandwidth=self.controller_bandwidth, threaded=False)
+                       controller_bandwidth=self.controller_bandwidth, threaded=False,
+                       setpoint_period=self.setpoint_period)
         sim.open()
         options = dict(self.bus_options)
         if self.interface == 'virtual':
-            # the frames carry the model's clock (see _wakeup), as a controller's frames
-            # carry the time of their state: python-can's virtual bus restamps on send
-            # otherwise, and a wake-up that catches up would bunch the stamps of states
-            # further apart than the stamps say
+            # the frames carry the model's clock (see _wakeup): restamped on send, a wake-up
+            # that catches up would bunch the stamps of states further apart
             options.setdefault('preserve_timestamps', True)
         try:
             self.bus = can.Bus(interface=self.interface, channel=self.channel,
@@ -300,6 +282,7 @@ class CanEmulator:
             if math.isfinite(values[0]):
                 axis.input_velocity = values[0]
                 axis.last_input = now
+                axis.setpoint_stamp = message.timestamp
         elif name == 'controller_mode':
             axis.velocity_mode = values[0] == odrive.VELOCITY_CONTROL
         elif name == 'axis_state':
@@ -341,6 +324,7 @@ class CanEmulator:
         side, velocity, enabled = command
         axis = self._axes[side]
         axis.last_input = time.monotonic()
+        axis.setpoint_stamp = message.timestamp
         if axis.fault == 5:
             axis.fault = 0
         axis.enabled = enabled and axis.fault == 0 and math.isfinite(velocity)
@@ -358,6 +342,7 @@ class CanEmulator:
                 active = axis.running if self.protocol == 'odrive' else axis.enabled
                 speed = axis.input_velocity * 2.0 * math.pi / self.robot.motor.gear_ratio
                 setpoints.append(self.directions[side] * speed if active else 0.0)
+            self._input_ramp()
             self._sim.set_wheel_velocities(*setpoints)
             self._sim.advance(ticks)
             self._ticks += ticks
@@ -369,6 +354,21 @@ class CanEmulator:
                 frame.timestamp = model_time
         for frame in frames:
             self._send(frame)
+
+    def _input_ramp(self) -> None:
+        """Set the ramp of the set-points that came since the last wake-up (the module)."""
+        intervals = []
+        for axis in self._axes:
+            if axis.setpoint_stamp is None or axis.setpoint_stamp == axis.applied_stamp:
+                continue
+            if axis.applied_stamp is not None:
+                intervals.append(axis.setpoint_stamp - axis.applied_stamp)
+            axis.applied_stamp = axis.setpoint_stamp
+        if not intervals:
+            return
+        sim = self._sim
+        sim.setpoint_period = input_ramp(max(intervals), sim.setpoint_ramp_remaining(),
+                                         self.setpoint_period)
 
     def _resync(self) -> None:
         """After a long stall: the model's clock restarts from the wall clock."""

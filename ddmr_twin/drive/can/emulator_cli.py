@@ -76,6 +76,11 @@ def _parser() -> argparse.ArgumentParser:
                         default=0.0,
                         help='[s] without set-points for this an armed axis faults and goes '
                              'IDLE (default 0: off, as a real ODrive ships)')
+    parser.add_argument('--control-rate', type=real('Hz', at_least=1.0, at_most=1000.0),
+                        default=100.0,
+                        help="the node's control_rate: the controllers' input ramp to a "
+                             'set-point lasts the time since the previous one, at most 3 '
+                             'periods of this (default: %(default)s)')
     parser.add_argument('--duration', type=real('s', at_least=0.0, at_most=1e7,
                                                 why='0 runs until stopped'),
                         default=0.0,
@@ -139,6 +144,7 @@ def main(argv: list | None = None) -> int:
                            drop_rate=args.drop_rate, encoder_rate=args.encoder_rate,
                            iq_rate=args.iq_rate, bus_rate=args.bus_rate,
                            watchdog_timeout=args.watchdog_timeout, seed=args.seed,
+                           setpoint_period=1.0 / args.control_rate,
                            bus_options={'fd': settings.fd} if args.interface in (
                                'udp_multicast',) else {})
     done = threading.Event()
