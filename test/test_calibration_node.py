@@ -48,17 +48,10 @@ import numpy as np
 import pytest
 import yaml
 
-K1L, K1R = 'drive_wheels.rolling_resistance_left', 'drive_wheels.rolling_resistance_right'
-IG = 'body.yaw_inertia'
-TRUTH = {K1L: 0.13, K1R: 0.14, IG: 16.0}          # nominal 0.096, 0.172, 13.1
+from calibration_drive import IG, K1L, K1R, PROFILE, SLOPE, TRUTH  # noqa: I100
+
 TOLERANCE = {K1L: 0.05, K1R: 0.05, IG: 0.15}      # the 5 % and 15 %
-SLOPE = math.radians(12.0)
 CHANNEL = 'test_calibration_node'
-# [s], forward speed [m/s], yaw rate [rad/s]; the node's limiter ramps between them
-# (0.5 m/s^2 and 1 rad/s^2 up, 1 m/s^2 and 2 rad/s^2 down)
-PROFILE = ((0.5, 0.0, 0.0), (2.0, 0.6, 0.0), (1.2, 0.0, 0.0), (2.0, 0.0, 1.0),
-           (2.0, 0.5, 0.5), (1.0, 0.0, 0.0), (2.0, 0.0, -1.0), (1.5, -0.4, 0.0),
-           (2.0, 0.5, -0.6), (0.8, 0.0, 0.0))
 
 
 def run_cli(capsys, *args):
@@ -109,12 +102,12 @@ def node_bags(tmp_path_factory):
     # and currents [A]. Speed noise biases the yaw inertia low (noise in the regressor, the
     # yaw acceleration): 0.05 rev/s gave about -1 %, as much as the interval's half-width
     # of this 15 s drive (docs/CALIBRATION.md, "calibrate"). The frames carry the emulator's
-    # model time (the bus preserves timestamps): on a loaded machine its physics thread runs
-    # late and catches up, and the send times alone would stretch and squeeze the motion the
-    # frames describe
+    # model time (its virtual bus preserves timestamps): on a loaded machine its physics
+    # thread runs late and catches up, and the send times alone would stretch and squeeze
+    # the motion the frames describe
     settings = CanSettings(interface='virtual', channel=CHANNEL)
     emulator = CanEmulator(truth, 'virtual', CHANNEL, settings, noise=0.01, iq_rate=100.0,
-                           seed=3, bus_options={'preserve_timestamps': True})
+                           seed=3)
     node_robot = nominal.replace(**{'terrain.slope_primary': SLOPE})
     bags['hardware'] = _record(directory / 'hardware', {
         'robot_preset': str(_robot_file(directory / 'node.yaml', node_robot)),

@@ -35,20 +35,15 @@ import random
 import statistics
 
 from ddmr_twin.config import load_robot
+from ddmr_twin.control.limiter import SpeedLimiter
 from ddmr_twin.drive.can.emulated_axis import input_ramp, SETPOINT_RAMP_PERIODS
 from ddmr_twin.drive.sim import SimDrive
 from ddmr_twin.model.motor import wheel_torque
 import numpy as np
 import pytest
 
-TRUTH = {'drive_wheels.rolling_resistance_left': 0.13,
-         'drive_wheels.rolling_resistance_right': 0.14, 'body.yaw_inertia': 16.0,
-         'terrain.slope_primary': math.radians(12.0)}
-# [s], forward speed [m/s], yaw rate [rad/s] (test_calibration_node's profile)
-PROFILE = ((0.5, 0.0, 0.0), (2.0, 0.6, 0.0), (1.2, 0.0, 0.0), (2.0, 0.0, 1.0),
-           (2.0, 0.5, 0.5), (1.0, 0.0, 0.0), (2.0, 0.0, -1.0), (1.5, -0.4, 0.0),
-           (2.0, 0.5, -0.6), (0.8, 0.0, 0.0))
-UP, DOWN = (0.5, 1.0), (1.0, 2.0)     # the node's limits: m/s^2 and rad/s^2
+from calibration_drive import ANGULAR_LIMITS, LINEAR_LIMITS, PROFILE, SLOPE, TRUTH  # noqa: I100
+
 PERIOD = 0.01                         # the node's control period [s]
 
 
@@ -62,20 +57,16 @@ def test_input_ramp_lasts_the_interval_plus_the_rest_of_the_last_ramp():
         assert input_ramp(no_stamp, 0.0, PERIOD) == pytest.approx(PERIOD)
 
 
-def _limit(current: float, target: float, up: float, down: float, dt: float) -> float:
-    rate = up if abs(target) > abs(current) and target * current >= 0.0 else down
-    return current + max(-rate * dt, min(rate * dt, target - current))
-
-
 def _inertia_bias(late_share: float, seed: int, adaptive: bool) -> list:
     """Per wheel: inertia coefficient of the rebuilt torques / that of the true ones - 1."""
-    robot = load_robot('nico_bot').replace(**TRUTH)
+    robot = load_robot('nico_bot').replace(**TRUTH, **{'terrain.slope_primary': SLOPE})
     sim = SimDrive(robot, threaded=False, setpoint_period=PERIOD)
     sim.open()
     rng = random.Random(seed)
     r1, l2 = robot.drive_wheels.radius, robot.drive_wheels.track_width / 2.0
     total = sum(p[0] for p in PROFILE)
-    sends, command, t, last = [], [0.0, 0.0], 0.0, 0.0
+    linear_limiter, angular_limiter = SpeedLimiter(LINEAR_LIMITS), SpeedLimiter(ANGULAR_LIMITS)
+    sends, t, last = [], 0.0, 0.0
 
     def target(time):
         start = 0.0
@@ -87,11 +78,10 @@ def _inertia_bias(late_share: float, seed: int, adaptive: bool) -> list:
     while t < total:
         linear, angular = target(t)
         dt = t - last if t > 0.0 else PERIOD
-        command = [_limit(command[0], linear, UP[0], DOWN[0], dt),
-                   _limit(command[1], angular, UP[1], DOWN[1], dt)]
+        linear, angular = linear_limiter.step(linear, dt), angular_limiter.step(angular, dt)
         last = t
-        sends.append((int(round(t * 1000)), (command[0] - l2 * command[1]) / r1,
-                      (command[0] + l2 * command[1]) / r1))
+        sends.append((int(round(t * 1000)), (linear - l2 * angular) / r1,
+                      (linear + l2 * angular) / r1))
         t += PERIOD + (rng.uniform(0.005, 0.03) if rng.random() < late_share else 0.0)
     rows, before, sent, applied = [], None, 0, None
     for tick in range(int(total * 1000)):
