@@ -30,21 +30,25 @@ local default: a LocalCluster of two processes, started by the command) and
 ``--scheduler`` of a ``dask scheduler`` with two ``dask worker`` processes that the
 benchmark starts over TCP on 127.0.0.1 (an existing cluster: the command only connects).
 Targets: ``--workers 2`` at least 1.7x faster than ``--workers 1``; TCP at most 15 %
-slower than the LocalCluster. Then, in this process against the TCP cluster with the 20 bags on its
-workers: the round trip of one model evaluation against the compute it carries (the
-per-evaluation overhead), the batched Jacobian round against one vector, and from these
-and the per-bag costs a paper estimate of a month of a fleet (57,000 five-minute
-segments) on 64 and 512 workers.
+slower than the LocalCluster. With each run's CPU time (the command and the processes it
+waited for): two cores cannot finish the two-worker run in less than half its CPU time,
+which bounds the speed-up (``--fleet-repeats N``: N alternating runs, the fastest counts).
+Then, in this process against the TCP cluster with the 20 bags on its workers: a trial
+round (one vector: the cost back) and a Jacobian round (4 vectors: the normal equations
+back) against the compute they carry (the per-round overhead), and from these and the
+per-bag costs a paper estimate of a month of a fleet (57,000 five-minute segments) on 64
+and 512 workers.
 
 The recording is synthetic: Nico Bot with other rolling resistances, yaw inertia and
 drive scrub-torque scale driving a mixed profile through the sim drive's physics, sampled
 at 50 Hz with sensor noise (``ddmr_twin.calibration.synthetic``).
 
-Usage: python bench/bench_calibration.py [--json] [--quick] [--no-fleet]
+Usage: python bench/bench_calibration.py [--json] [--quick] [--no-fleet] [--fleet-repeats N]
 """
 
 import argparse
 import json
+import math
 from pathlib import Path
 import subprocess
 import sys
@@ -77,14 +81,27 @@ def make_bags(directory: Path, minutes: float) -> dict:
 
 
 def run(*args) -> tuple:
-    """Wall time [s] and the JSON output of one command."""
+    """
+    Wall time [s] and the JSON output of one command.
+
+    The JSON gets ``cpu_s``: the CPU time [s] of the command and every process it waited for
+    (a local cluster's workers too), user and system.
+    """
+    import resource
+
+    def cpu():
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return usage.ru_utime + usage.ru_stime
+    before = cpu()
     start = time.perf_counter()
     out = subprocess.run([sys.executable, '-m', 'ddmr_twin', *map(str, args)], cwd=ROOT,
                          capture_output=True, text=True, timeout=1200)
     elapsed = time.perf_counter() - start
     if out.returncode != 0:
         raise SystemExit(f'{" ".join(map(str, args))} failed:\n{out.stderr}')
-    return elapsed, json.loads(out.stdout.splitlines()[-1])
+    result = json.loads(out.stdout.splitlines()[-1])
+    result['cpu_s'] = cpu() - before
+    return elapsed, result
 
 
 def calibrate(bags, keys, method, out: Path, workers=None) -> tuple:
@@ -101,7 +118,8 @@ def _timed_evaluate(problem, us, repeat):
     import time as clock
     start = clock.perf_counter()
     for _ in range(repeat):
-        problem.evaluate(us)
+        for u in us:
+            problem.problem.residuals(u)
     return (clock.perf_counter() - start) / (repeat * len(us))
 
 
@@ -110,37 +128,46 @@ def _noop(problem):
 
 
 def round_trips(address: str, bags: list, keys: list, method: str) -> dict:
-    """Per-evaluation round trip against its compute, on the cluster at ``address``."""
+    """Time a fit's rounds against their compute, on the cluster at ``address``."""
+    import pickle
     import statistics
     from ddmr_twin.calibration import fit, remote
     from ddmr_twin.calibration.bag import DEFAULT_JOINTS
+    from ddmr_twin.calibration.problem import perturbed_vectors, relative_steps
     from ddmr_twin.config import load_robot
     from ddmr_twin.parallel import Executor
     import numpy as np
     robot = load_robot('nico_bot')
     options = fit.FitOptions(method=method)
     jobs = [remote.BagJob(str(b), DEFAULT_JOINTS, None, robot, options) for b in bags]
-
-    def best(function, count):
-        times = []
-        for _ in range(count):
-            start = time.perf_counter()
-            function()
-            times.append(time.perf_counter() - start)
-        return statistics.median(times)
+    loss = (1.0, options.loss, options.loss_scale)
 
     with Executor(scheduler=address) as executor:
         data = remote.load(executor, jobs, method)
         parameters = fit.fit_parameters(robot, keys)
         problem = data.problem(robot, parameters, options)
-        u = np.array([p.initial for p in parameters]) / problem.scale
-        residuals = problem.many([u])[0]
-        one = best(lambda: problem.many([u]), 7)
-        jacobian = best(lambda: problem.many([u] * (len(keys) + 1)), 3)
-        compute = executor.gather([executor.submit(_timed_evaluate, f, np.array([u]), 3)
+        u0 = np.array([p.initial for p in parameters]) / problem.scale
+        problem.many([u0])
+        trial, jacobian = [], []
+        for k in range(5):
+            # a trial vector (evaluated afresh), then the Jacobian round at it, as in a fit
+            u = u0 * (1.0 + 1e-3 * (k + 1))
+            vectors, dx = perturbed_vectors(u, relative_steps(u, u + 1.0), np.arange(u.size))
+            start = time.perf_counter()
+            problem.costs([u], *loss)
+            trial.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            problem.normal(u, vectors, dx, *loss)
+            jacobian.append(time.perf_counter() - start)
+        reply = len(pickle.dumps(problem._round(remote._normals, u, np.asarray(vectors), dx,
+                                                *loss)))
+        compute = executor.gather([executor.submit(_timed_evaluate, f, np.array([u0]), 3)
                                    for f in problem.problems])
-        null = best(lambda: executor.gather([executor.submit(_noop, f)
-                                             for f in problem.problems]), 11)
+        null = []
+        for _ in range(11):
+            start = time.perf_counter()
+            executor.gather([executor.submit(_noop, f) for f in problem.problems])
+            null.append(time.perf_counter() - start)
         # a whole fit with these data: how many rounds it takes
         made = []
         original = data.problem
@@ -153,9 +180,10 @@ def round_trips(address: str, bags: list, keys: list, method: str) -> dict:
         start = time.perf_counter()
         result = fit.calibrate(data, robot, keys, options)
         fit_wall = time.perf_counter() - start
-    return {'round_s': one, 'compute_per_share_s': compute, 'null_round_s': null,
-            'overhead_s': one - max(compute), 'jacobian_round_s': jacobian,
-            'residual_mb_per_vector': sum(r.nbytes for r in residuals) / 1e6,
+    one = statistics.median(trial)
+    return {'round_s': one, 'compute_per_share_s': compute,
+            'null_round_s': statistics.median(null), 'overhead_s': one - max(compute),
+            'jacobian_round_s': statistics.median(jacobian), 'reply_bytes': reply,
             'per_bag_evaluation_s': sum(compute) / len(bags),
             'fit_rounds': made[0].rounds, 'fit_evaluations': result.evaluations,
             'fit_wall_s': fit_wall}
@@ -168,7 +196,8 @@ def fleet_estimate(per_bag_read: float, per_bag_evaluation: float, evaluations: 
     return per_bag_read * share + evaluations * per_bag_evaluation * share + rounds * overhead
 
 
-def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> None:
+def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict,
+                    repeats: int = 1) -> None:
     """Measure the Dask fleet figures (module docstring) into ``figures``."""
     from ddmr_twin.parallel import LoopbackCluster
     start = time.perf_counter()
@@ -177,11 +206,15 @@ def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> Non
     figures['fleet_bags'], figures['fleet_minutes'] = count, minutes
     out = tmp / 'fleet.yaml'
     for method in ('inverse', 'forward'):
-        for workers in (1, 2):
-            elapsed, result = calibrate(bags, KEYS, method, out, workers)
-            figures[f'fleet_{method}_workers_{workers}_s'] = elapsed
-            figures[f'fleet_{method}_workers_{workers}_read_s'] = result['read_seconds']
-            figures[f'fleet_{method}_evaluations'] = result['evaluations']
+        for _ in range(repeats):        # alternating; the least disturbed run counts
+            for workers in (1, 2):
+                elapsed, result = calibrate(bags, KEYS, method, out, workers)
+                key = f'fleet_{method}_workers_{workers}'
+                if elapsed < figures.get(f'{key}_s', math.inf):
+                    figures[f'{key}_s'] = elapsed
+                    figures[f'{key}_read_s'] = result['read_seconds']
+                    figures[f'{key}_cpu_s'] = result['cpu_s']
+                figures[f'fleet_{method}_evaluations'] = result['evaluations']
         with LoopbackCluster(2) as cluster:
             figures[f'fleet_{method}_tcp_2_s'], _ = calibrate(
                 bags, KEYS, method, out, ['--scheduler', cluster.address])
@@ -190,6 +223,9 @@ def fleet_benchmark(tmp: Path, count: int, minutes: float, figures: dict) -> Non
         w1 = figures[f'fleet_{method}_workers_1_s']
         w2 = figures[f'fleet_{method}_workers_2_s']
         figures[f'fleet_{method}_speed_up_2_workers'] = w1 / w2
+        # two cores cannot run the two-worker run's CPU time in less than half of it
+        figures[f'fleet_{method}_speed_up_cpu_bound'] = \
+            w1 / (figures[f'fleet_{method}_workers_2_cpu_s'] / 2.0)
         figures[f'fleet_{method}_tcp_to_local'] = figures[f'fleet_{method}_tcp_2_s'] / w2
         trip = figures[f'fleet_{method}_round_trip']
         per_bag_read = figures[f'fleet_{method}_workers_1_read_s'] / count
@@ -229,13 +265,19 @@ def print_fleet(figures: dict) -> None:
               f'{speed_up:.2f}x (target >= 1.7x: {"met" if speed_up >= 1.7 else "MISSED"}); '
               f'TCP scheduler + 2 workers {tcp:6.1f} s = {ratio:.2f} x LocalCluster (target '
               f'at most 15 % slower: {"met" if ratio <= 1.15 else "MISSED"})')
+        c1 = figures[f'fleet_{method}_workers_1_cpu_s']
+        c2 = figures[f'fleet_{method}_workers_2_cpu_s']
+        print(f'             CPU time {c1:.1f} s with one process, {c2:.1f} s with two workers '
+              f'(their start, imports and messages: +{c2 - c1:.1f} s): on two cores no '
+              f'faster than {c2 / 2:.1f} s, a speed-up of at most '
+              f'{figures[f"fleet_{method}_speed_up_cpu_bound"]:.2f}x')
         trip = figures[f'fleet_{method}_round_trip']
-        print(f'             one evaluation round {1e3 * trip["round_s"]:.1f} ms for '
+        print(f'             one trial round {1e3 * trip["round_s"]:.1f} ms for '
               f'{1e3 * max(trip["compute_per_share_s"]):.1f} ms of compute per worker: '
               f'overhead {1e3 * trip["overhead_s"]:.1f} ms (empty round '
-              f'{1e3 * trip["null_round_s"]:.1f} ms, {trip["residual_mb_per_vector"]:.2f} MB '
-              f'of residuals back); Jacobian of {len(KEYS) + 1} vectors in one round '
-              f'{1e3 * trip["jacobian_round_s"]:.1f} ms')
+              f'{1e3 * trip["null_round_s"]:.1f} ms); the Jacobian round ({len(KEYS)} '
+              f'vectors) {1e3 * trip["jacobian_round_s"]:.1f} ms, its replies '
+              f'{trip["reply_bytes"]} bytes')
         estimate = figures[f'fleet_{method}_estimate_57000_segments_s']
         print(f'             a fit: {trip["fit_evaluations"]} evaluations in '
               f'{trip["fit_rounds"]} rounds; paper estimate for 57,000 segments of 5 min: '
@@ -252,6 +294,9 @@ def main() -> int:
                         help='bags of the fleet runs (default 20, 4 with --quick)')
     parser.add_argument('--fleet-minutes', type=float, default=None,
                         help='minutes per fleet bag (default 5, 1 with --quick)')
+    parser.add_argument('--fleet-repeats', type=int, default=1,
+                        help='runs of --workers 1 and 2, alternating; the fastest of each '
+                             'counts (default 1)')
     args = parser.parse_args()
     minutes = 1.0 if args.quick else 5.0
     figures: dict = {}
@@ -284,7 +329,8 @@ def main() -> int:
                                                                     'inverse', out)
         if not args.no_fleet:
             fleet_benchmark(tmp, args.fleet_bags or (4 if args.quick else 20),
-                            args.fleet_minutes or (1.0 if args.quick else 5.0), figures)
+                            args.fleet_minutes or (1.0 if args.quick else 5.0), figures,
+                            max(1, args.fleet_repeats))
     base = figures['baseline_replay_s']
     figures['ratio_inverse_to_replay'] = figures['inverse_4_params_s'] / base
     figures['ratio_forward_to_inverse'] = figures['forward_4_params_s'] / \

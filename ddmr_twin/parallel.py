@@ -47,6 +47,12 @@ from ddmr_twin.errors import DdmrError
 SCHEDULER_VARIABLE = 'DASK_SCHEDULER_ADDRESS'
 WORKER_WAIT = 60.0          # [s] a cluster without workers: wait this long for the first one
 MAX_WORKERS = 1024
+# the local workers keep glibc's own allocator tuning: the nanny's MALLOC_TRIM_THRESHOLD_
+# (Dask's default 64 KiB, to hand freed memory back to the system at once) also turns off
+# glibc's adaptive mmap threshold, so that every array above 128 KiB is mapped and
+# page-faulted afresh; the calibration's evaluations ran 25-40 % slower on such workers
+# (None unsets a variable of Dask's list; OMP_NUM_THREADS=1 and its kin stay)
+LOCAL_WORKER_ENVIRONMENT = {'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None}
 # evaluated on every worker: the version of its ddmr_twin, None where it is not installed
 # (a builtin and a string travel to any worker; a function of ours would need ddmr_twin
 # there to be unpickled, and then fail before it can say so)
@@ -184,7 +190,7 @@ class Executor:
                     raise ParallelError('--dashboard needs bokeh (pip install bokeh)')
                 dashboard = '127.0.0.1:0'
             try:
-                with _workers_ignore_ctrl_c():
+                with _workers_ignore_ctrl_c(), dask.config.set(LOCAL_WORKER_ENVIRONMENT):
                     self._cluster = LocalCluster(
                         n_workers=self.workers, threads_per_worker=1, processes=True,
                         host='127.0.0.1', scheduler_port=0,

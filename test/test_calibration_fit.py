@@ -295,14 +295,18 @@ def test_workers_split_the_bags_and_give_the_same_fit(tmp_path, run_cli):
     assert results[0]['samples'] == results[1]['samples']
     check = {p['key']: p for p in results[1]['parameters']}
     assert abs(check[K1L]['fitted'] - 0.12) < 0.012 and abs(check[K1R]['fitted'] - 0.15) < 0.015
-    # the forward method splits even one bag: its shooting windows
+    # the forward method splits even one bag: its shooting windows, half on each worker;
+    # the normal equations of the halves are added, so the sums differ from one process's
+    # in the last bits (amplified by the conditioning of the fit): equal to 1e-9 relative
     nominal = load_robot(NOMINAL)
     options = fit.FitOptions(method='forward')
     dataset = fit.prepare(read_drive_log(bags[0]), nominal, options)
     one, two = (fit.calibrate([dataset], nominal, [K1L, K1R], options, workers=w)
                 for w in (1, 2))
-    assert [p.fitted for p in one.parameters] == [p.fitted for p in two.parameters]
-    assert one.rms_after == two.rms_after
+    for a, b in zip([p.fitted for p in one.parameters] + [one.rms_after],
+                    [p.fitted for p in two.parameters] + [two.rms_after]):
+        assert a == pytest.approx(b, rel=1e-9, abs=0.0)
+    assert one.evaluations == two.evaluations and one.samples == two.samples
 
 
 def test_coarse_sampling_of_the_thesis_still_calibrates():

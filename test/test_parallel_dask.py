@@ -216,6 +216,37 @@ def test_forward_method_splits_one_bag_over_the_workers(fleet, remote_cluster):
     assert _close([here.rms_after], [there.rms_after]) and here.samples == there.samples
 
 
+def test_a_round_brings_back_a_few_numbers_per_bag_not_its_residuals(one_robot,
+                                                                     local_cluster):
+    import pickle
+    from ddmr_twin.calibration.problem import perturbed_vectors, Problem, relative_steps
+    import numpy as np
+    nominal = load_robot(NOMINAL)
+    options = fit.FitOptions()
+    jobs = [remote.BagJob(str(b), DEFAULT_JOINTS, None, nominal, options) for b in one_robot]
+    parameters = fit.fit_parameters(nominal, [K1L, K1R])
+    data = remote.load(local_cluster, jobs, 'inverse')
+    there = data.problem(nominal, parameters, options)
+    here = Problem([remote.read_and_prepare(j) for j in jobs], nominal, parameters, options)
+    u = np.array([p.initial for p in parameters]) / here.scale
+    vectors, dx = perturbed_vectors(u, relative_steps(u, u + 1.0), np.arange(u.size))
+    # the workers' normal equations are the sums of this process's, bag by bag
+    for problem in (here, there):
+        problem.costs([u], 1.0, 'soft_l1', 3.0)
+    a, b = (p.normal(u, vectors, dx, 1.0, 'soft_l1', 3.0) for p in (here, there))
+    np.testing.assert_array_equal(a.hessian, b.hessian)
+    np.testing.assert_array_equal(a.gradient, b.gradient)
+    assert a.cost == b.cost and a.count == b.count
+    # what travels: a Normal per bag (a 2 x 2 matrix, a gradient, a cost and a count),
+    # whatever the bag's length; the residuals of these 12 s bags are already 30 times that
+    # (and 240 kB per 5-minute bag)
+    replies = there._round(remote._normals, u, np.asarray(vectors), dx, 1.0, 'soft_l1', 3.0)
+    travelled = len(pickle.dumps(replies))
+    residuals = sum(r.nbytes for r in here.many([u])[0])
+    assert travelled < 300 * len(jobs) and 30 * travelled < residuals, (travelled, residuals)
+    data.close()
+
+
 def _fleet_numbers(path: Path) -> dict:
     with open(path) as stream:
         rows = list(csv.DictReader(stream))

@@ -28,8 +28,9 @@ reduction. Two methods:
     motion needs; they are compared with the measured forces (wheel torque / r1, the
     torque logged as effort or rebuilt from motor current, smoothed by the same filter).
     Samples where either wheel is (nearly) at rest are masked: there sgn(v) of the
-    rolling resistance (3.58) is meaningless. ``scipy.optimize.least_squares`` fits the
-    parameters within their valid ranges with a robust loss.
+    rolling resistance (3.58) is meaningless. A bounded Levenberg-Marquardt iteration
+    (:mod:`ddmr_twin.calibration.solver`) fits the parameters within their valid ranges
+    with a robust loss.
 
 ``forward``
     The forward model is driven by the measured torques over short windows, each
@@ -53,7 +54,6 @@ are not robot-file parameters: the calibrated file records them in a comment.
 """
 
 from __future__ import annotations
-from __future__ import annotations
 
 from dataclasses import dataclass
 import math
@@ -66,11 +66,13 @@ from ddmr_twin.calibration.excitation import (excitation_statistics, excitation_
                                               ExcitationStatistics)
 from ddmr_twin.calibration.parameters import (apply, fit_parameters, FitParameter,
                                               TORQUE_SCALE_KEYS)
-from ddmr_twin.calibration.problem import block_labels, block_length, jacobian, Problem
+from ddmr_twin.calibration.problem import (block_labels, block_length, flat,
+                                           perturbed_vectors, Problem, relative_steps)
 from ddmr_twin.calibration.residuals import (forward_residual, inverse_residual, measured_torque,
                                              shooting_windows)
 from ddmr_twin.calibration.solver import (CORRELATION_REJECT, CORRELATION_WARN, no_effect_reason,
-                                          not_identified, RELATIVE_CI_WARN, solve, weak_reason)
+                                          not_identified, RELATIVE_CI_WARN, robust_sigma, solve,
+                                          weak_reason)
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.errors import CalibrationError
 import numpy as np
@@ -140,7 +142,8 @@ def calibrate(datasets, robot: RobotParameters, keys: Sequence[str],
 
     ``datasets`` are :class:`Dataset` objects, or bags read and prepared on Dask workers
     (:func:`ddmr_twin.calibration.remote.load`, which the CLI uses: the data stay there and
-    each model evaluation is one round of parameter vectors out, residuals back). With
+    each round sends parameter vectors out and gets the workers' sums of the cost and the
+    normal equations back, :mod:`ddmr_twin.calibration.problem`). With
     ``workers`` > 1 (or an :class:`ddmr_twin.parallel.Executor`) and several datasets (or
     the forward method, whose windows are independent), datasets prepared here are sent to
     the workers first. Raises CalibrationError when nothing can be fitted (no key has any
@@ -195,10 +198,12 @@ def _calibrate(problem, datasets, robot, parameters, options,
     u0 = np.array([p.initial for p in parameters]) / problem.scale
     low = np.array([p.low for p in parameters]) / problem.scale
     high = np.array([p.high for p in parameters]) / problem.scale
-    r0, jac0 = jacobian(problem, u0, low, high)
+    r0 = flat(problem.many([u0])[0])
     if r0.size <= len(parameters):
         raise CalibrationError(f'only {r0.size} residuals for {len(parameters)} parameters')
-    column = np.linalg.norm(jac0, axis=0)
+    # what moves the residuals at all: the norm of each Jacobian column (one round)
+    vectors, dx = perturbed_vectors(u0, relative_steps(u0, high), np.arange(u0.size))
+    column = np.sqrt(np.diag(problem.normal(u0, vectors, dx, 1.0, 'linear', 1.0).hessian))
     strongest = float(column.max()) if column.size else 0.0
     active = column > 1e-7 * max(strongest, 1e-300)
     if strongest == 0.0:
@@ -212,7 +217,7 @@ def _calibrate(problem, datasets, robot, parameters, options,
         raise CalibrationError('none of the parameters has any effect on the residuals of '
                                'these logs: ' + '; '.join(f'{parameters[j].key}: {notes[j]}'
                                                           for j in notes))
-    sigma0 = max(1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-12)
+    sigma0 = robust_sigma(r0)
     # fit, then leave out what the logs cannot determine and fit the rest again (once per
     # round; a parameter once found not identified stays at its initial value)
     first = solved = None

@@ -13,23 +13,152 @@
 # limitations under the License.
 
 """
-The least-squares problem over many datasets and its finite-difference Jacobian.
+The least-squares problem over many datasets, reduced where its data are.
 
-:class:`Problem` maps a scaled parameter vector to the stacked residuals of every dataset
+:class:`Problem` maps a scaled parameter vector to the residuals of every dataset
 (:mod:`ddmr_twin.calibration.remote` holds the same problem on Dask workers, next to their
-data); :func:`jacobian` evaluates all p + 1 vectors of one forward-difference Jacobian in
-one round. :func:`block_length` / :func:`block_labels` cut the samples into the blocks of
-the cluster-robust covariance.
+data). The solver needs little of them: the robust cost of a trial vector
+(:meth:`Problem.costs`), and at an accepted one the normal equations of the
+finite-difference Jacobian, J^T W f and J^T W J, with W the robust loss's weights
+(:meth:`Problem.normal`, all the Jacobian's vectors in one round), and at the solution the
+sandwich covariance's pieces, J^T W J and the scores summed per block
+(:meth:`Problem.sandwich`). Each is summed per unit (a dataset, or a part of one's shooting
+windows) where the residuals are, and the units' sums are added in dataset order: a round
+to the workers carries parameter vectors out and a few numbers per unit back, never the
+residuals, and the sums are the same wherever the units were evaluated.
+:func:`block_length` / :func:`block_labels` cut the samples into the blocks of the
+cluster-robust covariance.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from dataclasses import dataclass
+from functools import reduce
+from typing import Callable, Sequence
 
 from ddmr_twin.calibration.dataset import Dataset, FitOptions
 from ddmr_twin.calibration.parameters import apply
 from ddmr_twin.calibration.residuals import forward_residual, inverse_residual, shooting_windows
+from ddmr_twin.errors import CalibrationError
 import numpy as np
+
+LOSSES = ('soft_l1', 'linear')      # robust losses of the fit, as least_squares names them
+# finite-difference step of every Jacobian (the screen, the fit, the covariance), relative to
+# max(1, |u|): the forward model's residuals are smooth only piecewise (sgn(v) of the rolling
+# resistance near standstill, caster swivels), and steps near sqrt(eps) (scipy's rule) pick
+# up their jumps: on 20 bags of 5 minutes the forward fit did not move off its start
+RELATIVE_STEP = 1e-4
+
+
+def check_loss(loss: str) -> None:
+    """Raise CalibrationError unless ``loss`` is one of :data:`LOSSES`."""
+    if loss not in LOSSES:
+        raise CalibrationError(f'loss {loss!r}: expected one of {", ".join(LOSSES)}')
+
+
+def loss_weights(f: np.ndarray, loss: str, c: float) -> np.ndarray:
+    """
+    Return the robust loss's weights rho'(z), z = (f / c)^2, of scaled residuals ``f``.
+
+    soft_l1: rho(z) = 2 (sqrt(1 + z) - 1), so rho' = 1 / sqrt(1 + z): residuals beyond
+    about c count less (the weights of iteratively reweighted least squares).
+    """
+    if loss == 'linear':
+        return np.ones_like(f)
+    return 1.0 / np.sqrt(1.0 + (f / c) ** 2)
+
+
+def loss_cost(f: np.ndarray, loss: str, c: float) -> float:
+    """Return the robust cost 0.5 c^2 sum rho((f / c)^2) of scaled residuals ``f``."""
+    if loss == 'linear':
+        return 0.5 * float(np.dot(f, f))
+    z = (f / c) ** 2
+    # sqrt(1 + z) - 1 without the cancellation of small z
+    return float(c * c * np.sum(z / (np.sqrt(1.0 + z) + 1.0)))
+
+
+@dataclass
+class Normal:
+    """Sums over residuals f = r / sigma: the cost, J^T W f, J^T W J and their count."""
+
+    cost: float
+    gradient: np.ndarray        # (k,) J^T W f: the gradient of the cost
+    hessian: np.ndarray         # (k, k) J^T W J: its Gauss-Newton Hessian
+    count: int
+
+    def __add__(self, other: 'Normal') -> 'Normal':
+        return Normal(self.cost + other.cost, self.gradient + other.gradient,
+                      self.hessian + other.hessian, self.count + other.count)
+
+
+@dataclass
+class Sandwich:
+    """The sandwich covariance's pieces: J^T W J, and each block's summed scores J^T W r."""
+
+    hessian: np.ndarray         # (k, k)
+    labels: np.ndarray          # (blocks,) block labels, sorted
+    scores: np.ndarray          # (blocks, k)
+
+    def __add__(self, other: 'Sandwich') -> 'Sandwich':
+        labels, where = np.unique(np.concatenate([self.labels, other.labels]),
+                                  return_inverse=True)
+        scores = np.zeros((labels.size, self.scores.shape[1]))
+        np.add.at(scores, where, np.concatenate([self.scores, other.scores]))
+        return Sandwich(self.hessian + other.hessian, labels, scores)
+
+    def shifted(self, offset: int) -> 'Sandwich':
+        """Return these pieces with the block labels moved by ``offset`` (a dataset's range)."""
+        return Sandwich(self.hessian, self.labels + offset, self.scores)
+
+
+def _columns(r0: np.ndarray, perturbed: Sequence[np.ndarray], dx: Sequence[float]):
+    """Forward-difference Jacobian columns of one unit's residuals (flattened)."""
+    jac = np.empty((r0.size, len(perturbed)))
+    for c, (r, d) in enumerate(zip(perturbed, dx)):
+        jac[:, c] = (r.ravel() - r0) / d
+    return jac
+
+
+def unit_normal(r0: np.ndarray, perturbed: Sequence[np.ndarray], dx: Sequence[float],
+                sigma: float, loss: str, c: float) -> Normal:
+    """:class:`Normal` of one unit: residuals ``r0``, those of the perturbed vectors."""
+    f0 = r0.ravel() / sigma
+    jac = _columns(f0, [r / sigma for r in perturbed], dx)
+    weighted = jac * loss_weights(f0, loss, c)[:, None]
+    return Normal(loss_cost(f0, loss, c), weighted.T @ f0, weighted.T @ jac, f0.size)
+
+
+def unit_sandwich(r0: np.ndarray, perturbed: Sequence[np.ndarray], dx: Sequence[float],
+                  sigma: float, loss: str, c: float, labels: np.ndarray) -> Sandwich:
+    """:class:`Sandwich` of one unit (unscaled residuals; weights of r / sigma)."""
+    r = r0.ravel()
+    jac = _columns(r, perturbed, dx)
+    w = loss_weights(r / sigma, loss, c)
+    blocks, where = np.unique(labels, return_inverse=True)
+    scores = np.zeros((blocks.size, jac.shape[1]))
+    np.add.at(scores, where, jac * (w * r)[:, None])
+    return Sandwich((jac * w[:, None]).T @ jac, blocks, scores)
+
+
+def perturbed_vectors(u: np.ndarray, h: np.ndarray, columns: np.ndarray) -> tuple:
+    """Return the vectors u + h_j e_j of ``columns`` and their steps as represented."""
+    vectors = []
+    for j in columns:
+        v = u.copy()
+        v[j] = u[j] + h[j]
+        vectors.append(v)
+    return vectors, np.array([v[j] - u[j] for v, j in zip(vectors, columns)])
+
+
+def relative_steps(u: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Return steps of :data:`RELATIVE_STEP` max(1, |u|), backwards where u + h > ``high``."""
+    h = RELATIVE_STEP * np.maximum(1.0, np.abs(u))
+    return np.where(u + h <= high, h, -h)
+
+
+def total(items: Sequence):
+    """Add ``items`` (floats, :class:`Normal`, :class:`Sandwich`) in their order."""
+    return reduce(lambda a, b: a + b, items)
 
 
 def block_length(durations: Sequence[float], options: FitOptions) -> float:
@@ -54,110 +183,149 @@ def block_labels(dataset: Dataset, windows, length: float, index: int) -> np.nda
     return np.repeat(block + index * 10_000_000, 2)
 
 
-class Problem:
-    """Residuals of every dataset for a vector of normalised parameters, in this process."""
+class CountsEvaluations:
+    """
+    The count of model evaluations (one per parameter vector), for the progress display.
+
+    A Jacobian round at a vector just evaluated reuses its residuals and does not count it
+    again: the count is the same here and on the workers.
+    """
+
+    def __init__(self, progress: Callable[[int], None] | None = None) -> None:
+        self.evaluations = 0
+        self.progress = progress
+        self._counted = None        # the last vector counted (as bytes)
+
+    def count(self, us, base=None) -> None:
+        """Count the evaluations of ``us`` (and of ``base`` unless it was the last one)."""
+        n = len(us)
+        if base is not None:
+            key = np.asarray(base, dtype=float).tobytes()
+            n += 0 if key == self._counted else 1
+            self._counted = key
+        elif n:
+            self._counted = np.asarray(us[-1], dtype=float).tobytes()
+        for _ in range(n):
+            self.evaluations += 1
+            if self.progress is not None:
+                self.progress(self.evaluations)
+
+
+class UnitProblem(CountsEvaluations):
+    """
+    What the solver asks of residuals split into units, summed in the units' order.
+
+    A subclass gives :meth:`residuals` (per unit, of one parameter vector),
+    :meth:`unit_labels` (the block label of every residual of each unit, from 0) and
+    :meth:`durations` (the lengths that set the blocks, :func:`block_length`), and
+    ``options`` (:class:`FitOptions`). The residuals of the last vector evaluated are kept:
+    a Jacobian round at an accepted vector reuses them.
+    """
+
+    options: FitOptions
+
+    def __init__(self, progress: Callable[[int], None] | None = None) -> None:
+        super().__init__(progress)
+        self._last = None           # (vector as bytes, its residuals per unit)
+
+    def residuals(self, u) -> list:
+        """Residuals per unit of ``u``, computed afresh (what :meth:`local` keeps)."""
+        raise NotImplementedError
+
+    def unit_labels(self, length: float) -> list:
+        """Block label of every residual of each unit (blocks of ``length`` seconds)."""
+        raise NotImplementedError
+
+    def durations(self) -> list:
+        """Length [s] of each dataset (for :func:`block_length`)."""
+        raise NotImplementedError
+
+    # --- what the solver asks: one round each ---------------------------------------------
+
+    def many(self, us) -> list:
+        """Residuals per unit of each parameter vector of ``us``."""
+        self.count(us)
+        return [self.local(u) for u in us]
+
+    def costs(self, us, sigma: float, loss: str, c: float) -> list:
+        """Return the robust cost of each vector of ``us`` (residuals / ``sigma``)."""
+        self.count(us)
+        return [total(row) for row in self.unit_costs(us, sigma, loss, c)]
+
+    def normal(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Normal:
+        """:class:`Normal` at ``u`` with the Jacobian of ``vectors`` (steps ``dx``)."""
+        self.count(vectors, base=u)
+        return total(self.unit_normals(u, vectors, dx, sigma, loss, c))
+
+    def sandwich(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Sandwich:
+        """:class:`Sandwich` at ``u``, each unit's blocks a range of their own."""
+        self.count(vectors, base=u)
+        length = block_length(self.durations(), self.options)
+        return total([s.shifted(i * 10_000_000) for i, s in
+                      enumerate(self.unit_sandwiches(u, vectors, dx, sigma, loss, c, length))])
+
+    # --- per unit (what a worker computes of its share) -----------------------------------
+
+    def unit_costs(self, us, sigma: float, loss: str, c: float) -> list:
+        """Per vector of ``us``, the cost of each unit."""
+        return [[loss_cost(r.ravel() / sigma, loss, c) for r in self.local(u)] for u in us]
+
+    def unit_normals(self, u, vectors, dx, sigma: float, loss: str, c: float) -> list:
+        """:class:`Normal` of each unit."""
+        base = self.local(u)
+        columns = [self.residuals(v) for v in vectors]
+        return [unit_normal(r0, [col[q] for col in columns], dx, sigma, loss, c)
+                for q, r0 in enumerate(base)]
+
+    def unit_sandwiches(self, u, vectors, dx, sigma: float, loss: str, c: float,
+                        length: float) -> list:
+        """:class:`Sandwich` of each unit, its block labels its own (from 0)."""
+        base = self.local(u)
+        columns = [self.residuals(v) for v in vectors]
+        return [unit_sandwich(r0, [col[q] for col in columns], dx, sigma, loss, c, labels)
+                for q, (r0, labels) in enumerate(zip(base, self.unit_labels(length)))]
+
+    def local(self, u) -> list:
+        """Residuals per unit of ``u``, kept until another vector is evaluated here."""
+        key = np.asarray(u, dtype=float).tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.residuals(u))
+        return self._last[1]
+
+
+class Problem(UnitProblem):
+    """Residuals of every dataset (a unit each) for a vector of normalised parameters."""
 
     def __init__(self, datasets, robot, parameters, options, progress=None, windows=None):
+        super().__init__(progress)
         self.datasets = datasets
         self.robot = robot
         self.parameters = parameters
         self.options = options
         self.scale = np.array([p.scale for p in parameters])
-        self.evaluations = 0
-        self.progress = progress
         self.windows = windows
         if options.method == 'forward' and windows is None:
             self.windows = [shooting_windows(d, robot, options) for d in datasets]
 
-    def groups(self) -> np.ndarray:
-        """Block label of every residual (:func:`block_length`, :func:`block_labels`)."""
-        length = block_length([d.time[-1] for d in self.datasets], self.options)
-        windows = self.windows if self.options.method == 'forward' else \
-            [None] * len(self.datasets)
-        return np.concatenate([block_labels(d, w, length, i) for i, (d, w)
-                               in enumerate(zip(self.datasets, windows))])
+    def durations(self) -> list:
+        return [float(d.time[-1]) for d in self.datasets]
 
     def values(self, u):
         return np.asarray(u) * self.scale
 
-    def many(self, us) -> list:
-        """Residuals per dataset of each parameter vector of ``us`` (one round)."""
-        out = []
-        for u in us:
-            self.evaluations += 1
-            if self.progress is not None:
-                self.progress(self.evaluations)
-            out.append(self.local(u))
-        return out
+    def unit_labels(self, length: float) -> list:
+        windows = self.windows if self.options.method == 'forward' else \
+            [None] * len(self.datasets)
+        return [block_labels(d, w, length, 0) for d, w in zip(self.datasets, windows)]
 
-    def per_dataset(self, u) -> list:
-        return self.many([u])[0]
-
-    def local(self, u) -> list:
+    def residuals(self, u) -> list:
         robot, scales = apply(self.robot, self.parameters, self.values(u))
         if self.options.method == 'forward':
             return [forward_residual(d, robot, scales, w)
                     for d, w in zip(self.datasets, self.windows)]
         return [inverse_residual(d, robot, scales) for d in self.datasets]
 
-    def __call__(self, u) -> np.ndarray:
-        return np.concatenate([r.ravel() for r in self.per_dataset(u)])
 
-
-def _flat(parts: list) -> np.ndarray:
+def flat(parts: list) -> np.ndarray:
+    """Return the residuals of all datasets in one vector."""
     return np.concatenate([r.ravel() for r in parts])
-
-
-def _steps(u: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """
-    Forward-difference steps: scipy's ``2-point`` rule (``least_squares`` default).
-
-    ``sqrt(eps) max(1, |u|)``, with the sign of u, turned round where it would leave the
-    bounds (or cut to the room there is) as ``scipy.optimize._numdiff`` does: the fit takes
-    the same path as with ``jac='2-point'``, with all columns in one round.
-    """
-    sign = (u >= 0).astype(float) * 2 - 1
-    h = np.finfo(float).eps ** 0.5 * sign * np.maximum(1.0, np.abs(u))
-    lower, upper = u - low, high - u
-    x = u + h
-    violated = (x < low) | (x > high)
-    fitting = np.abs(h) <= np.maximum(lower, upper)
-    h[violated & fitting] *= -1
-    forward = (upper >= lower) & ~fitting
-    h[forward] = upper[forward]
-    backward = (upper < lower) & ~fitting
-    h[backward] = -lower[backward]
-    return h
-
-
-def jacobian(problem, u: np.ndarray, low: np.ndarray, high: np.ndarray,
-             r0: np.ndarray | None = None, columns: np.ndarray | None = None,
-             divide: float = 1.0, relative_step: float | None = 1e-4) -> tuple:
-    """
-    Forward-difference Jacobian of the residuals (/ ``divide``) in the normalised parameters.
-
-    Steps of ``relative_step`` max(1, |u|) (backwards at the upper bound), or with None
-    scipy's rule (:func:`_steps`). All the vectors (u itself unless ``r0`` is given, and
-    one per column) go to ``problem.many`` at once: one round trip to the workers for the
-    whole Jacobian.
-    """
-    columns = np.arange(u.size) if columns is None else np.asarray(columns)
-    if relative_step is None:
-        h = _steps(u, low, high)
-    else:
-        h = relative_step * np.maximum(1.0, np.abs(u))
-        h = np.where(u + h <= high, h, -h)
-    vectors = [] if r0 is not None else [u.copy()]
-    for j in columns:
-        uj = u.copy()
-        uj[j] = u[j] + h[j]
-        vectors.append(uj)
-    replies = [_flat(parts) / divide for parts in problem.many(vectors)]
-    if r0 is None:
-        r0 = replies.pop(0)
-    jac = np.empty((r0.size, columns.size))
-    for c, (j, r) in enumerate(zip(columns, replies)):
-        # scipy's rule divides by the step as represented (x + h - x), the other by h
-        dx = vectors[-columns.size + c][j] - u[j] if relative_step is None else h[j]
-        jac[:, c] = (r - r0) / dx
-    return r0, jac

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field, replace
 import os
 from typing import Callable, Sequence
 
+from ddmr_twin.calibration.problem import CountsEvaluations, Normal, Sandwich, total
 from ddmr_twin.errors import CalibrationError
 import numpy as np
 
@@ -201,11 +202,6 @@ class _ShareProblem:
     def evaluate(self, us: np.ndarray) -> list:
         return [self.problem.local(u) for u in us]
 
-    def labels(self, length: float) -> list:
-        from ddmr_twin.calibration.problem import block_labels
-        return [block_labels(d, w, length, 0) for d, w in
-                zip(self.problem.datasets, self.problem.windows or [None] * len(self.units))]
-
 
 def _configure(share: _Share, robot, parameters, options) -> _ShareProblem:
     return _ShareProblem(share, robot, parameters, options)
@@ -215,8 +211,16 @@ def _evaluate(problem: _ShareProblem, us: np.ndarray) -> list:
     return problem.evaluate(us)
 
 
-def _labels(problem: _ShareProblem, length: float) -> list:
-    return problem.labels(length)
+def _costs(problem: _ShareProblem, *args) -> list:
+    return problem.problem.unit_costs(*args)
+
+
+def _normals(problem: _ShareProblem, *args) -> list:
+    return problem.problem.unit_normals(*args)
+
+
+def _sandwiches(problem: _ShareProblem, *args) -> list:
+    return problem.problem.unit_sandwiches(*args)
 
 
 def _file_size(path: str) -> int:
@@ -354,28 +358,30 @@ def load(executor, jobs: Sequence[BagJob], method: str, skip_bad: bool = False,
     return RemoteData(executor, jobs, method, skip_bad, progress)
 
 
-class RemoteProblem:
+class RemoteProblem(CountsEvaluations):
     """
-    The residuals of data on the workers, as :class:`~ddmr_twin.calibration.problem.Problem`.
+    The problem of data on the workers, as :class:`~ddmr_twin.calibration.problem.Problem`.
 
     Each worker builds its share's problem once (a future of its own, so Dask runs every
-    evaluation where the data are); :meth:`many` is one round for several parameter vectors.
+    round where the data are). A round sends the parameter vectors and gets back, per unit,
+    what the solver asks: costs, normal equations, the sandwich's pieces (a few numbers),
+    or the residuals themselves (:meth:`many`: for the robust scale and the RMS). The units'
+    pieces are added in dataset order, the parts of a split dataset in part order.
     """
 
     def __init__(self, data: RemoteData, robot, parameters, options,
                  progress: Callable[[int], None] | None = None) -> None:
+        super().__init__(progress)
         self.data = data
         self.robot = robot
         self.parameters = parameters
         self.options = options
         self.scale = np.array([p.scale for p in parameters])
-        self.evaluations = 0
         self.rounds = 0                 # round trips to the workers
-        self.progress = progress
         executor = data.executor
         self.problems = [executor.submit(_configure, share, robot, parameters, options)
                          for share in data.shares]
-        # where each kept dataset's residuals come from: [(share, position)] in part order
+        # where each kept dataset's pieces come from: [(part, share, position)] in part order
         where = {i: n for n, i in enumerate(data.kept)}
         self.sources: list = [[] for _ in data.kept]
         for s, units in enumerate(data.placement):
@@ -387,42 +393,51 @@ class RemoteProblem:
     def values(self, u):
         return np.asarray(u) * self.scale
 
-    def _assemble(self, replies: list, k: int) -> list:
-        out = []
-        for entry in self.sources:
-            pieces = [replies[s][k][position] for _, s, position in entry]
-            out.append(pieces[0] if len(pieces) == 1 else np.concatenate(pieces, axis=0))
-        return out
+    def durations(self) -> list:
+        return [s.duration for s in self.data.summaries]
+
+    def _round(self, function, *args) -> list:
+        """Run ``function(share problem, *args)`` on every worker: its replies per share."""
+        executor = self.data.executor
+        self.rounds += 1
+        return executor.gather([executor.submit(function, p, *args) for p in self.problems])
+
+    def _per_dataset(self, replies: list) -> list:
+        """Per kept dataset, its units' items of ``replies`` (per share, per unit)."""
+        return [[replies[s][position] for _, s, position in entry] for entry in self.sources]
 
     def many(self, us) -> list:
         """Residuals per dataset of each parameter vector of ``us``: one round."""
         us = np.atleast_2d(np.asarray(us, dtype=float))
-        for _ in range(us.shape[0]):
-            self.evaluations += 1
-            if self.progress is not None:
-                self.progress(self.evaluations)
-        executor = self.data.executor
-        self.rounds += 1
-        replies = executor.gather([executor.submit(_evaluate, p, us) for p in self.problems])
-        return [self._assemble(replies, k) for k in range(us.shape[0])]
+        self.count(us)
+        replies = self._round(_evaluate, us)
+        out = []
+        for k in range(us.shape[0]):
+            pieces = self._per_dataset([reply[k] for reply in replies])
+            out.append([p[0] if len(p) == 1 else np.concatenate(p, axis=0) for p in pieces])
+        return out
 
-    def per_dataset(self, u) -> list:
-        return self.many([u])[0]
+    def costs(self, us, sigma: float, loss: str, c: float) -> list:
+        us = np.atleast_2d(np.asarray(us, dtype=float))
+        self.count(us)
+        replies = self._round(_costs, us, sigma, loss, c)
+        return [total([total(p) for p in self._per_dataset([reply[k] for reply in replies])])
+                for k in range(us.shape[0])]
 
-    def __call__(self, u) -> np.ndarray:
-        return np.concatenate([r.ravel() for r in self.per_dataset(u)])
+    def normal(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Normal:
+        self.count(vectors, base=u)
+        replies = self._round(_normals, np.asarray(u, dtype=float), np.asarray(vectors),
+                              np.asarray(dx), sigma, loss, c)
+        return total([total(p) for p in self._per_dataset(replies)])
 
-    def groups(self) -> np.ndarray:
+    def sandwich(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Sandwich:
         from ddmr_twin.calibration.problem import block_length
-        length = block_length([s.duration for s in self.data.summaries], self.options)
-        executor = self.data.executor
-        replies = executor.gather([executor.submit(_labels, p, length)
-                                   for p in self.problems])
-        labels = []
-        for i, entry in enumerate(self.sources):
-            pieces = [replies[s][position] for _, s, position in entry]
-            labels.append(np.concatenate(pieces) + i * 10_000_000)
-        return np.concatenate(labels)
+        self.count(vectors, base=u)
+        length = block_length(self.durations(), self.options)
+        replies = self._round(_sandwiches, np.asarray(u, dtype=float), np.asarray(vectors),
+                              np.asarray(dx), sigma, loss, c, length)
+        return total([total(p).shifted(i * 10_000_000)
+                      for i, p in enumerate(self._per_dataset(replies))])
 
     def close(self) -> None:
         """Release the problems on the workers."""

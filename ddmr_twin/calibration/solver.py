@@ -15,12 +15,16 @@
 """
 The solve: bounded robust least squares, the sandwich covariance, what is identified.
 
-:func:`solve` runs ``scipy.optimize.least_squares`` in scaled parameters and returns the
-cluster-robust (sandwich) covariance over blocks with Student's t for the number of blocks.
-:func:`not_identified` names the parameters the data cannot tell apart: a pair with
-``|rho| > CORRELATION_REJECT``, or an interval wider than the parameter's range or than
-``RELATIVE_CI_REJECT`` of its value; they are left unchanged and reported with the reason
-and with what data would separate them.
+:func:`solve` minimises the robust cost (soft_l1 by default) in scaled parameters within
+their valid ranges with a Levenberg-Marquardt iteration on the normal equations
+(:func:`levenberg_marquardt`): the problem hands it the cost of a trial vector and, at an
+accepted one, J^T W f and J^T W J of a forward-difference Jacobian
+(:mod:`ddmr_twin.calibration.problem`), so that a fit on Dask workers moves a few numbers
+per round, not the residuals. It returns the cluster-robust (sandwich) covariance over
+blocks with Student's t for the number of blocks. :func:`not_identified` names the
+parameters the data cannot tell apart: a pair with ``|rho| > CORRELATION_REJECT``, or an
+interval wider than the parameter's range or than ``RELATIVE_CI_REJECT`` of its value; they
+are left unchanged and reported with the reason and with what data would separate them.
 """
 
 from __future__ import annotations
@@ -28,13 +32,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from ddmr_twin.calibration.problem import jacobian
+from ddmr_twin.calibration.problem import check_loss, flat, perturbed_vectors, relative_steps
 import numpy as np
 
 CORRELATION_WARN = 0.95         # |rho| above: the pair is reported as strongly correlated
 CORRELATION_REJECT = 0.99       # |rho| above: neither is identified, both left unchanged
 RELATIVE_CI_WARN = 0.25         # 95 % half-width above this fraction: poorly identified
 RELATIVE_CI_REJECT = 0.5        # above this (or wider than the range): not identified
+DAMPING_START = 1e-3            # Levenberg-Marquardt: the first damping (of diag J^T W J)
+DAMPING_LIMIT = 1e12            # beyond this no step lowers the cost: the search stops
 
 
 @dataclass
@@ -48,64 +54,114 @@ class Solution:
     quantile: float             # Student's t for the 95 % interval
 
 
-def solve(problem, u0, low, high, index, sigma0, options) -> Solution:
-    from scipy.optimize import least_squares
+def robust_sigma(r: np.ndarray) -> float:
+    """Return the residuals' robust standard deviation: 1.4826 x their median abs. deviation."""
+    return max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
+
+
+def levenberg_marquardt(problem, u0, low, high, index, sigma, options) -> np.ndarray:
+    """
+    Minimise the robust cost of ``problem`` over the parameters ``index``; the solution.
+
+    The cost is 0.5 c^2 sum rho((r / sigma / c)^2) (``options.loss``, c =
+    ``options.loss_scale``). A step solves (H + lambda diag H) d = -g with the problem's
+    g = J^T W f and H = J^T W J; a parameter at a bound whose gradient points outwards is
+    held there, and a step that would leave the range is cut at it. A step that lowers the
+    cost is taken and lambda shrinks by the gain ratio (Nielsen's rule), else lambda grows.
+    It stops when a well-predicted step lowers the cost by less than ``options.tolerance``
+    of it, a step is shorter than ``tolerance`` (``tolerance`` + |u|), the largest gradient
+    component is below ``tolerance``, or after ``options.max_evaluations`` trial vectors.
+    """
+    loss, c, tol = options.loss, options.loss_scale, options.tolerance
 
     def full(ua):
         u = u0.copy()
         u[index] = ua
         return u
 
-    last: list = [None, None]       # the last vector least_squares evaluated, its residuals
+    def normal_at(ua):
+        # one round: the Jacobian's vectors (the residuals at ua are reused where they are)
+        u = full(ua)
+        vectors, dx = perturbed_vectors(u, relative_steps(u, high), index)
+        return problem.normal(u, vectors, dx, sigma, loss, c)
 
-    def scaled(ua):
-        r = problem(full(ua)) / sigma
-        last[:] = [np.array(ua), r]
-        return r
+    low, high_fitted = low[index], high[index]
+    ua = np.clip(u0[index], low, high_fitted)
+    normal = normal_at(ua)
+    cost = normal.cost
+    damping, growth = DAMPING_START, 2.0
+    trials = 1
+    while trials < options.max_evaluations and damping < DAMPING_LIMIT:
+        g, hessian = normal.gradient, normal.hessian
+        held = ((ua <= low) & (g > 0)) | ((ua >= high_fitted) & (g < 0))
+        free = ~held
+        if not free.any() or float(np.max(np.abs(g[free]))) < tol:
+            break
+        diagonal = np.diag(hessian)[free]
+        diagonal = np.maximum(diagonal, 1e-12 * max(float(diagonal.max()), 1e-300))
+        step = np.zeros_like(ua)
+        try:
+            step[free] = -np.linalg.solve(hessian[np.ix_(free, free)] +
+                                          damping * np.diag(diagonal), g[free])
+        except np.linalg.LinAlgError:
+            damping, growth = damping * growth, growth * 2.0
+            continue
+        trial = np.clip(ua + step, low, high_fitted)
+        step = trial - ua
+        if np.linalg.norm(step) <= tol * (tol + np.linalg.norm(ua)):
+            break
+        predicted = -(g @ step + 0.5 * step @ hessian @ step)
+        [new_cost] = problem.costs([full(trial)], sigma, loss, c)
+        trials += 1
+        actual = cost - new_cost
+        if math.isfinite(new_cost) and actual > 0.0 and predicted > 0.0:
+            ratio = actual / predicted
+            ua, cost = trial, new_cost
+            damping *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+            growth = 2.0
+            if (ratio > 0.25 and actual < tol * (cost + actual)) or \
+                    np.linalg.norm(step) < tol * (tol + np.linalg.norm(ua)):
+                break
+            normal = normal_at(ua)
+        else:
+            damping, growth = damping * growth, growth * 2.0
+    return ua
 
-    def scaled_jacobian(ua):
-        # least_squares asks for the Jacobian where it evaluated last: reuse those residuals
-        r0 = last[1] if last[0] is not None and np.array_equal(last[0], ua) else None
-        _, jac_a = jacobian(problem, full(ua), low, high, r0, columns=index, divide=sigma,
-                            relative_step=None)
-        return jac_a
+
+def solve(problem, u0, low, high, index, sigma0, options) -> Solution:
+    """
+    Fit the parameters ``index`` from ``u0``; the solution, its covariance and correlations.
+
+    The robust loss is scaled by the residuals' noise: ``sigma0`` at the start, and once
+    more from the residuals of the first solution if that differs by more than 25 %.
+    """
+    check_loss(options.loss)
+
+    def full(ua):
+        u = u0.copy()
+        u[index] = ua
+        return u
 
     ua = u0[index]
     for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
         sigma = sigma0
-        last[:] = [None, None]
-        solution = least_squares(scaled, ua, jac=scaled_jacobian,
-                                 bounds=(low[index], high[index]),
-                                 loss=options.loss, f_scale=options.loss_scale,
-                                 x_scale=1.0, max_nfev=options.max_evaluations,
-                                 method='trf', ftol=options.tolerance,
-                                 xtol=options.tolerance, gtol=options.tolerance)
-        ua = solution.x
-        r = problem(full(ua))
-        sigma0 = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
+        ua = levenberg_marquardt(problem, full(ua), low, high, index, sigma, options)
+        sigma0 = robust_sigma(flat(problem.many([full(ua)])[0]))
         if abs(sigma0 / sigma - 1.0) < 0.25:
             break           # the loss was scaled right already: no second pass needed
     u_fit = full(ua)
-    r1_, jac = jacobian(problem, u_fit, low, high, r)
-    ja = jac[:, index]
-    z = r1_ / sigma0
-    c = options.loss_scale
-    weights = 1.0 / np.sqrt(1.0 + (z / c) ** 2) if options.loss == 'soft_l1' else np.ones_like(z)
     # cluster-robust (sandwich) covariance over blocks of a few seconds: residuals
     # of smoothed signals are correlated sample to sample, and a systematic misfit is
     # correlated with the regressors; both widen the interval, as they should
-    groups = problem.groups()
-    hessian = ja.T @ (weights[:, None] * ja)
-    score = ja * (weights * r1_)[:, None]
-    labels, inverse_index = np.unique(groups, return_inverse=True)
-    block_scores = np.zeros((labels.size, index.size))
-    np.add.at(block_scores, inverse_index, score)
-    meat = block_scores.T @ block_scores * (labels.size / max(labels.size - 1, 1))
-    bread = np.linalg.pinv(hessian)
+    vectors, dx = perturbed_vectors(u_fit, relative_steps(u_fit, high), index)
+    pieces = problem.sandwich(u_fit, vectors, dx, sigma0, options.loss, options.loss_scale)
+    blocks = pieces.labels.size
+    meat = pieces.scores.T @ pieces.scores * (blocks / max(blocks - 1, 1))
+    bread = np.linalg.pinv(pieces.hessian)
     covariance = bread @ meat @ bread
     # few blocks: Student's t with (blocks - 1) degrees of freedom instead of 1.96
     from scipy.special import stdtrit
-    quantile = float(stdtrit(max(labels.size - 1, 1), 0.975))
+    quantile = float(stdtrit(max(blocks - 1, 1), 0.975))
     sd = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     with np.errstate(invalid='ignore', divide='ignore'):
         correlation = covariance / np.outer(sd, sd)
