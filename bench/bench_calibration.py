@@ -159,7 +159,7 @@ def round_trips(address: str, bags: list, keys: list, method: str) -> dict:
             start = time.perf_counter()
             problem.normal(u, vectors, dx, *loss)
             jacobian.append(time.perf_counter() - start)
-        reply = len(pickle.dumps(problem._round(remote._normals, u, np.asarray(vectors), dx,
+        reply = len(pickle.dumps(problem._round(remote._unit_call, 'normals', u, vectors, dx,
                                                 *loss)))
         compute = executor.gather([executor.submit(_timed_evaluate, f, np.array([u0]), 3)
                                    for f in problem.problems])
@@ -262,7 +262,7 @@ def print_fleet(figures: dict) -> None:
         speed_up = w1 / w2
         ratio = tcp / w2
         print(f'    {method:<8} --workers 1 {w1:6.1f} s, --workers 2 {w2:6.1f} s: speed-up '
-              f'{speed_up:.2f}x (target >= 1.7x: {"met" if speed_up >= 1.7 else "MISSED"}); '
+              f'{speed_up:.3f}x (target >= 1.7x: {"met" if speed_up >= 1.7 else "MISSED"}); '
               f'TCP scheduler + 2 workers {tcp:6.1f} s = {ratio:.2f} x LocalCluster (target '
               f'at most 15 % slower: {"met" if ratio <= 1.15 else "MISSED"})')
         c1 = figures[f'fleet_{method}_workers_1_cpu_s']
@@ -274,7 +274,8 @@ def print_fleet(figures: dict) -> None:
         trip = figures[f'fleet_{method}_round_trip']
         print(f'             one trial round {1e3 * trip["round_s"]:.1f} ms for '
               f'{1e3 * max(trip["compute_per_share_s"]):.1f} ms of compute per worker: '
-              f'overhead {1e3 * trip["overhead_s"]:.1f} ms (empty round '
+              f'overhead {1e3 * trip["overhead_s"]:.1f} ms'
+              f'{" (within the compute noise)" if trip["overhead_s"] < 0 else ""} (empty round '
               f'{1e3 * trip["null_round_s"]:.1f} ms); the Jacobian round ({len(KEYS)} '
               f'vectors) {1e3 * trip["jacobian_round_s"]:.1f} ms, its replies '
               f'{trip["reply_bytes"]} bytes')
@@ -351,8 +352,8 @@ def main() -> int:
               f'replay)')
         print(f'           errors against the truth: {errors}')
     single = figures['forward_4_params_workers_1_s']
-    print(f'  forward  4 parameters, --workers 1     {single:7.2f} s   (the default above: '
-          'a local cluster of the CPUs shares the shooting windows)')
+    print(f'  forward  4 parameters, --workers 1     {single:7.2f} s   (one bag runs in the '
+          "command's process by default: the same as above)")
     if not args.quick:
         for method in ('inverse', 'forward'):
             t1 = figures[f'{method}_4_params_first_1min_s']

@@ -92,7 +92,7 @@ def test_normal_equations_are_those_of_the_model(loss):
 
 
 def test_the_sums_are_the_same_however_the_units_split():
-    from ddmr_twin.calibration.problem import block_length, total
+    from ddmr_twin.calibration.problem import block_length, Sandwich
     a, b, time, _ = _data()
     whole, split = LinearUnits(a, b, time, [600]), LinearUnits(a, b, time, [140, 270, 190])
     u = np.array([1.2, -0.3, 0.1])
@@ -107,8 +107,8 @@ def test_the_sums_are_the_same_however_the_units_split():
     # scores add up to those of the whole
     length = block_length(whole.durations(), whole.options)
     [one] = whole.unit_sandwiches(u, *_jacobian_round(whole, u), SIGMA, 'soft_l1', 3.0, length)
-    parts = total(split.unit_sandwiches(u, *_jacobian_round(split, u), SIGMA, 'soft_l1', 3.0,
-                                        length))
+    parts = Sandwich.combine(split.unit_sandwiches(u, *_jacobian_round(split, u), SIGMA,
+                                                   'soft_l1', 3.0, length))
     labels = split.unit_labels(length)
     assert length == 5.0 and labels[0][-1] == labels[1][0] and labels[1][-1] == labels[2][0]
     np.testing.assert_array_equal(one.labels, parts.labels)
@@ -181,3 +181,44 @@ def test_an_unknown_loss_is_an_error():
     with pytest.raises(CalibrationError, match="loss 'huber': expected one of soft_l1, linear"):
         solve(problem, np.zeros(3), np.full(3, -1.0), np.full(3, 1.0), np.arange(3), SIGMA,
               problem.options)
+
+
+def _holders(x, parts):
+    """Split ``x`` among holders; the count and value rounds over them, as the workers'."""
+    from ddmr_twin.calibration import selection
+    chunks = np.array_split(x, parts)
+
+    def count_round(requests):
+        return selection.merge_counts([selection.counts(c, requests) for c in chunks])
+
+    def value_round(chains):
+        return selection.merge_values([selection.values(c, chains) for c in chunks])
+    return count_round, value_round
+
+
+@pytest.mark.parametrize('case', ['odd', 'even', 'ties', 'outliers', 'constant'])
+@pytest.mark.parametrize('fetch', [1 << 16, 7])
+def test_the_median_of_numbers_held_elsewhere_is_numpys(case, fetch, monkeypatch):
+    from ddmr_twin.calibration import selection
+    monkeypatch.setattr(selection, 'FETCH', fetch)      # 7: bins cut again, several levels
+    rng = np.random.default_rng(11)
+    x = {'odd': rng.normal(size=10_001), 'even': rng.normal(size=10_000),
+         'ties': rng.integers(-3, 4, size=9_999).astype(float),
+         'outliers': np.concatenate([rng.normal(size=5_000), 1e9 * rng.normal(size=50)]),
+         'constant': np.full(1_000, 0.25)}[case]
+    lo, hi = float(x.min()), float(x.max())
+    found = selection.median(x.size, lo, hi, *_holders(x, 5))
+    assert found == np.median(x)            # exactly: the same numbers, the same mean of two
+    ranks = [0, 1, x.size // 3, x.size - 1]
+    statistics = selection.order_statistics(ranks, lo, hi, *_holders(x, 3))
+    assert [statistics[r] for r in ranks] == [float(v) for v in np.sort(x)[ranks]]
+
+
+def test_the_robust_scale_is_the_median_absolute_deviation():
+    a, b, time, _ = _data(outliers=0.05, seed=5)
+    problem = LinearUnits(a, b, time, [100, 333, 167])
+    u = np.array([1.0, -0.5, 0.5])
+    r = a @ u - b
+    sigma, n = problem.robust_scale(u)
+    assert n == 600 and sigma == 1.4826 * np.median(np.abs(r - np.median(r)))
+    assert problem.evaluations == 1 and problem.computed == 1      # one evaluation, reused

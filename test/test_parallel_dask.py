@@ -240,7 +240,7 @@ def test_a_round_brings_back_a_few_numbers_per_bag_not_its_residuals(one_robot,
     # what travels: a Normal per bag (a 2 x 2 matrix, a gradient, a cost and a count),
     # whatever the bag's length; the residuals of these 12 s bags are already 30 times that
     # (and 240 kB per 5-minute bag)
-    replies = there._round(remote._normals, u, np.asarray(vectors), dx, 1.0, 'soft_l1', 3.0)
+    replies = there._round(remote._unit_call, 'normals', u, vectors, dx, 1.0, 'soft_l1', 3.0)
     travelled = len(pickle.dumps(replies))
     residuals = sum(r.nbytes for r in here.many([u])[0])
     assert travelled < 300 * len(jobs) and 30 * travelled < residuals, (travelled, residuals)

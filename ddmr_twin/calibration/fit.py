@@ -66,13 +66,12 @@ from ddmr_twin.calibration.excitation import (excitation_statistics, excitation_
                                               ExcitationStatistics)
 from ddmr_twin.calibration.parameters import (apply, fit_parameters, FitParameter,
                                               TORQUE_SCALE_KEYS)
-from ddmr_twin.calibration.problem import (block_labels, block_length, flat,
-                                           perturbed_vectors, Problem, relative_steps)
+from ddmr_twin.calibration.problem import (block_labels, block_length, perturbed_vectors,
+                                           Problem, relative_steps, rms, rms_per_column)
 from ddmr_twin.calibration.residuals import (forward_residual, inverse_residual, measured_torque,
                                              shooting_windows)
 from ddmr_twin.calibration.solver import (CORRELATION_REJECT, CORRELATION_WARN, no_effect_reason,
-                                          not_identified, RELATIVE_CI_WARN, robust_sigma, solve,
-                                          weak_reason)
+                                          not_identified, RELATIVE_CI_WARN, solve, weak_reason)
 from ddmr_twin.config import RobotParameters
 from ddmr_twin.errors import CalibrationError
 import numpy as np
@@ -198,9 +197,9 @@ def _calibrate(problem, datasets, robot, parameters, options,
     u0 = np.array([p.initial for p in parameters]) / problem.scale
     low = np.array([p.low for p in parameters]) / problem.scale
     high = np.array([p.high for p in parameters]) / problem.scale
-    r0 = flat(problem.many([u0])[0])
-    if r0.size <= len(parameters):
-        raise CalibrationError(f'only {r0.size} residuals for {len(parameters)} parameters')
+    sigma0, size = problem.robust_scale(u0)
+    if size <= len(parameters):
+        raise CalibrationError(f'only {size} residuals for {len(parameters)} parameters')
     # what moves the residuals at all: the norm of each Jacobian column (one round)
     vectors, dx = perturbed_vectors(u0, relative_steps(u0, high), np.arange(u0.size))
     column = np.sqrt(np.diag(problem.normal(u0, vectors, dx, 1.0, 'linear', 1.0).hessian))
@@ -217,7 +216,6 @@ def _calibrate(problem, datasets, robot, parameters, options,
         raise CalibrationError('none of the parameters has any effect on the residuals of '
                                'these logs: ' + '; '.join(f'{parameters[j].key}: {notes[j]}'
                                                           for j in notes))
-    sigma0 = robust_sigma(r0)
     # fit, then leave out what the logs cannot determine and fit the rest again (once per
     # round; a parameter once found not identified stays at its initial value)
     first = solved = None
@@ -277,15 +275,15 @@ def _calibrate(problem, datasets, robot, parameters, options,
                                 f'correlated (rho = {rho:+.3f}): these logs determine a '
                                 'combination of them, not each')
     robot_fit, scales = apply(robot, parameters, values)
-    before, per = problem.many([u0, u_fit])        # one round
-    rms_before, rms_after = _rms(before), _rms(per)
+    before, per = problem.squares([u0, u_fit])     # one round
+    rms_before, rms_after = rms(before), rms(per)
     if rms_after > 0.8 * rms_before:
         warnings.append(f'the RMS residual fell only from {rms_before:.4g} to {rms_after:.4g}: '
                         'the initial values were right already, or these parameters do not '
                         'explain the mismatch (do others differ, or the slope and heading?)')
     return CalibrationResult(
         options.method, unit, tuple(rows), rms_before, rms_after,
-        _rms_wheels(before), _rms_wheels(per), int(sum(p.shape[0] for p in per)),
+        rms_per_column(before), rms_per_column(per), int(sum(rows for _, rows in per)),
         correlation, tuple(warnings), problem.evaluations, robot_fit, scales)
 
 
@@ -298,30 +296,20 @@ def residual_rms(datasets, robot: RobotParameters, scales: tuple,
     the fit reports. ``datasets``: :class:`Dataset` objects, or bags kept on Dask workers
     (:class:`~ddmr_twin.calibration.remote.RemoteData`: evaluated there, one round).
     """
-    if hasattr(datasets, 'residuals'):
-        return _rms(datasets.residuals(robot, scales, options))
+    if hasattr(datasets, 'squares'):
+        return rms(datasets.squares(robot, scales, options))
     if options.method == 'forward':
         parts = [forward_residual(d, robot, scales, shooting_windows(d, robot, options))
                  for d in datasets]
     else:
         parts = [inverse_residual(d, robot, scales) for d in datasets]
-    return _rms(parts)
+    return rms([(np.sum(r ** 2, axis=0), r.shape[0]) for r in parts])
 
 
 def _finite(value):
     """Return a float for JSON, None where there is no value (NaN: not identified)."""
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def _rms(parts) -> float:
-    allr = np.concatenate([p.ravel() for p in parts])
-    return float(np.sqrt(np.mean(allr ** 2))) if allr.size else math.nan
-
-
-def _rms_wheels(parts) -> tuple:
-    stacked = np.concatenate(parts, axis=0)
-    return tuple(float(np.sqrt(np.mean(stacked[:, side] ** 2))) for side in (0, 1))
 
 
 __all__ = ['block_labels', 'block_length', 'calibrate', 'CalibrationResult', 'Dataset',

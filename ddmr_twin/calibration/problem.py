@@ -34,8 +34,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import reduce
+import math
 from typing import Callable, Sequence
 
+from ddmr_twin.calibration import selection
 from ddmr_twin.calibration.dataset import Dataset, FitOptions
 from ddmr_twin.calibration.parameters import apply
 from ddmr_twin.calibration.residuals import forward_residual, inverse_residual, shooting_windows
@@ -99,12 +101,14 @@ class Sandwich:
     labels: np.ndarray          # (blocks,) block labels, sorted
     scores: np.ndarray          # (blocks, k)
 
-    def __add__(self, other: 'Sandwich') -> 'Sandwich':
-        labels, where = np.unique(np.concatenate([self.labels, other.labels]),
+    @staticmethod
+    def combine(pieces: Sequence['Sandwich']) -> 'Sandwich':
+        """Add ``pieces`` in their order: the Hessians, and the scores of equal labels."""
+        labels, where = np.unique(np.concatenate([p.labels for p in pieces]),
                                   return_inverse=True)
-        scores = np.zeros((labels.size, self.scores.shape[1]))
-        np.add.at(scores, where, np.concatenate([self.scores, other.scores]))
-        return Sandwich(self.hessian + other.hessian, labels, scores)
+        scores = np.zeros((labels.size, pieces[0].scores.shape[1]))
+        np.add.at(scores, where, np.concatenate([p.scores for p in pieces]))
+        return Sandwich(total([p.hessian for p in pieces]), labels, scores)
 
     def shifted(self, offset: int) -> 'Sandwich':
         """Return these pieces with the block labels moved by ``offset`` (a dataset's range)."""
@@ -157,7 +161,7 @@ def relative_steps(u: np.ndarray, high: np.ndarray) -> np.ndarray:
 
 
 def total(items: Sequence):
-    """Add ``items`` (floats, :class:`Normal`, :class:`Sandwich`) in their order."""
+    """Add ``items`` (floats, arrays, :class:`Normal`) in their order."""
     return reduce(lambda a, b: a + b, items)
 
 
@@ -183,18 +187,32 @@ def block_labels(dataset: Dataset, windows, length: float, index: int) -> np.nda
     return np.repeat(block + index * 10_000_000, 2)
 
 
-class CountsEvaluations:
+class Reductions:
     """
-    The count of model evaluations (one per parameter vector), for the progress display.
+    What the solver asks of a problem, one round each, whatever holds its units.
 
-    A Jacobian round at a vector just evaluated reuses its residuals and does not count it
-    again: the count is the same here and on the workers.
+    A subclass gives :meth:`per_dataset` (run one of :class:`UnitProblem`'s ``unit_*``
+    methods on every unit: its replies per dataset, the parts of a split dataset in part
+    order), :meth:`durations` and ``options``; the sums are formed here, dataset by
+    dataset in their order, the parts of each in theirs, so they are the same wherever the
+    units were evaluated. It counts the model evaluations (one per parameter vector; a
+    round at the vector just evaluated reuses its residuals and does not count it again).
     """
+
+    options: FitOptions
 
     def __init__(self, progress: Callable[[int], None] | None = None) -> None:
         self.evaluations = 0
         self.progress = progress
         self._counted = None        # the last vector counted (as bytes)
+
+    def per_dataset(self, name: str, *args) -> list:
+        """Run ``unit_<name>`` on every unit: per dataset, its units' replies."""
+        raise NotImplementedError
+
+    def durations(self) -> list:
+        """Length [s] of each dataset (for :func:`block_length`)."""
+        raise NotImplementedError
 
     def count(self, us, base=None) -> None:
         """Count the evaluations of ``us`` (and of ``base`` unless it was the last one)."""
@@ -210,19 +228,97 @@ class CountsEvaluations:
             if self.progress is not None:
                 self.progress(self.evaluations)
 
+    def costs(self, us, sigma: float, loss: str, c: float) -> list:
+        """Return the robust cost of each vector of ``us`` (residuals / ``sigma``)."""
+        self.count(us)
+        per = self.per_dataset('costs', us, sigma, loss, c)
+        return [total([total([unit[k] for unit in units]) for units in per])
+                for k in range(len(us))]
 
-class UnitProblem(CountsEvaluations):
+    def normal(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Normal:
+        """:class:`Normal` at ``u`` with the Jacobian of ``vectors`` (steps ``dx``)."""
+        self.count(vectors, base=u)
+        return total([total(units) for units in
+                      self.per_dataset('normals', u, vectors, dx, sigma, loss, c)])
+
+    def sandwich(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Sandwich:
+        """:class:`Sandwich` at ``u``, each dataset's blocks a range of their own."""
+        self.count(vectors, base=u)
+        length = block_length(self.durations(), self.options)
+        per = self.per_dataset('sandwiches', u, vectors, dx, sigma, loss, c, length)
+        return Sandwich.combine([Sandwich.combine(units).shifted(i * 10_000_000)
+                                 for i, units in enumerate(per)])
+
+    def squares(self, us) -> list:
+        """Per vector of ``us``, per dataset: (sum of squared residuals per column, rows)."""
+        self.count(us)
+        per = self.per_dataset('squares', us)
+        return [[(total([unit[k][0] for unit in units]), sum(unit[k][1] for unit in units))
+                 for units in per] for k in range(len(us))]
+
+    def robust_scale(self, u) -> tuple:
+        """
+        Return 1.4826 median |r - median r| of the residuals at ``u``, and their number.
+
+        The robust loss's sigma, exact (``numpy.median``'s), from the holders' answers
+        about their residuals (:mod:`ddmr_twin.calibration.selection`): a few rounds of a
+        few kilobytes instead of the residuals.
+        """
+        self.count([], base=u)
+        extents = [e for units in self.per_dataset('extents', u) for e in units]
+        n = sum(e[0] for e in extents)
+        if n == 0:
+            return math.nan, 0
+        lo, hi = min(e[1] for e in extents), max(e[2] for e in extents)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return math.nan, n
+
+        def rounds(center):
+            def count_round(requests):
+                return selection.merge_counts(
+                    [r for units in self.per_dataset('counts', u, center, requests)
+                     for r in units])
+
+            def value_round(chains):
+                return selection.merge_values(
+                    [r for units in self.per_dataset('values', u, center, chains)
+                     for r in units])
+            return count_round, value_round
+        middle = selection.median(n, lo, hi, *rounds(None))
+        deviation = selection.median(n, 0.0, max(hi - middle, middle - lo), *rounds(middle))
+        return max(1.4826 * deviation, 1e-12), n
+
+
+def rms(squares: list) -> float:
+    """RMS of all the residuals, from :meth:`Reductions.squares` of one vector."""
+    total_squares = sum(float(np.sum(s)) for s, _ in squares)
+    values = sum(rows * np.size(s) for s, rows in squares)
+    return math.sqrt(total_squares / values) if values else math.nan
+
+
+def rms_per_column(squares: list) -> tuple:
+    """RMS of each column (wheel) of the residuals, from :meth:`Reductions.squares`."""
+    rows = sum(r for _, r in squares)
+    column = total([s for s, _ in squares])
+    return tuple(float(math.sqrt(v / rows)) if rows else math.nan for v in np.atleast_1d(column))
+
+
+def _deviations(r: np.ndarray, center) -> np.ndarray:
+    x = r.ravel()
+    return x if center is None else np.abs(x - center)
+
+
+class UnitProblem(Reductions):
     """
-    What the solver asks of residuals split into units, summed in the units' order.
+    Residuals split into units, evaluated in this process; every unit one dataset.
 
     A subclass gives :meth:`residuals` (per unit, of one parameter vector),
-    :meth:`unit_labels` (the block label of every residual of each unit, from 0) and
-    :meth:`durations` (the lengths that set the blocks, :func:`block_length`), and
-    ``options`` (:class:`FitOptions`). The residuals of the last vector evaluated are kept:
-    a Jacobian round at an accepted vector reuses them.
+    :meth:`unit_labels` (the block label of every residual of each unit, from 0),
+    :meth:`durations` and ``options`` (:class:`FitOptions`). The ``unit_*`` methods are what
+    a Dask worker computes of its share (:mod:`ddmr_twin.calibration.remote`). The residuals
+    of the last vector evaluated are kept: a Jacobian round at an accepted vector, and the
+    robust scale at the solution, reuse them.
     """
-
-    options: FitOptions
 
     def __init__(self, progress: Callable[[int], None] | None = None) -> None:
         super().__init__(progress)
@@ -236,39 +332,28 @@ class UnitProblem(CountsEvaluations):
         """Block label of every residual of each unit (blocks of ``length`` seconds)."""
         raise NotImplementedError
 
-    def durations(self) -> list:
-        """Length [s] of each dataset (for :func:`block_length`)."""
-        raise NotImplementedError
-
-    # --- what the solver asks: one round each ---------------------------------------------
+    def per_dataset(self, name: str, *args) -> list:
+        return [[reply] for reply in getattr(self, f'unit_{name}')(*args)]
 
     def many(self, us) -> list:
         """Residuals per unit of each parameter vector of ``us``."""
         self.count(us)
         return [self.local(u) for u in us]
 
-    def costs(self, us, sigma: float, loss: str, c: float) -> list:
-        """Return the robust cost of each vector of ``us`` (residuals / ``sigma``)."""
-        self.count(us)
-        return [total(row) for row in self.unit_costs(us, sigma, loss, c)]
-
-    def normal(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Normal:
-        """:class:`Normal` at ``u`` with the Jacobian of ``vectors`` (steps ``dx``)."""
-        self.count(vectors, base=u)
-        return total(self.unit_normals(u, vectors, dx, sigma, loss, c))
-
-    def sandwich(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Sandwich:
-        """:class:`Sandwich` at ``u``, each unit's blocks a range of their own."""
-        self.count(vectors, base=u)
-        length = block_length(self.durations(), self.options)
-        return total([s.shifted(i * 10_000_000) for i, s in
-                      enumerate(self.unit_sandwiches(u, vectors, dx, sigma, loss, c, length))])
+    def local(self, u) -> list:
+        """Residuals per unit of ``u``, kept until another vector is evaluated here."""
+        key = np.asarray(u, dtype=float).tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.residuals(u))
+        return self._last[1]
 
     # --- per unit (what a worker computes of its share) -----------------------------------
 
     def unit_costs(self, us, sigma: float, loss: str, c: float) -> list:
-        """Per vector of ``us``, the cost of each unit."""
-        return [[loss_cost(r.ravel() / sigma, loss, c) for r in self.local(u)] for u in us]
+        """Per unit, the cost of each vector of ``us``."""
+        per_vector = [[loss_cost(r.ravel() / sigma, loss, c) for r in self.local(u)]
+                      for u in us]
+        return [list(unit) for unit in zip(*per_vector)]
 
     def unit_normals(self, u, vectors, dx, sigma: float, loss: str, c: float) -> list:
         """:class:`Normal` of each unit."""
@@ -285,12 +370,20 @@ class UnitProblem(CountsEvaluations):
         return [unit_sandwich(r0, [col[q] for col in columns], dx, sigma, loss, c, labels)
                 for q, (r0, labels) in enumerate(zip(base, self.unit_labels(length)))]
 
-    def local(self, u) -> list:
-        """Residuals per unit of ``u``, kept until another vector is evaluated here."""
-        key = np.asarray(u, dtype=float).tobytes()
-        if self._last is None or self._last[0] != key:
-            self._last = (key, self.residuals(u))
-        return self._last[1]
+    def unit_squares(self, us) -> list:
+        """Per unit, per vector of ``us``: (sum of squared residuals per column, rows)."""
+        per_vector = [[(np.sum(r ** 2, axis=0), r.shape[0]) for r in self.local(u)]
+                      for u in us]
+        return [list(unit) for unit in zip(*per_vector)]
+
+    def unit_extents(self, u) -> list:
+        return [selection.extent(r.ravel()) for r in self.local(u)]
+
+    def unit_counts(self, u, center, requests) -> list:
+        return [selection.counts(_deviations(r, center), requests) for r in self.local(u)]
+
+    def unit_values(self, u, center, chains) -> list:
+        return [selection.values(_deviations(r, center), chains) for r in self.local(u)]
 
 
 class Problem(UnitProblem):
@@ -324,8 +417,3 @@ class Problem(UnitProblem):
             return [forward_residual(d, robot, scales, w)
                     for d, w in zip(self.datasets, self.windows)]
         return [inverse_residual(d, robot, scales) for d in self.datasets]
-
-
-def flat(parts: list) -> np.ndarray:
-    """Return the residuals of all datasets in one vector."""
-    return np.concatenate([r.ravel() for r in parts])

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import os
 from typing import Callable, Sequence
 
-from ddmr_twin.calibration.problem import CountsEvaluations, Normal, Sandwich, total
+from ddmr_twin.calibration.problem import Reductions
 from ddmr_twin.errors import CalibrationError
 import numpy as np
 
@@ -167,9 +167,9 @@ def _share_windows(share: _Share, robot, options) -> list:
     return windows
 
 
-def _residuals_of(share: _Share, robot, scales, options) -> list:
+def _squares_of(share: _Share, robot, scales, options) -> list:
     """
-    Run on a worker: the residuals of ``robot`` on the share's units, as ``residual_rms``.
+    Run on a worker: per unit, the squared residuals of ``robot`` summed per column, rows.
 
     Windows of the forward method start from ``robot``'s kinematics, as
     :func:`~ddmr_twin.calibration.fit.residual_rms` computes them here.
@@ -177,9 +177,11 @@ def _residuals_of(share: _Share, robot, scales, options) -> list:
     from ddmr_twin.calibration.residuals import forward_residual, inverse_residual
     datasets = [share.datasets[i] for i, _, _ in share.units]
     if options.method == 'forward':
-        return [forward_residual(d, robot, scales, w)
-                for d, w in zip(datasets, _share_windows(share, robot, options))]
-    return [inverse_residual(d, robot, scales) for d in datasets]
+        parts = [forward_residual(d, robot, scales, w)
+                 for d, w in zip(datasets, _share_windows(share, robot, options))]
+    else:
+        parts = [inverse_residual(d, robot, scales) for d in datasets]
+    return [(np.sum(r ** 2, axis=0), r.shape[0]) for r in parts]
 
 
 def _excitation_of(share: _Share, robot) -> dict:
@@ -211,16 +213,9 @@ def _evaluate(problem: _ShareProblem, us: np.ndarray) -> list:
     return problem.evaluate(us)
 
 
-def _costs(problem: _ShareProblem, *args) -> list:
-    return problem.problem.unit_costs(*args)
-
-
-def _normals(problem: _ShareProblem, *args) -> list:
-    return problem.problem.unit_normals(*args)
-
-
-def _sandwiches(problem: _ShareProblem, *args) -> list:
-    return problem.problem.unit_sandwiches(*args)
+def _unit_call(problem: _ShareProblem, name: str, *args) -> list:
+    """Run on a worker: ``unit_<name>`` of the share's problem (its replies per unit)."""
+    return getattr(problem.problem, f'unit_{name}')(*args)
 
 
 def _file_size(path: str) -> int:
@@ -319,12 +314,13 @@ class RemoteData:
                 pieces[position[i]].append((part, replies[s][k]))
         return [[p for _, p in sorted(entry, key=lambda e: e[0])] for entry in pieces]
 
-    def residuals(self, robot, scales, options) -> list:
-        """Residuals per dataset of ``robot`` (a whole robot file): one round."""
-        replies = self.executor.gather([self.executor.submit(_residuals_of, s, robot,
+    def squares(self, robot, scales, options) -> list:
+        """Per dataset, the squared residuals of ``robot`` summed per column, rows: a round."""
+        from ddmr_twin.calibration.problem import total
+        replies = self.executor.gather([self.executor.submit(_squares_of, s, robot,
                                                              tuple(scales), options)
                                         for s in self.shares])
-        return [p[0] if len(p) == 1 else np.concatenate(p, axis=0)
+        return [(total([q for q, _ in p]), sum(n for _, n in p))
                 for p in self._per_dataset(replies)]
 
     def excitation(self, robot) -> list:
@@ -358,15 +354,16 @@ def load(executor, jobs: Sequence[BagJob], method: str, skip_bad: bool = False,
     return RemoteData(executor, jobs, method, skip_bad, progress)
 
 
-class RemoteProblem(CountsEvaluations):
+class RemoteProblem(Reductions):
     """
     The problem of data on the workers, as :class:`~ddmr_twin.calibration.problem.Problem`.
 
     Each worker builds its share's problem once (a future of its own, so Dask runs every
     round where the data are). A round sends the parameter vectors and gets back, per unit,
-    what the solver asks: costs, normal equations, the sandwich's pieces (a few numbers),
-    or the residuals themselves (:meth:`many`: for the robust scale and the RMS). The units'
-    pieces are added in dataset order, the parts of a split dataset in part order.
+    what the solver asks (:class:`~ddmr_twin.calibration.problem.Reductions`): costs,
+    normal equations, the sandwich's pieces, sums of squares, counts for the robust scale:
+    a few hundred bytes per bag, not its residuals (:meth:`many` fetches those, for tests
+    and benchmarks).
     """
 
     def __init__(self, data: RemoteData, robot, parameters, options,
@@ -402,9 +399,12 @@ class RemoteProblem(CountsEvaluations):
         self.rounds += 1
         return executor.gather([executor.submit(function, p, *args) for p in self.problems])
 
-    def _per_dataset(self, replies: list) -> list:
+    def _arrange(self, replies: list) -> list:
         """Per kept dataset, its units' items of ``replies`` (per share, per unit)."""
         return [[replies[s][position] for _, s, position in entry] for entry in self.sources]
+
+    def per_dataset(self, name: str, *args) -> list:
+        return self._arrange(self._round(_unit_call, name, *args))
 
     def many(self, us) -> list:
         """Residuals per dataset of each parameter vector of ``us``: one round."""
@@ -413,31 +413,9 @@ class RemoteProblem(CountsEvaluations):
         replies = self._round(_evaluate, us)
         out = []
         for k in range(us.shape[0]):
-            pieces = self._per_dataset([reply[k] for reply in replies])
+            pieces = self._arrange([reply[k] for reply in replies])
             out.append([p[0] if len(p) == 1 else np.concatenate(p, axis=0) for p in pieces])
         return out
-
-    def costs(self, us, sigma: float, loss: str, c: float) -> list:
-        us = np.atleast_2d(np.asarray(us, dtype=float))
-        self.count(us)
-        replies = self._round(_costs, us, sigma, loss, c)
-        return [total([total(p) for p in self._per_dataset([reply[k] for reply in replies])])
-                for k in range(us.shape[0])]
-
-    def normal(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Normal:
-        self.count(vectors, base=u)
-        replies = self._round(_normals, np.asarray(u, dtype=float), np.asarray(vectors),
-                              np.asarray(dx), sigma, loss, c)
-        return total([total(p) for p in self._per_dataset(replies)])
-
-    def sandwich(self, u, vectors, dx, sigma: float, loss: str, c: float) -> Sandwich:
-        from ddmr_twin.calibration.problem import block_length
-        self.count(vectors, base=u)
-        length = block_length(self.durations(), self.options)
-        replies = self._round(_sandwiches, np.asarray(u, dtype=float), np.asarray(vectors),
-                              np.asarray(dx), sigma, loss, c, length)
-        return total([total(p).shifted(i * 10_000_000)
-                      for i, p in enumerate(self._per_dataset(replies))])
 
     def close(self) -> None:
         """Release the problems on the workers."""

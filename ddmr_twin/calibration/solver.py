@@ -32,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from ddmr_twin.calibration.problem import check_loss, flat, perturbed_vectors, relative_steps
+from ddmr_twin.calibration.problem import check_loss, perturbed_vectors, relative_steps
 import numpy as np
 
 CORRELATION_WARN = 0.95         # |rho| above: the pair is reported as strongly correlated
@@ -52,11 +52,6 @@ class Solution:
     sd: np.ndarray              # standard deviations of the fitted ones (normalised)
     correlation: np.ndarray
     quantile: float             # Student's t for the 95 % interval
-
-
-def robust_sigma(r: np.ndarray) -> float:
-    """Return the residuals' robust standard deviation: 1.4826 x their median abs. deviation."""
-    return max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
 
 
 def levenberg_marquardt(problem, u0, low, high, index, sigma, options) -> np.ndarray:
@@ -146,7 +141,7 @@ def solve(problem, u0, low, high, index, sigma0, options) -> Solution:
     for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
         sigma = sigma0
         ua = levenberg_marquardt(problem, full(ua), low, high, index, sigma, options)
-        sigma0 = robust_sigma(flat(problem.many([full(ua)])[0]))
+        sigma0, _ = problem.robust_scale(full(ua))
         if abs(sigma0 / sigma - 1.0) < 0.25:
             break           # the loss was scaled right already: no second pass needed
     u_fit = full(ua)
