@@ -19,10 +19,12 @@ A fleet's recordings are many bags; a fit evaluates the model on all of them onc
 parameter vector. :func:`load` splits the bags among the workers of an
 :class:`~ddmr_twin.parallel.Executor` (balanced by file size), and each worker reads and
 prepares its share and keeps it (a Dask future this process holds). Only a summary of each
-bag comes back (its name, duration, warnings). Every round of model evaluations then sends
-each worker a small task, the parameter vectors, and gets back the residuals of its bags:
+bag comes back (its name, duration, warnings). Every round of the fit then sends each
+worker a small task, the parameter vectors, and gets back a few sums per bag (the cost,
+the normal equations of a Jacobian, counts for the robust scale), never the residuals:
 :class:`RemoteProblem` is the :func:`~ddmr_twin.calibration.fit.calibrate` problem of such
-data, and batches the p + 1 vectors of a finite-difference Jacobian into one round.
+data (:class:`~ddmr_twin.calibration.problem.Reductions`), and batches the p vectors of a
+finite-difference Jacobian into one round.
 
 The inverse method's unit of work is a bag (the caster angles integrate along all of it);
 the forward method's is a shooting window, so with fewer bags than workers a bag's windows
