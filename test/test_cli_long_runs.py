@@ -85,9 +85,16 @@ def _interrupt_when_busy(args, cpu_seconds, tmp_path, processes=1):
 
     It computes when the group has ``processes`` members and they used ``cpu_seconds``.
     """
-    process = subprocess.Popen([sys.executable, '-m', 'ddmr_twin', *args], cwd=tmp_path,
-                               env=subprocess_env(), stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # a terminal's child takes Ctrl-C; a test run started in the background of a shell
+    # (`... &`) ignores SIGINT, and so would the command (Python keeps an inherited SIG_IGN):
+    # with a handler here, the command starts with the default disposition, as from a terminal
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen([sys.executable, '-m', 'ddmr_twin', *args], cwd=tmp_path,
+                                   env=subprocess_env(), stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True, start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     end = time.monotonic() + 60.0
     while process.poll() is None and time.monotonic() < end:
         members = _group(process.pid)
