@@ -66,8 +66,9 @@ from ddmr_twin.calibration.excitation import (excitation_statistics, excitation_
                                               ExcitationStatistics)
 from ddmr_twin.calibration.parameters import (apply, fit_parameters, FitParameter,
                                               TORQUE_SCALE_KEYS)
-from ddmr_twin.calibration.problem import (block_labels, block_length, perturbed_vectors,
-                                           Problem, relative_steps, rms, rms_per_column)
+from ddmr_twin.calibration.problem import (block_labels, block_length, dataset_residuals,
+                                           perturbed_vectors, Problem, relative_steps, rms,
+                                           rms_per_column, sums_of_squares)
 from ddmr_twin.calibration.residuals import (forward_residual, inverse_residual, measured_torque,
                                              shooting_windows)
 from ddmr_twin.calibration.solver import (CORRELATION_REJECT, CORRELATION_WARN, no_effect_reason,
@@ -298,12 +299,10 @@ def residual_rms(datasets, robot: RobotParameters, scales: tuple,
     """
     if hasattr(datasets, 'squares'):
         return rms(datasets.squares(robot, scales, options))
-    if options.method == 'forward':
-        parts = [forward_residual(d, robot, scales, shooting_windows(d, robot, options))
-                 for d in datasets]
-    else:
-        parts = [inverse_residual(d, robot, scales) for d in datasets]
-    return rms([(np.sum(r ** 2, axis=0), r.shape[0]) for r in parts])
+    windows = [shooting_windows(d, robot, options) for d in datasets] \
+        if options.method == 'forward' else None
+    return rms([sums_of_squares(r) for r in
+                dataset_residuals(datasets, windows, robot, scales, options.method)])
 
 
 def _finite(value):

@@ -50,6 +50,7 @@ LOSSES = ('soft_l1', 'linear')      # robust losses of the fit, as least_squares
 # resistance near standstill, caster swivels), and steps near sqrt(eps) (scipy's rule) pick
 # up their jumps: on 20 bags of 5 minutes the forward fit did not move off its start
 RELATIVE_STEP = 1e-4
+DATASET_LABELS = 10_000_000     # block labels of dataset i start at i x this (a range each)
 
 
 def check_loss(loss: str) -> None:
@@ -184,7 +185,7 @@ def block_labels(dataset: Dataset, windows, length: float, index: int) -> np.nda
     else:
         rows = np.flatnonzero(dataset.mask)
     block = np.floor(dataset.time[rows] / length).astype(np.int64)
-    return np.repeat(block + index * 10_000_000, 2)
+    return np.repeat(block + index * DATASET_LABELS, 2)
 
 
 class Reductions:
@@ -246,15 +247,15 @@ class Reductions:
         self.count(vectors, base=u)
         length = block_length(self.durations(), self.options)
         per = self.per_dataset('sandwiches', u, vectors, dx, sigma, loss, c, length)
-        return Sandwich.combine([Sandwich.combine(units).shifted(i * 10_000_000)
+        return Sandwich.combine([Sandwich.combine(units).shifted(i * DATASET_LABELS)
                                  for i, units in enumerate(per)])
 
     def squares(self, us) -> list:
         """Per vector of ``us``, per dataset: (sum of squared residuals per column, rows)."""
         self.count(us)
         per = self.per_dataset('squares', us)
-        return [[(total([unit[k][0] for unit in units]), sum(unit[k][1] for unit in units))
-                 for units in per] for k in range(len(us))]
+        return [[combine_squares([unit[k] for unit in units]) for units in per]
+                for k in range(len(us))]
 
     def robust_scale(self, u) -> tuple:
         """
@@ -287,6 +288,23 @@ class Reductions:
         middle = selection.median(n, lo, hi, *rounds(None))
         deviation = selection.median(n, 0.0, max(hi - middle, middle - lo), *rounds(middle))
         return max(1.4826 * deviation, 1e-12), n
+
+
+def dataset_residuals(datasets, windows, robot, scales, method: str) -> list:
+    """Residuals of ``robot`` on each dataset by ``method`` (forward: on its ``windows``)."""
+    if method == 'forward':
+        return [forward_residual(d, robot, scales, w) for d, w in zip(datasets, windows)]
+    return [inverse_residual(d, robot, scales) for d in datasets]
+
+
+def sums_of_squares(r: np.ndarray) -> tuple:
+    """Return the squared residuals ``r`` summed per column (wheel), and their rows."""
+    return np.sum(r ** 2, axis=0), r.shape[0]
+
+
+def combine_squares(pieces: Sequence[tuple]) -> tuple:
+    """Add :func:`sums_of_squares` of the parts of one dataset, in their order."""
+    return total([q for q, _ in pieces]), sum(rows for _, rows in pieces)
 
 
 def rms(squares: list) -> float:
@@ -372,8 +390,7 @@ class UnitProblem(Reductions):
 
     def unit_squares(self, us) -> list:
         """Per unit, per vector of ``us``: (sum of squared residuals per column, rows)."""
-        per_vector = [[(np.sum(r ** 2, axis=0), r.shape[0]) for r in self.local(u)]
-                      for u in us]
+        per_vector = [[sums_of_squares(r) for r in self.local(u)] for u in us]
         return [list(unit) for unit in zip(*per_vector)]
 
     def unit_extents(self, u) -> list:
@@ -413,7 +430,5 @@ class Problem(UnitProblem):
 
     def residuals(self, u) -> list:
         robot, scales = apply(self.robot, self.parameters, self.values(u))
-        if self.options.method == 'forward':
-            return [forward_residual(d, robot, scales, w)
-                    for d, w in zip(self.datasets, self.windows)]
-        return [inverse_residual(d, robot, scales) for d in self.datasets]
+        return dataset_residuals(self.datasets, self.windows, robot, scales,
+                                 self.options.method)

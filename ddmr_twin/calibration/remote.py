@@ -176,14 +176,11 @@ def _squares_of(share: _Share, robot, scales, options) -> list:
     Windows of the forward method start from ``robot``'s kinematics, as
     :func:`~ddmr_twin.calibration.fit.residual_rms` computes them here.
     """
-    from ddmr_twin.calibration.residuals import forward_residual, inverse_residual
+    from ddmr_twin.calibration.problem import dataset_residuals, sums_of_squares
     datasets = [share.datasets[i] for i, _, _ in share.units]
-    if options.method == 'forward':
-        parts = [forward_residual(d, robot, scales, w)
-                 for d, w in zip(datasets, _share_windows(share, robot, options))]
-    else:
-        parts = [inverse_residual(d, robot, scales) for d in datasets]
-    return [(np.sum(r ** 2, axis=0), r.shape[0]) for r in parts]
+    windows = _share_windows(share, robot, options) if options.method == 'forward' else None
+    return [sums_of_squares(r) for r in
+            dataset_residuals(datasets, windows, robot, scales, options.method)]
 
 
 def _excitation_of(share: _Share, robot) -> dict:
@@ -318,12 +315,11 @@ class RemoteData:
 
     def squares(self, robot, scales, options) -> list:
         """Per dataset, the squared residuals of ``robot`` summed per column, rows: a round."""
-        from ddmr_twin.calibration.problem import total
+        from ddmr_twin.calibration.problem import combine_squares
         replies = self.executor.gather([self.executor.submit(_squares_of, s, robot,
                                                              tuple(scales), options)
                                         for s in self.shares])
-        return [(total([q for q, _ in p]), sum(n for _, n in p))
-                for p in self._per_dataset(replies)]
+        return [combine_squares(p) for p in self._per_dataset(replies)]
 
     def excitation(self, robot) -> list:
         """Excitation statistics per dataset, computed on the workers: one round."""

@@ -54,6 +54,13 @@ class Solution:
     quantile: float             # Student's t for the 95 % interval
 
 
+def _embed(u0: np.ndarray, index: np.ndarray, ua: np.ndarray) -> np.ndarray:
+    """Return ``u0`` with the fitted parameters ``index`` set to ``ua``."""
+    u = u0.copy()
+    u[index] = ua
+    return u
+
+
 def levenberg_marquardt(problem, u0, low, high, index, sigma, options) -> np.ndarray:
     """
     Minimise the robust cost of ``problem`` over the parameters ``index``; the solution.
@@ -69,26 +76,21 @@ def levenberg_marquardt(problem, u0, low, high, index, sigma, options) -> np.nda
     """
     loss, c, tol = options.loss, options.loss_scale, options.tolerance
 
-    def full(ua):
-        u = u0.copy()
-        u[index] = ua
-        return u
-
     def normal_at(ua):
         # one round: the Jacobian's vectors (the residuals at ua are reused where they are)
-        u = full(ua)
+        u = _embed(u0, index, ua)
         vectors, dx = perturbed_vectors(u, relative_steps(u, high), index)
         return problem.normal(u, vectors, dx, sigma, loss, c)
 
-    low, high_fitted = low[index], high[index]
-    ua = np.clip(u0[index], low, high_fitted)
+    lower, upper = low[index], high[index]
+    ua = np.clip(u0[index], lower, upper)
     normal = normal_at(ua)
     cost = normal.cost
     damping, growth = DAMPING_START, 2.0
     trials = 1
     while trials < options.max_evaluations and damping < DAMPING_LIMIT:
         g, hessian = normal.gradient, normal.hessian
-        held = ((ua <= low) & (g > 0)) | ((ua >= high_fitted) & (g < 0))
+        held = ((ua <= lower) & (g > 0)) | ((ua >= upper) & (g < 0))
         free = ~held
         if not free.any() or float(np.max(np.abs(g[free]))) < tol:
             break
@@ -101,12 +103,12 @@ def levenberg_marquardt(problem, u0, low, high, index, sigma, options) -> np.nda
         except np.linalg.LinAlgError:
             damping, growth = damping * growth, growth * 2.0
             continue
-        trial = np.clip(ua + step, low, high_fitted)
+        trial = np.clip(ua + step, lower, upper)
         step = trial - ua
         if np.linalg.norm(step) <= tol * (tol + np.linalg.norm(ua)):
             break
         predicted = -(g @ step + 0.5 * step @ hessian @ step)
-        [new_cost] = problem.costs([full(trial)], sigma, loss, c)
+        [new_cost] = problem.costs([_embed(u0, index, trial)], sigma, loss, c)
         trials += 1
         actual = cost - new_cost
         if math.isfinite(new_cost) and actual > 0.0 and predicted > 0.0:
@@ -131,20 +133,15 @@ def solve(problem, u0, low, high, index, sigma0, options) -> Solution:
     more from the residuals of the first solution if that differs by more than 25 %.
     """
     check_loss(options.loss)
-
-    def full(ua):
-        u = u0.copy()
-        u[index] = ua
-        return u
-
     ua = u0[index]
     for _ in range(2):      # the second pass re-scales the robust loss to the fitted noise
         sigma = sigma0
-        ua = levenberg_marquardt(problem, full(ua), low, high, index, sigma, options)
-        sigma0, _ = problem.robust_scale(full(ua))
+        ua = levenberg_marquardt(problem, _embed(u0, index, ua), low, high, index, sigma,
+                                 options)
+        sigma0, _ = problem.robust_scale(_embed(u0, index, ua))
         if abs(sigma0 / sigma - 1.0) < 0.25:
             break           # the loss was scaled right already: no second pass needed
-    u_fit = full(ua)
+    u_fit = _embed(u0, index, ua)
     # cluster-robust (sandwich) covariance over blocks of a few seconds: residuals
     # of smoothed signals are correlated sample to sample, and a systematic misfit is
     # correlated with the regressors; both widen the interval, as they should
