@@ -376,14 +376,6 @@ class RemoteProblem(Reductions):
         executor = data.executor
         self.problems = [executor.submit(_configure, share, robot, parameters, options)
                          for share in data.shares]
-        # where each kept dataset's pieces come from: [(part, share, position)] in part order
-        where = {i: n for n, i in enumerate(data.kept)}
-        self.sources: list = [[] for _ in data.kept]
-        for s, units in enumerate(data.placement):
-            for position, (i, part, _) in enumerate(units):
-                self.sources[where[i]].append((part, s, position))
-        for entry in self.sources:
-            entry.sort()
 
     def values(self, u):
         return np.asarray(u) * self.scale
@@ -397,12 +389,8 @@ class RemoteProblem(Reductions):
         self.rounds += 1
         return executor.gather([executor.submit(function, p, *args) for p in self.problems])
 
-    def _arrange(self, replies: list) -> list:
-        """Per kept dataset, its units' items of ``replies`` (per share, per unit)."""
-        return [[replies[s][position] for _, s, position in entry] for entry in self.sources]
-
     def per_dataset(self, name: str, *args) -> list:
-        return self._arrange(self._round(_unit_call, name, *args))
+        return self.data._per_dataset(self._round(_unit_call, name, *args))
 
     def many(self, us) -> list:
         """Residuals per dataset of each parameter vector of ``us``: one round."""
@@ -411,7 +399,7 @@ class RemoteProblem(Reductions):
         replies = self._round(_evaluate, us)
         out = []
         for k in range(us.shape[0]):
-            pieces = self._arrange([reply[k] for reply in replies])
+            pieces = self.data._per_dataset([reply[k] for reply in replies])
             out.append([p[0] if len(p) == 1 else np.concatenate(p, axis=0) for p in pieces])
         return out
 
